@@ -1,0 +1,66 @@
+"""What localization produced: one row per (pass, plugin, tag) and per (pass, plugin, item).
+
+A re-run of the same plugin on the same pass replaces its rows (the unique keys make a duplicate
+impossible); each row records the plugin version and the hash of its validated parameters.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import Float, ForeignKey, Integer, String, UniqueConstraint
+from sqlalchemy.orm import Mapped, mapped_column
+
+from shelfscan.db.base import Base, UtcDateTime, utcnow
+
+
+class TagEstimate(Base):
+    __tablename__ = "tag_estimates"
+    __table_args__ = (UniqueConstraint("pass_pk", "plugin", "epc"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
+    job_pk: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"), index=True)
+    plugin: Mapped[str] = mapped_column(String(64))
+    plugin_version: Mapped[str] = mapped_column(String(32))
+    params_hash: Mapped[str] = mapped_column(String(64))
+    epc: Mapped[str] = mapped_column(String(64), index=True)
+    x_m: Mapped[float] = mapped_column(Float)
+    y_m: Mapped[float] = mapped_column(Float)
+    z_m: Mapped[float] = mapped_column(Float)
+    sigma_x_m: Mapped[float] = mapped_column(Float)
+    sigma_y_m: Mapped[float] = mapped_column(Float)
+    sigma_z_m: Mapped[float] = mapped_column(Float)
+    quality: Mapped[str] = mapped_column(String(8))
+    reads_used: Mapped[int] = mapped_column(Integer, default=0)
+    observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+
+
+class ItemEstimate(Base):
+    __tablename__ = "item_estimates"
+    __table_args__ = (UniqueConstraint("pass_pk", "plugin", "item_pk"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
+    job_pk: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="SET NULL"), index=True)
+    plugin: Mapped[str] = mapped_column(String(64))
+    plugin_version: Mapped[str] = mapped_column(String(32))
+    params_hash: Mapped[str] = mapped_column(String(64))
+    item_pk: Mapped[int] = mapped_column(ForeignKey("items.id", ondelete="CASCADE"), index=True)
+    x_m: Mapped[float] = mapped_column(Float)
+    y_m: Mapped[float] = mapped_column(Float)
+    z_m: Mapped[float] = mapped_column(Float)
+    sigma_x_m: Mapped[float] = mapped_column(Float)
+    sigma_y_m: Mapped[float] = mapped_column(Float)
+    sigma_z_m: Mapped[float] = mapped_column(Float)
+    qx: Mapped[float | None] = mapped_column(Float)
+    qy: Mapped[float | None] = mapped_column(Float)
+    qz: Mapped[float | None] = mapped_column(Float)
+    qw: Mapped[float | None] = mapped_column(Float)
+    yaw_rad: Mapped[float | None] = mapped_column(Float)
+    up_axis: Mapped[str | None] = mapped_column(String(2))
+    quality: Mapped[str] = mapped_column(String(8))
+    tags_used: Mapped[int] = mapped_column(Integer, default=0)
+    observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

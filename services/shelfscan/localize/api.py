@@ -1,0 +1,246 @@
+"""The contract between the core and a localization plugin.
+
+A plugin is a class with three class attributes and one method::
+
+    class MyLocalizer:
+        name = "mine"                 # unique among installed plugins
+        version = "1.0.0"
+        Params = MyParams             # a pydantic model; its JSON schema is served by the API
+
+        def localize(self, data: PassData, params: MyParams,
+                     progress: Progress | None = None) -> LocalizationResult: ...
+
+It is registered by its distribution under the entry-point group ``shelfscan.localizers``.
+The core hands it one pass as numpy arrays (:class:`PassData`) and stores what it returns; a plugin
+never touches the database. Everything here is in the site frame ``map``, SI units.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import ClassVar, Literal, Protocol, runtime_checkable
+
+import numpy as np
+from pydantic import BaseModel
+
+ENTRY_POINT_GROUP = "shelfscan.localizers"
+
+Quality = Literal["good", "fair", "poor"]
+SweepKind = Literal["horizontal", "vertical", "oblique"]
+
+#: ``progress(done, total)`` - called by a plugin as it works through tags or items.
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class ReadGroup:
+    """All reads of one tag through one antenna of one reader, sorted by time.
+
+    Every array has length ``n`` (``antenna_xyz_m`` and ``boresight_xyz`` are ``(n, 3)``).
+    ``boresight_xyz`` rows are unit vectors, or NaN where the source had no boresight (CSV without
+    ``antenna_b*``). ``channel_index`` is -1 where the reader did not report it; ``doppler_hz`` NaN.
+    """
+
+    epc: str
+    antenna_port: int
+    reader_id: str | None
+    t_s: np.ndarray
+    antenna_xyz_m: np.ndarray
+    boresight_xyz: np.ndarray
+    phase_rad: np.ndarray
+    rssi_dbm: np.ndarray
+    frequency_hz: np.ndarray
+    channel_index: np.ndarray
+    doppler_hz: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return int(self.t_s.shape[0])
+
+    def take(self, index: np.ndarray) -> ReadGroup:
+        """The reads selected by a boolean mask or integer index, as a new group."""
+        return ReadGroup(
+            epc=self.epc,
+            antenna_port=self.antenna_port,
+            reader_id=self.reader_id,
+            t_s=self.t_s[index],
+            antenna_xyz_m=self.antenna_xyz_m[index],
+            boresight_xyz=self.boresight_xyz[index],
+            phase_rad=self.phase_rad[index],
+            rssi_dbm=self.rssi_dbm[index],
+            frequency_hz=self.frequency_hz[index],
+            channel_index=self.channel_index[index],
+            doppler_hz=self.doppler_hz[index],
+        )
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A straight run of one antenna's trajectory, found by the core from the antenna positions.
+
+    The antenna moves from ``start_m`` along the unit vector ``direction`` for ``length_m`` metres
+    between ``t_start_s`` and ``t_end_s``. ``up`` is the unit vector perpendicular to ``direction``
+    that is closest to map ``+z`` (for a vertical sweep: the horizontal unit vector perpendicular to
+    both ``direction`` and the antenna boresight, so that ``up x direction`` points along the
+    boresight side). ``boresight`` is the mean antenna boresight over the sweep, or NaN if unknown.
+    ``kind`` is ``vertical`` when the direction is within 20 degrees of map z, ``horizontal`` when
+    within 20 degrees of the horizontal plane, else ``oblique``.
+    """
+
+    sweep_id: int
+    antenna_port: int
+    reader_id: str | None
+    t_start_s: float
+    t_end_s: float
+    start_m: np.ndarray
+    direction: np.ndarray
+    length_m: float
+    up: np.ndarray
+    boresight: np.ndarray
+    kind: SweepKind
+    #: RMS distance (m) of the antenna positions from the fitted line: how straight the run was.
+    rms_offset_m: float
+
+    def along_m(self, xyz_m: np.ndarray) -> np.ndarray:
+        """Coordinate of each point along the sweep line, measured from ``start_m``."""
+        return (np.asarray(xyz_m) - self.start_m) @ self.direction
+
+    def contains_time(self, t_s: np.ndarray) -> np.ndarray:
+        return (np.asarray(t_s) >= self.t_start_s) & (np.asarray(t_s) <= self.t_end_s)
+
+
+@dataclass(frozen=True)
+class TagLayout:
+    """A tag's place on its item (formats.md section 3), in the item's own frame."""
+
+    epc: str
+    item_id: str
+    offset_m: np.ndarray
+    axis: np.ndarray | None
+    array: str | None
+    index: int | None
+
+
+@dataclass(frozen=True)
+class ItemLayout:
+    item_id: str
+    sku: str | None
+    slot_id: str | None
+    dims_m: np.ndarray | None
+    tags: tuple[TagLayout, ...]
+
+    @property
+    def has_arrays(self) -> bool:
+        return any(t.array is not None for t in self.tags)
+
+
+@dataclass(frozen=True)
+class ReferenceTag:
+    epc: str
+    position_m: np.ndarray
+
+
+@dataclass(frozen=True)
+class PassData:
+    """One pass, ready for a localizer.
+
+    ``groups`` holds every (tag, reader, antenna) read group of the pass that the plugin is asked
+    to locate, plus those of reference tags. ``items`` holds the layout of the items whose tags
+    were read; ``tag_items`` maps each such EPC to its item id. EPCs that are not in the layout
+    appear in ``groups`` but not in ``tag_items``: a plugin may locate them as bare tags.
+    """
+
+    pass_id: str
+    groups: tuple[ReadGroup, ...]
+    sweeps: tuple[Sweep, ...]
+    items: Mapping[str, ItemLayout]
+    tag_items: Mapping[str, str]
+    reference_tags: tuple[ReferenceTag, ...] = ()
+
+    def epcs(self) -> list[str]:
+        """EPCs with reads, sorted, reference tags excluded."""
+        ref = {r.epc for r in self.reference_tags}
+        return sorted({g.epc for g in self.groups} - ref)
+
+    def groups_of(self, epc: str) -> list[ReadGroup]:
+        return [g for g in self.groups if g.epc == epc]
+
+    def sweeps_of(self, antenna_port: int, reader_id: str | None = None) -> list[Sweep]:
+        return [s for s in self.sweeps if s.antenna_port == antenna_port and s.reader_id == reader_id]
+
+
+@dataclass(frozen=True)
+class Orientation:
+    """Item orientation as in formats.md section 4; the quaternion is authoritative."""
+
+    quaternion_xyzw: np.ndarray
+    yaw_rad: float
+    up_axis: str
+
+
+@dataclass(frozen=True)
+class TagEstimate:
+    epc: str
+    position_m: np.ndarray
+    sigma_m: np.ndarray
+    quality: Quality
+    reads_used: int = 0
+
+
+@dataclass(frozen=True)
+class ItemEstimate:
+    item_id: str
+    position_m: np.ndarray
+    sigma_m: np.ndarray
+    quality: Quality
+    orientation: Orientation | None = None
+
+
+@dataclass(frozen=True)
+class NotLocated:
+    """An honest "could not locate": which tag or item, and why, in words a user can act on."""
+
+    key: str
+    reason: str
+    kind: Literal["tag", "item"] = "tag"
+
+
+@dataclass
+class LocalizationResult:
+    tags: list[TagEstimate] = field(default_factory=list)
+    items: list[ItemEstimate] = field(default_factory=list)
+    not_located: list[NotLocated] = field(default_factory=list)
+
+
+@runtime_checkable
+class Localizer(Protocol):
+    name: ClassVar[str]
+    version: ClassVar[str]
+    Params: ClassVar[type[BaseModel]]
+
+    def localize(
+        self, data: PassData, params: BaseModel, progress: Progress | None = None
+    ) -> LocalizationResult: ...
+
+
+def empty_group(epc: str, antenna_port: int = 1) -> ReadGroup:
+    """A group with no reads, for tests of degenerate input."""
+    z = np.zeros(0)
+    return ReadGroup(
+        epc=epc,
+        antenna_port=antenna_port,
+        reader_id=None,
+        t_s=z,
+        antenna_xyz_m=np.zeros((0, 3)),
+        boresight_xyz=np.zeros((0, 3)),
+        phase_rad=z,
+        rssi_dbm=z,
+        frequency_hz=z,
+        channel_index=np.zeros(0, dtype=np.int64),
+        doppler_hz=z,
+    )
+
+
+def as_groups(groups: Sequence[ReadGroup]) -> tuple[ReadGroup, ...]:
+    return tuple(sorted(groups, key=lambda g: (g.epc, g.reader_id or "", g.antenna_port)))

@@ -1,0 +1,88 @@
+"""Site master data: sites, slots (3D boxes), items, their tags, and surveyed reference tags."""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import Float, ForeignKey, Integer, String
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from shelfscan.db.base import Base, UtcDateTime, utcnow
+
+
+class Site(Base):
+    __tablename__ = "sites"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    site_id: Mapped[str] = mapped_column(String(64), unique=True)
+    updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, onupdate=utcnow)
+
+    slots: Mapped[list[Slot]] = relationship(back_populates="site")
+
+
+class Slot(Base):
+    """An axis-aligned box in ``map`` where items are planned to stand."""
+
+    __tablename__ = "slots"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    site_pk: Mapped[int] = mapped_column(ForeignKey("sites.id", ondelete="CASCADE"), index=True)
+    slot_id: Mapped[str] = mapped_column(String(64), unique=True)
+    aisle_id: Mapped[str | None] = mapped_column(String(64))
+    min_x_m: Mapped[float] = mapped_column(Float)
+    min_y_m: Mapped[float] = mapped_column(Float)
+    min_z_m: Mapped[float] = mapped_column(Float)
+    max_x_m: Mapped[float] = mapped_column(Float)
+    max_y_m: Mapped[float] = mapped_column(Float)
+    max_z_m: Mapped[float] = mapped_column(Float)
+
+    site: Mapped[Site] = relationship(back_populates="slots")
+
+
+class Item(Base):
+    __tablename__ = "items"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    site_pk: Mapped[int] = mapped_column(ForeignKey("sites.id", ondelete="CASCADE"), index=True)
+    item_id: Mapped[str] = mapped_column(String(64), unique=True)
+    sku: Mapped[str | None] = mapped_column(String(64))
+    slot_pk: Mapped[int | None] = mapped_column(ForeignKey("slots.id", ondelete="SET NULL"), index=True)
+    dim_x_m: Mapped[float | None] = mapped_column(Float)
+    dim_y_m: Mapped[float | None] = mapped_column(Float)
+    dim_z_m: Mapped[float | None] = mapped_column(Float)
+
+    slot: Mapped[Slot | None] = relationship()
+    tags: Mapped[list[Tag]] = relationship(back_populates="item", order_by="Tag.id")
+
+
+class Tag(Base):
+    """A tag on an item: its place (``offset``) and dipole ``axis`` in the item frame."""
+
+    __tablename__ = "tags"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    epc: Mapped[str] = mapped_column(String(64), unique=True)
+    item_pk: Mapped[int] = mapped_column(ForeignKey("items.id", ondelete="CASCADE"), index=True)
+    offset_x_m: Mapped[float] = mapped_column(Float, default=0.0)
+    offset_y_m: Mapped[float] = mapped_column(Float, default=0.0)
+    offset_z_m: Mapped[float] = mapped_column(Float, default=0.0)
+    axis_x: Mapped[float | None] = mapped_column(Float)
+    axis_y: Mapped[float | None] = mapped_column(Float)
+    axis_z: Mapped[float | None] = mapped_column(Float)
+    array_name: Mapped[str | None] = mapped_column(String(32))
+    array_index: Mapped[int | None] = mapped_column(Integer)
+
+    item: Mapped[Item] = relationship(back_populates="tags")
+
+
+class ReferenceTag(Base):
+    """A tag fixed at a surveyed position (a racking upright), for calibrating antennas per pass."""
+
+    __tablename__ = "reference_tags"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    site_pk: Mapped[int] = mapped_column(ForeignKey("sites.id", ondelete="CASCADE"), index=True)
+    epc: Mapped[str] = mapped_column(String(64), unique=True)
+    x_m: Mapped[float] = mapped_column(Float)
+    y_m: Mapped[float] = mapped_column(Float)
+    z_m: Mapped[float] = mapped_column(Float)
