@@ -1,0 +1,139 @@
+"""Shared fixtures: a real, freshly migrated database per test, on SQLite or PostgreSQL.
+
+Choose the backend with ``--backend sqlite|postgresql`` (default sqlite) or
+``SHELFSCAN_TEST_BACKEND``. PostgreSQL is reached at ``SHELFSCAN_TEST_PG_URL`` (default
+``postgresql+psycopg://postgres@127.0.0.1:5432/postgres``). Each test gets its own database copied
+from a template migrated once per session, so tests are isolated even across subprocesses and
+server processes.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from sqlalchemy import Engine, create_engine, text
+from sqlalchemy.engine import make_url
+
+from shelfscan.db.engine import create
+from shelfscan.db.migrate import upgrade
+
+REPO = Path(__file__).resolve().parents[1]
+SHARED = REPO.parent / "shared"
+PG_URL = os.environ.get("SHELFSCAN_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres")
+
+
+def pytest_addoption(parser: pytest.Parser) -> None:
+    parser.addoption(
+        "--backend",
+        default=os.environ.get("SHELFSCAN_TEST_BACKEND", "sqlite"),
+        choices=["sqlite", "postgresql"],
+        help="database the suite runs against",
+    )
+
+
+@pytest.fixture(scope="session")
+def backend(request: pytest.FixtureRequest) -> str:
+    return request.config.getoption("--backend")
+
+
+def _pg_admin() -> Engine:
+    return create_engine(PG_URL, isolation_level="AUTOCOMMIT")
+
+
+def _pg_url(name: str) -> str:
+    return make_url(PG_URL).set(database=name).render_as_string(hide_password=False)
+
+
+@pytest.fixture(scope="session")
+def _template(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Iterator[str]:
+    if backend == "sqlite":
+        path = tmp_path_factory.mktemp("template") / "template.db"
+        engine = create(f"sqlite:///{path}")
+        upgrade(engine)
+        engine.dispose()
+        yield str(path)
+        return
+    name = f"shelfscan_tpl_{os.getpid()}_{uuid.uuid4().hex[:6]}"
+    admin = _pg_admin()
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    engine = create(_pg_url(name))
+    upgrade(engine)
+    engine.dispose()
+    yield name
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+@pytest.fixture
+def db_url(backend: str, _template: str, tmp_path: Path) -> Iterator[str]:
+    """URL of a new database at migration head, dropped after the test."""
+    if backend == "sqlite":
+        path = tmp_path / "shelfscan.db"
+        shutil.copyfile(_template, path)
+        yield f"sqlite:///{path}"
+        return
+    name = f"shelfscan_t_{uuid.uuid4().hex[:12]}"
+    admin = _pg_admin()
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}" TEMPLATE "{_template}"'))
+    yield _pg_url(name)
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+@pytest.fixture
+def engine(db_url: str) -> Iterator[Engine]:
+    eng = create(db_url)
+    yield eng
+    eng.dispose()
+
+
+def run_shelfscan(
+    *args: str, db_url: str, check: bool = True, cwd: Path | None = None, timeout: float = 300, env: dict | None = None
+) -> subprocess.CompletedProcess[str]:
+    """Run the real ``shelfscan`` command in a subprocess against ``db_url``."""
+    full_env = {**os.environ, "SHELFSCAN_DATABASE_URL": db_url, **(env or {})}
+    proc = subprocess.run(
+        [sys.executable, "-m", "shelfscan.cli.main", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=full_env,
+        timeout=timeout,
+    )
+    if check and proc.returncode != 0:
+        raise AssertionError(f"shelfscan {' '.join(args)} exited {proc.returncode}\nstderr:\n{proc.stderr}\nstdout:\n{proc.stdout}")
+    return proc
+
+
+@pytest.fixture
+def shelfscan(db_url: str):  # type: ignore[no-untyped-def]
+    """``shelfscan(*args, check=True)``: the CLI in a subprocess on this test's database."""
+
+    def _run(*args: str, check: bool = True, **kw):  # type: ignore[no-untyped-def]
+        return run_shelfscan(*args, db_url=db_url, check=check, **kw)
+
+    return _run
+
+
+@pytest.fixture(scope="session")
+def shared_dir() -> Path:
+    return SHARED
+
+
+@pytest.fixture(scope="session")
+def adarf_dir() -> Path:
+    path = SHARED / "data" / "adarf-d1"
+    if not path.is_dir():
+        pytest.skip("../shared/data/adarf-d1 is not present")
+    return path
