@@ -1,0 +1,74 @@
+"""Storing a localization run's results: replace, never duplicate.
+
+Each run of a plugin on a pass replaces that plugin's rows for the pass in one transaction, so a
+retried or re-run job leaves exactly one result per (pass, plugin, tag) and (pass, plugin, item).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from datetime import datetime
+
+import numpy as np
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from shelfscan.estimates.models import ItemEstimate as ItemRow
+from shelfscan.estimates.models import TagEstimate as TagRow
+from shelfscan.localize.api import ItemEstimate, TagEstimate
+from shelfscan.sites.models import Item
+
+
+def replace_results(
+    session: Session,
+    *,
+    pass_pk: int,
+    plugin: str,
+    plugin_version: str,
+    params_hash: str,
+    tags: Sequence[TagEstimate],
+    items: Sequence[ItemEstimate],
+    job_pk: int | None = None,
+    tag_observed_at: Mapping[str, datetime] | None = None,
+    item_observed_at: Mapping[str, datetime] | None = None,
+    item_tags_used: Mapping[str, int] | None = None,
+) -> tuple[int, int]:
+    """Replace ``plugin``'s estimates for the pass; return (tags stored, items stored).
+
+    Items not in the layout cannot be stored as item estimates (they have no row); their tags are
+    still stored.
+    """
+    session.execute(delete(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == plugin))
+    session.execute(delete(ItemRow).where(ItemRow.pass_pk == pass_pk, ItemRow.plugin == plugin))
+    common = {"pass_pk": pass_pk, "job_pk": job_pk, "plugin": plugin, "plugin_version": plugin_version,
+              "params_hash": params_hash}
+    tag_rows = []
+    for t in tags:
+        p, s = np.asarray(t.position_m, float), np.asarray(t.sigma_m, float)
+        tag_rows.append({**common, "epc": t.epc, "x_m": p[0], "y_m": p[1], "z_m": p[2], "sigma_x_m": s[0],
+                         "sigma_y_m": s[1], "sigma_z_m": s[2], "quality": t.quality, "reads_used": int(t.reads_used),
+                         "observed_at": (tag_observed_at or {}).get(t.epc)})
+    item_pks = dict(session.execute(select(Item.item_id, Item.id).where(Item.item_id.in_([i.item_id for i in items]))).all()) if items else {}
+    item_rows = []
+    for it in items:
+        if it.item_id not in item_pks:
+            continue
+        p, s = np.asarray(it.position_m, float), np.asarray(it.sigma_m, float)
+        o = it.orientation
+        q = np.asarray(o.quaternion_xyzw, float) if o is not None else [None] * 4
+        item_rows.append({**common, "item_pk": item_pks[it.item_id], "x_m": p[0], "y_m": p[1], "z_m": p[2],
+                          "sigma_x_m": s[0], "sigma_y_m": s[1], "sigma_z_m": s[2],
+                          "qx": q[0], "qy": q[1], "qz": q[2], "qw": q[3],
+                          "yaw_rad": None if o is None else float(o.yaw_rad), "up_axis": None if o is None else o.up_axis,
+                          "quality": it.quality, "tags_used": int((item_tags_used or {}).get(it.item_id, 0)),
+                          "observed_at": (item_observed_at or {}).get(it.item_id)})
+    if tag_rows:
+        session.execute(TagRow.__table__.insert(), _plain(tag_rows))
+    if item_rows:
+        session.execute(ItemRow.__table__.insert(), _plain(item_rows))
+    return len(tag_rows), len(item_rows)
+
+
+def _plain(rows: list[dict]) -> list[dict]:
+    """numpy scalars to Python numbers, which every DBAPI driver accepts."""
+    return [{k: (v.item() if isinstance(v, np.generic) else v) for k, v in row.items()} for row in rows]

@@ -1,0 +1,143 @@
+"""From a pass's read table and the site layout to a plugin's :class:`PassData`.
+
+The one path every caller takes (the runner, benchmarks, tests), so a plugin sees the same input
+whether a pass came from the database, the simulator or a CSV.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+import numpy as np
+
+from shelfscan.localize.api import ItemLayout, PassData, ReadGroup, ReferenceTag, Sweep, TagLayout
+from shelfscan.localize.sweeps import find_sweeps
+from shelfscan.passes.table import ReadTable, size
+
+
+def _reader_keys(reader_id: np.ndarray) -> np.ndarray:
+    return np.array(["" if r is None else str(r) for r in reader_id], dtype=object)
+
+
+def group_reads(reads: ReadTable) -> tuple[ReadGroup, ...]:
+    """Split the table into per (EPC, reader, antenna) groups, each sorted by time."""
+    n = size(reads)
+    if n == 0:
+        return ()
+    readers = _reader_keys(reads["reader_id"])
+    order = np.lexsort((reads["t_s"], reads["antenna_port"], readers, reads["epc"]))
+    epc, rdr, port = reads["epc"][order], readers[order], reads["antenna_port"][order]
+    change = np.ones(n, dtype=bool)
+    change[1:] = (epc[1:] != epc[:-1]) | (rdr[1:] != rdr[:-1]) | (port[1:] != port[:-1])
+    starts = np.flatnonzero(change)
+    ends = np.append(starts[1:], n)
+    xyz = np.column_stack([reads["antenna_x_m"], reads["antenna_y_m"], reads["antenna_z_m"]])[order]
+    bore = np.column_stack([reads["boresight_x"], reads["boresight_y"], reads["boresight_z"]])[order]
+    cols = {name: reads[name][order] for name in ("t_s", "phase_rad", "rssi_dbm", "frequency_hz", "channel_index", "doppler_hz")}
+    groups = []
+    for a, b in zip(starts, ends, strict=True):
+        groups.append(
+            ReadGroup(
+                epc=str(epc[a]),
+                antenna_port=int(port[a]),
+                reader_id=rdr[a] or None,
+                t_s=cols["t_s"][a:b],
+                antenna_xyz_m=xyz[a:b],
+                boresight_xyz=bore[a:b],
+                phase_rad=cols["phase_rad"][a:b],
+                rssi_dbm=cols["rssi_dbm"][a:b],
+                frequency_hz=cols["frequency_hz"][a:b],
+                channel_index=cols["channel_index"][a:b],
+                doppler_hz=cols["doppler_hz"][a:b],
+            )
+        )
+    return tuple(groups)
+
+
+def antenna_sweeps(reads: ReadTable, **options: float) -> tuple[Sweep, ...]:
+    """The straight sweeps of every (reader, antenna) in the pass, numbered in time order."""
+    if size(reads) == 0:
+        return ()
+    readers = _reader_keys(reads["reader_id"])
+    xyz = np.column_stack([reads["antenna_x_m"], reads["antenna_y_m"], reads["antenna_z_m"]])
+    bore = np.column_stack([reads["boresight_x"], reads["boresight_y"], reads["boresight_z"]])
+    found: list[Sweep] = []
+    for reader in sorted(set(readers)):
+        for port in np.unique(reads["antenna_port"][readers == reader]):
+            mask = (readers == reader) & (reads["antenna_port"] == port)
+            found.extend(
+                find_sweeps(reads["t_s"][mask], xyz[mask], bore[mask], antenna_port=int(port),
+                            reader_id=reader or None, **options)
+            )
+    found.sort(key=lambda s: (s.t_start_s, s.reader_id or "", s.antenna_port))
+    return tuple(
+        Sweep(**{**s.__dict__, "sweep_id": i}) for i, s in enumerate(found)
+    )
+
+
+def _vector(value: Any, default: Iterable[float] | None) -> np.ndarray | None:
+    if value is None:
+        return None if default is None else np.asarray(list(default), dtype=float)
+    return np.asarray(value, dtype=float)
+
+
+def layout_items(layout: Mapping[str, Any], epcs: Iterable[str]) -> tuple[dict[str, ItemLayout], dict[str, str]]:
+    """The layout (formats.md section 3 form) of the items that own any of ``epcs``."""
+    wanted = {e.upper() for e in epcs}
+    items: dict[str, ItemLayout] = {}
+    tag_items: dict[str, str] = {}
+    for item in layout.get("items", []):
+        tags = item.get("tags", [])
+        if not any(str(t["epc"]).upper() in wanted for t in tags):
+            continue
+        item_id = item["item_id"]
+        items[item_id] = ItemLayout(
+            item_id=item_id,
+            sku=item.get("sku"),
+            slot_id=item.get("slot_id"),
+            dims_m=_vector(item.get("dims_m"), None),
+            tags=tuple(
+                TagLayout(
+                    epc=str(t["epc"]).upper(),
+                    item_id=item_id,
+                    offset_m=_vector(t.get("offset_m"), (0.0, 0.0, 0.0)),  # type: ignore[arg-type]
+                    axis=_vector(t.get("axis"), None),
+                    array=t.get("array"),
+                    index=t.get("index"),
+                )
+                for t in tags
+            ),
+        )
+        for t in tags:
+            tag_items[str(t["epc"]).upper()] = item_id
+    return items, tag_items
+
+
+def build_pass_data(
+    pass_id: str,
+    reads: ReadTable,
+    layout: Mapping[str, Any] | None = None,
+    *,
+    sweeps: tuple[Sweep, ...] | None = None,
+    epcs: Iterable[str] | None = None,
+) -> PassData:
+    """Everything a localizer needs about one pass.
+
+    ``epcs`` restricts the groups to those tags (reference tags are always kept, since plugins may
+    calibrate with them); the sweeps are always found from the whole pass's trajectory.
+    """
+    layout = layout or {}
+    references = tuple(
+        ReferenceTag(epc=str(r["epc"]).upper(), position_m=np.asarray(r["position_m"], dtype=float))
+        for r in layout.get("reference_tags", [])
+    )
+    if sweeps is None:
+        sweeps = antenna_sweeps(reads)
+    groups = group_reads(reads)
+    if epcs is not None:
+        keep = {e.upper() for e in epcs} | {r.epc for r in references}
+        groups = tuple(g for g in groups if g.epc in keep)
+    items, tag_items = layout_items(layout, {g.epc for g in groups})
+    return PassData(pass_id=pass_id, groups=groups, sweeps=sweeps, items=items, tag_items=tag_items,
+                    reference_tags=references)

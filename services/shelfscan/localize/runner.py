@@ -1,0 +1,263 @@
+"""Running localization on a pass: choose plugins, run them, derive item positions, store results.
+
+``localize_pass_data`` is the pure part (no database), shared by the service and the benchmarks;
+``run_localization`` loads a stored pass, calls it, and replaces the stored results.
+
+``auto`` (cli.md) picks per item: ``3dloc`` for items with tag arrays when the pass has a vertical
+sweep, ``mrl`` for everything else, including EPCs that are not in the layout. Items that ``3dloc``
+cannot locate fall back to ``mrl`` on their tags. Parameters under ``auto`` may be namespaced
+(``mrl.noise_rad=0.2``); a plain key goes to every chosen plugin that has it.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel
+from sqlalchemy import Engine, select
+from sqlalchemy.orm import Session
+
+from shelfscan.errors import InputError, NotFoundError
+from shelfscan.localize.api import ItemEstimate, LocalizationResult, PassData, TagEstimate
+from shelfscan.localize.prepare import build_pass_data
+from shelfscan.localize.registry import LoadedPlugin, PluginRegistry, installed, params_hash, validate_params
+
+AUTO = "auto"
+_QUALITY_ORDER = {"good": 0, "fair": 1, "poor": 2}
+
+
+@dataclass
+class PluginRun:
+    plugin: LoadedPlugin
+    params: BaseModel
+    params_hash: str
+    result: LocalizationResult
+    seconds: float
+
+
+@dataclass
+class Outcome:
+    runs: list[PluginRun] = field(default_factory=list)
+
+    @property
+    def tags_located(self) -> int:
+        return len({t.epc for run in self.runs for t in run.result.tags})
+
+    @property
+    def items_located(self) -> int:
+        return len({i.item_id for run in self.runs for i in run.result.items})
+
+    def summary(self) -> dict[str, Any]:
+        located = {t.epc for run in self.runs for t in run.result.tags} | {i.item_id for run in self.runs for i in run.result.items}
+        reasons: dict[str, int] = {}
+        for run in self.runs:
+            for nl in run.result.not_located:
+                if nl.key not in located:
+                    reasons[nl.reason] = reasons.get(nl.reason, 0) + 1
+        return {
+            "tags_located": self.tags_located,
+            "items_located": self.items_located,
+            "not_located": reasons,
+            "plugins": {
+                r.plugin.name: {"version": r.plugin.version, "params_hash": r.params_hash, "tags": len(r.result.tags),
+                                "items": len(r.result.items), "seconds": round(r.seconds, 3)}
+                for r in self.runs
+            },
+        }
+
+
+def split_params(raw: Mapping[str, Any], plugins: list[LoadedPlugin], *, auto: bool) -> dict[str, dict[str, Any]]:
+    """Route user parameters to plugins; under ``auto`` keys may be ``plugin.key``."""
+    routed: dict[str, dict[str, Any]] = {p.name: {} for p in plugins}
+    for key, value in raw.items():
+        name, _, bare = key.partition(".") if auto and "." in key else ("", "", key)
+        if name:
+            if name not in routed:
+                raise InputError(f"parameter {key!r} names plugin {name!r}, which auto does not run on this pass")
+            routed[name][bare] = value
+            continue
+        if not auto:
+            routed[plugins[0].name][key] = value
+            continue
+        takers = [p.name for p in plugins if key in p.cls.Params.model_fields]
+        if not takers:
+            raise InputError(f"parameter {key!r} belongs to none of the plugins auto runs ({', '.join(routed)})")
+        for name in takers:
+            routed[name][key] = value
+    return routed
+
+
+def _subset(data: PassData, epcs: set[str]) -> PassData:
+    groups = tuple(g for g in data.groups if g.epc in epcs or g.epc in {r.epc for r in data.reference_tags})
+    tag_items = {e: i for e, i in data.tag_items.items() if e in epcs}
+    items = {i: data.items[i] for i in set(tag_items.values())}
+    return PassData(pass_id=data.pass_id, groups=groups, sweeps=data.sweeps, items=items, tag_items=tag_items,
+                    reference_tags=data.reference_tags)
+
+
+def _auto_plan(data: PassData, registry: PluginRegistry) -> list[tuple[str, set[str]]]:
+    epcs = set(data.epcs())
+    has_vertical = any(s.kind == "vertical" for s in data.sweeps)
+    array_epcs = {t.epc for item in data.items.values() if item.has_arrays for t in item.tags} & epcs
+    plan: list[tuple[str, set[str]]] = []
+    if has_vertical and array_epcs and "3dloc" in registry.plugins:
+        plan.append(("3dloc", array_epcs))
+        epcs -= array_epcs
+    fallback = next((n for n in ("mrl", "hologram") if n in registry.plugins), None)
+    if epcs:
+        if fallback is None:
+            raise NotFoundError("auto needs the mrl (or hologram) plugin, and neither is installed")
+        plan.append((fallback, epcs))
+    return plan
+
+
+def derive_item_estimates(data: PassData, result: LocalizationResult) -> list[ItemEstimate]:
+    """Item positions for items whose tags were located but that the plugin gave no estimate.
+
+    Without an orientation a tag's offset cannot be rotated into ``map``, so the item is put at the
+    mean of its located tags and each offset's length is added to the uncertainty as a uniform
+    spread (``|offset|^2 / 3`` per axis). A single tag with no offset gives the tag's own estimate.
+    """
+    have = {i.item_id for i in result.items}
+    by_item: dict[str, list[TagEstimate]] = {}
+    for t in result.tags:
+        item_id = data.tag_items.get(t.epc)
+        if item_id is not None and item_id not in have:
+            by_item.setdefault(item_id, []).append(t)
+    derived = []
+    for item_id, tags in sorted(by_item.items()):
+        layout = {t.epc: t for t in data.items[item_id].tags}
+        p = np.array([t.position_m for t in tags], dtype=float)
+        s2 = np.array([t.sigma_m for t in tags], dtype=float) ** 2
+        r2 = np.array([float(np.sum(layout[t.epc].offset_m ** 2)) for t in tags])
+        sigma = np.sqrt(s2.mean(axis=0) / len(tags) + r2.mean() / 3.0)
+        quality = max((t.quality for t in tags), key=_QUALITY_ORDER.__getitem__)
+        derived.append(ItemEstimate(item_id=item_id, position_m=p.mean(axis=0), sigma_m=sigma, quality=quality))
+    return derived
+
+
+def localize_pass_data(
+    data: PassData,
+    plugin: str = AUTO,
+    params: Mapping[str, Any] | None = None,
+    *,
+    registry: PluginRegistry | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> Outcome:
+    """Run ``plugin`` (or the ``auto`` choice) on one pass's data. Touches no database."""
+    registry = registry or installed()
+    raw = dict(params or {})
+    if plugin == AUTO:
+        plan = _auto_plan(data, registry)
+    else:
+        plan = [(registry.get(plugin).name, set(data.epcs()))]
+    loaded = [registry.get(name) for name, _ in plan]
+    routed = split_params(raw, loaded, auto=plugin == AUTO)
+    validated = {p.name: validate_params(p, routed[p.name]) for p in loaded}  # all errors before any work
+    outcome = Outcome()
+    for name, epcs in plan:
+        outcome.runs.append(_run_one(registry.get(name), validated[name], _subset(data, epcs), progress))
+    if plugin == AUTO and outcome.runs and outcome.runs[0].plugin.name == "3dloc":
+        unlocated = {nl.key for nl in outcome.runs[0].result.not_located if nl.kind == "item"} - {
+            i.item_id for i in outcome.runs[0].result.items}
+        retry = {e for e, i in data.tag_items.items() if i in unlocated}
+        if retry:
+            fallback = next((n for n in ("mrl", "hologram") if n in registry.plugins), None)
+            if fallback is not None:
+                run = _run_one(registry.get(fallback), validated.get(fallback) or validate_params(registry.get(fallback), {}),
+                               _subset(data, retry), progress)
+                _merge(outcome, run)
+    return outcome
+
+
+def _merge(outcome: Outcome, run: PluginRun) -> None:
+    for existing in outcome.runs:
+        if existing.plugin.name == run.plugin.name:
+            existing.result.tags.extend(run.result.tags)
+            existing.result.items.extend(run.result.items)
+            existing.result.not_located.extend(run.result.not_located)
+            existing.seconds += run.seconds
+            return
+    outcome.runs.append(run)
+
+
+def _run_one(plugin: LoadedPlugin, params: BaseModel, data: PassData,
+             progress: Callable[[int, int], None] | None) -> PluginRun:
+    started = time.perf_counter()
+    result = plugin.cls().localize(data, params, progress)
+    result.items.extend(derive_item_estimates(data, result))
+    return PluginRun(plugin, params, params_hash(params), result, time.perf_counter() - started)
+
+
+def _stderr_progress(pass_id: str) -> Callable[[int, int], None]:
+    last = [0.0]
+
+    def report(done: int, total: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= 2.0 or done == total:
+            last[0] = now
+            print(f"localize {pass_id}: {done}/{total}", file=sys.stderr, flush=True)
+
+    return report
+
+
+def run_localization(
+    engine: Engine,
+    pass_id: str,
+    plugin: str = AUTO,
+    params: Mapping[str, Any] | None = None,
+    *,
+    job_pk: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    registry: PluginRegistry | None = None,
+) -> dict[str, Any]:
+    """Localize a stored pass and replace the results of each plugin that ran."""
+    from shelfscan.estimates.service import replace_results
+    from shelfscan.passes.models import Pass
+    from shelfscan.passes.reads import load_reads
+    from shelfscan.sites.export import layout_dict
+
+    with Session(engine) as session:
+        stored = session.scalars(select(Pass).where(Pass.pass_id == pass_id)).one_or_none()
+        if stored is None:
+            raise NotFoundError(f"pass {pass_id!r} does not exist")
+        if stored.reads_pruned_at is not None:
+            raise InputError(f"pass {pass_id!r}: its raw reads were pruned on {stored.reads_pruned_at:%Y-%m-%d}; it cannot be localized again")
+        pass_pk = stored.id
+    reads = load_reads(engine, pass_pk)
+    with Session(engine) as session:
+        layout = layout_dict(session, epcs=set(reads["epc"].tolist()))
+    data = build_pass_data(pass_id, reads, layout)
+    outcome = localize_pass_data(data, plugin, params, registry=registry, progress=progress or _stderr_progress(pass_id))
+    last_read = _last_read_times(reads)
+    with Session(engine) as session, session.begin():
+        item_epcs: dict[str, list[str]] = {}
+        for epc, item_id in data.tag_items.items():
+            item_epcs.setdefault(item_id, []).append(epc)
+        for run in outcome.runs:
+            located = {t.epc for t in run.result.tags}
+            replace_results(
+                session, pass_pk=pass_pk, plugin=run.plugin.name, plugin_version=run.plugin.version,
+                params_hash=run.params_hash, tags=run.result.tags, items=run.result.items, job_pk=job_pk,
+                tag_observed_at={e: last_read[e] for e in located},
+                item_observed_at={it.item_id: max(last_read[e] for e in item_epcs[it.item_id] if e in last_read)
+                                  for it in run.result.items if it.item_id in item_epcs},
+                item_tags_used={it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items},
+            )
+    return {"pass_id": pass_id, **outcome.summary()}
+
+
+def _last_read_times(reads: Mapping[str, np.ndarray]) -> dict[str, datetime]:
+    if reads["t_s"].size == 0:
+        return {}
+    order = np.lexsort((reads["t_s"], reads["epc"]))
+    epc, t = reads["epc"][order], reads["t_s"][order]
+    last = np.append(epc[1:] != epc[:-1], True)
+    return {str(e): datetime.fromtimestamp(float(s), UTC) for e, s in zip(epc[last], t[last], strict=True)}
+
