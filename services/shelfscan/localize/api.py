@@ -11,6 +11,9 @@ A plugin is a class with three class attributes and one method::
                      progress: Progress | None = None) -> LocalizationResult: ...
 
 It is registered by its distribution under the entry-point group ``shelfscan.localizers``.
+Optionally it names the noiseless scene the conformance suite should check it on
+(``conformance_scene = "stacked" | "single" | "raster-arrays"``, default ``stacked``; see
+``shelfscan.localize.conformance``).
 The core hands it one pass as numpy arrays (:class:`PassData`) and stores what it returns; a plugin
 never touches the database. Everything here is in the site frame ``map``, SI units.
 """

@@ -155,8 +155,12 @@ def check_degenerate(plugin_cls: type, scene: Scene) -> None:
         assert not missing, f"degenerate input ({label}): no 'not located' reason for {sorted(missing)}"
 
 
-def check_localizer(plugin_cls: type, *, scene: SceneName = "stacked", tolerance_m: float = 0.03) -> list[str]:
-    """Run every check on ``plugin_cls``; return the names of those passed (all, or it raises)."""
+def check_localizer(plugin_cls: type, *, scene: SceneName | None = None, tolerance_m: float = 0.03) -> list[str]:
+    """Run every check on ``plugin_cls``; return the names of those passed (all, or it raises).
+
+    ``scene`` defaults to the plugin's ``conformance_scene`` attribute, else ``stacked``.
+    """
+    scene = scene or getattr(plugin_cls, "conformance_scene", "stacked")
     passed = []
     check_contract(plugin_cls)
     passed.append("contract")

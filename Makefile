@@ -1,0 +1,54 @@
+# The two commands (README): `make demo` sets everything up and runs the service on a simulated
+# aisle; `make test` sets everything up and runs the whole suite on SQLite and on PostgreSQL.
+
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV := .venv
+BIN := $(VENV)/bin
+PLUGINS := plugins/mrl plugins/hologram plugins/threedloc plugins/llrp
+PROJECT_FILES := pyproject.toml $(wildcard plugins/*/pyproject.toml)
+PG_ADMIN_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/postgres
+PG_TEST_DB ?= shelfscan_ci
+
+.PHONY: setup demo test test-sqlite test-postgres migrations-check deploy-check postgres benchmarks
+
+setup: $(VENV)/.installed
+
+$(VENV)/.installed: $(PROJECT_FILES)
+	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]' $(foreach p,$(PLUGINS),-e $(p))
+	touch $@
+
+demo: setup
+	$(BIN)/shelfscan demo
+
+# PostgreSQL runs on these machines; start it if it is down, then make a fresh test database.
+postgres:
+	@pg_isready -q -h 127.0.0.1 -p 5432 || pg_ctlcluster --skip-systemctl-redirect $$(ls /etc/postgresql) main start
+	@for i in $$(seq 30); do pg_isready -q -h 127.0.0.1 -p 5432 && break; sleep 1; done
+	psql -q -h 127.0.0.1 -U postgres -d postgres -c 'DROP DATABASE IF EXISTS $(PG_TEST_DB) WITH (FORCE)' -c 'CREATE DATABASE $(PG_TEST_DB)'
+
+test: setup postgres test-sqlite test-postgres migrations-check deploy-check
+
+test-sqlite:
+	$(BIN)/python -m pytest --backend sqlite
+
+test-postgres:
+	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql
+
+# An empty database of each kind upgraded to head, then `alembic check`: the models and the
+# migrations must agree exactly.
+migrations-check:
+	rm -f /tmp/shelfscan-migrations-check.db
+	SHELFSCAN_DATABASE_URL=sqlite:////tmp/shelfscan-migrations-check.db $(BIN)/alembic -c alembic.ini upgrade head
+	SHELFSCAN_DATABASE_URL=sqlite:////tmp/shelfscan-migrations-check.db $(BIN)/alembic -c alembic.ini check
+	psql -q -h 127.0.0.1 -U postgres -d postgres -c 'DROP DATABASE IF EXISTS shelfscan_migrations_check WITH (FORCE)' -c 'CREATE DATABASE shelfscan_migrations_check'
+	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_migrations_check $(BIN)/alembic -c alembic.ini upgrade head
+	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_migrations_check $(BIN)/alembic -c alembic.ini check
+
+deploy-check:
+	@if [ -x deploy/check ]; then deploy/check; else echo "deploy/check missing" >&2; exit 1; fi
+
+# Benchmarks stay out of `make test`; each writes its table into docs/ (see docs/benchmarks.md).
+benchmarks: setup
+	$(BIN)/python tests/benchmarks/bench_accuracy.py

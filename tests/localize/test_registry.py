@@ -1,0 +1,47 @@
+from importlib.metadata import EntryPoint
+
+import pytest
+
+from shelfscan.errors import InputError, NotFoundError
+from shelfscan.localize.registry import DuplicatePluginError, PluginRegistry, params_hash, validate_params
+
+from tests.localize.toy_plugins import OffsetLocalizer, OtherOffsetLocalizer
+
+
+def test_duplicate_names_are_a_startup_error_naming_both():
+    with pytest.raises(DuplicatePluginError, match="two localization plugins are named 'offset'"):
+        PluginRegistry.from_classes([OffsetLocalizer, OtherOffsetLocalizer])
+
+
+def test_a_plugin_that_fails_to_import_is_reported_and_the_others_load():
+    eps = [
+        EntryPoint("offset", "tests.localize.toy_plugins:OffsetLocalizer", "shelfscan.localizers"),
+        EntryPoint("broken", "no_such_module_xyz:Thing", "shelfscan.localizers"),
+        EntryPoint("notaplugin", "tests.localize.toy_plugins:OffsetParams", "shelfscan.localizers"),
+    ]
+    registry = PluginRegistry.from_entry_points(eps)
+    assert registry.names() == ["offset"]
+    assert "ModuleNotFoundError" in registry.errors["broken = no_such_module_xyz:Thing"]
+    assert "class attribute 'name'" in registry.errors["notaplugin = tests.localize.toy_plugins:OffsetParams"]
+
+
+def test_unknown_plugin_names_the_installed_ones():
+    registry = PluginRegistry.from_classes([OffsetLocalizer])
+    with pytest.raises(NotFoundError, match=r"no localization plugin named 'nope' \(installed: offset\)"):
+        registry.get("nope")
+
+
+def test_params_are_validated_with_the_parameter_named():
+    plugin = PluginRegistry.from_classes([OffsetLocalizer]).get("offset")
+    with pytest.raises(InputError, match="has no parameter 'depht_m'"):
+        validate_params(plugin, {"depht_m": 1})
+    with pytest.raises(InputError, match="parameter depth_m"):
+        validate_params(plugin, {"depth_m": -2})
+    a, b = validate_params(plugin, {"depth_m": "2.5"}), validate_params(plugin, {"depth_m": 2.5})
+    assert params_hash(a) == params_hash(b) != params_hash(validate_params(plugin, {}))
+
+
+def test_describe_serves_the_parameter_schema():
+    [described] = PluginRegistry.from_classes([OffsetLocalizer]).describe()
+    assert described["name"] == "offset" and described["version"] == "1.0"
+    assert described["params_schema"]["properties"]["depth_m"]["default"] == 1.0
