@@ -101,11 +101,25 @@ def upgrade() -> None:
     sa.Column('channel_index', sa.SmallInteger(), nullable=True),
     sa.Column('doppler_hz', sa.REAL(), nullable=True),
     sa.Column('reader_id', sa.String(length=64), nullable=True),
-    sa.ForeignKeyConstraint(['epc_pk'], ['epcs.id'], name=op.f('fk_reads_epc_pk_epcs')),
-    sa.ForeignKeyConstraint(['pass_pk'], ['passes.id'], name=op.f('fk_reads_pass_pk_passes'), ondelete='CASCADE'),
     sa.PrimaryKeyConstraint('pass_pk', 'epc_pk', 'seq', name=op.f('pk_reads')),
     sqlite_with_rowid=False
     )
+    # reads has no foreign keys (per-row checks cost 2/3 of a bulk COPY, see passes/models.py);
+    # this trigger keeps "deleting a pass deletes its reads".
+    if op.get_bind().dialect.name == "postgresql":
+        op.execute(
+            "CREATE FUNCTION shelfscan_delete_pass_reads() RETURNS trigger LANGUAGE plpgsql AS "
+            "$$ BEGIN DELETE FROM reads WHERE pass_pk = OLD.id; RETURN OLD; END $$"
+        )
+        op.execute(
+            "CREATE TRIGGER trg_passes_delete_reads AFTER DELETE ON passes "
+            "FOR EACH ROW EXECUTE FUNCTION shelfscan_delete_pass_reads()"
+        )
+    else:
+        op.execute(
+            "CREATE TRIGGER trg_passes_delete_reads AFTER DELETE ON passes "
+            "FOR EACH ROW BEGIN DELETE FROM reads WHERE pass_pk = OLD.id; END"
+        )
     op.create_table('reference_tags',
     sa.Column('id', sa.Integer(), nullable=False),
     sa.Column('site_pk', sa.Integer(), nullable=False),
@@ -274,6 +288,9 @@ def downgrade() -> None:
 
     op.drop_table('reference_tags')
     op.drop_table('reads')
+    op.execute("DROP TRIGGER IF EXISTS trg_passes_delete_reads" + (" ON passes" if op.get_bind().dialect.name == "postgresql" else ""))
+    if op.get_bind().dialect.name == "postgresql":
+        op.execute("DROP FUNCTION IF EXISTS shelfscan_delete_pass_reads()")
     with op.batch_alter_table('jobs', schema=None) as batch_op:
         batch_op.drop_index('ix_jobs_state_run_after')
         batch_op.drop_index(batch_op.f('ix_jobs_pass_pk'))

@@ -20,6 +20,53 @@ class Settings(BaseSettings):
     #: Reads per bulk write during ingestion; bounds ingestion memory.
     ingest_chunk_reads: int = 50_000
 
+    # --- HTTP API, jobs, inventory and reports (issue 6) ---
+    #: Largest pass upload the API accepts, in bytes (the body is streamed to disk, never held in memory).
+    upload_max_bytes: int = 2 * 1024**3
+    #: Folder uploads are spooled to while they are ingested; the system temp folder when unset.
+    upload_dir: str | None = None
+    #: Plugins queued for every newly ingested pass; empty disables automatic localization.
+    auto_localize_plugins: list[str] = ["auto"]
+    #: Run a job worker inside ``shelfscan serve``: None means "only on SQLite" (the embedded default).
+    serve_worker: bool | None = None
+    #: A worker's lease on a job; it renews the lease every third of this while the job runs.
+    job_lease_s: float = 60.0
+    #: Seconds an idle worker waits before looking for work again.
+    job_poll_s: float = 1.0
+    #: Attempts before a job is moved to ``failed``; the wait before retry n is backoff * 2**(n-1).
+    job_max_attempts: int = 3
+    job_backoff_s: float = 5.0
+    #: Extra job kinds: import paths of modules that define ``JOB_KINDS = {kind: handler}``.
+    job_kind_modules: list[str] = []
+    #: Estimates of an item older than this before its newest one are not fused into its position.
+    fusion_window_h: float = 72.0
+    #: Older estimates further than this many combined sigmas from the newest mean the item moved.
+    fusion_consistency_k: float = 3.0
+    #: An item is misplaced when it lies outside its slot by more than margin + k * sigma.
+    misplaced_margin_m: float = 0.05
+    misplaced_k_sigma: float = 2.0
+    #: A night's passes for ``shelfscan nightly --date D`` are those started in the 24 h before
+    #: D at this hour (UTC); schedule the nightly cron after it (e.g. "30 6 * * *").
+    night_ends_hour_utc: int = 6
+    #: When the workers run the nightly job themselves (a cron expression, UTC); unset disables.
+    nightly_cron: str | None = None
+    #: Folder the nightly job writes ``misplaced-<date>.{json,csv,html}`` into; unset skips writing.
+    report_dir: str | None = None
+    #: URL the nightly job POSTs its report to as JSON; unset skips posting.
+    report_webhook_url: str | None = None
+    report_webhook_timeout_s: float = 10.0
+    #: Seconds a verified API token is trusted without looking it up again (revocation delay).
+    token_cache_s: float = 10.0
+    #: Log level and format of the service's logs (JSON lines on stderr).
+    log_level: str = "INFO"
+    #: Log one line per HTTP request.
+    access_log: bool = True
+
+    # --- retention (issue 8) ---
+    #: Raw reads of passes older than this age (``30d``, ``12h``, ``2w``) are dropped by the nightly
+    #: job, as ``shelfscan prune --older-than`` does; unset keeps raw reads forever.
+    reads_retention: str | None = None
+
 
 @lru_cache(maxsize=1)
 def get_settings() -> Settings:

@@ -29,6 +29,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.serve", "serve"),
     ("shelfscan.cli.serve", "worker"),
     ("shelfscan.cli.serve", "nightly"),
+    ("shelfscan.cli.demo", "demo"),
     ("shelfscan.cli.token", "token"),
     ("shelfscan.cli.prune", "prune"),
 )

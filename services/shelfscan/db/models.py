@@ -1,9 +1,12 @@
 """Imports every model so that ``Base.metadata`` is complete (for Alembic and for tests)."""
 
+from shelfscan.auth.models import ApiToken
 from shelfscan.db.base import Base
 from shelfscan.estimates.models import ItemEstimate, TagEstimate
+from shelfscan.inventory.models import ItemPosition
 from shelfscan.jobs.models import Job
 from shelfscan.passes.models import Epc, Pass, Read
+from shelfscan.reports.models import Report
 from shelfscan.sites.models import Item, ReferenceTag, Site, Slot, Tag
 
-__all__ = ["Base", "Epc", "Item", "ItemEstimate", "Job", "Pass", "Read", "ReferenceTag", "Site", "Slot", "Tag", "TagEstimate"]
+__all__ = ["ApiToken", "ItemPosition", "Report", "Base", "Epc", "Item", "ItemEstimate", "Job", "Pass", "Read", "ReferenceTag", "Site", "Slot", "Tag", "TagEstimate"]

@@ -6,13 +6,20 @@ everything measured (phase, RSSI, antenna position and boresight; 4-byte floats 
 of a 24-character string. Its primary key ``(pass_pk, epc_pk, seq)`` is the index that serves
 "all reads of one pass grouped by EPC" directly; on SQLite the table is ``WITHOUT ROWID``, so the
 rows themselves are stored in that order.
+
+``reads`` has no foreign keys, by measurement: on PostgreSQL the two per-row referential checks
+(``passes``, ``epcs``) took two thirds of a 10^6-row ``COPY`` (21.7 s against 7.1 s without them,
+docs/benchmarks.md, ingest). Ingestion is the only writer and takes both keys from rows it holds
+in the same transaction, and ``epcs`` rows are never deleted; deleting a pass still deletes its
+reads, through the ``trg_passes_delete_reads`` trigger created by the migration (one statement
+per deleted pass instead of one check per read).
 """
 
 from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import REAL, BigInteger, Float, ForeignKey, Integer, SmallInteger, String
+from sqlalchemy import REAL, BigInteger, Float, Integer, SmallInteger, String
 from sqlalchemy.orm import Mapped, mapped_column
 
 from shelfscan.db.base import Base, JsonType, UtcDateTime, utcnow
@@ -56,8 +63,10 @@ class Read(Base):
     __tablename__ = "reads"
     __table_args__ = {"sqlite_with_rowid": False}
 
-    pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), primary_key=True)
-    epc_pk: Mapped[int] = mapped_column(ForeignKey("epcs.id"), primary_key=True)
+    #: ``passes.id`` (no foreign key: see the module docstring).
+    pass_pk: Mapped[int] = mapped_column(Integer, primary_key=True)
+    #: ``epcs.id`` (no foreign key: see the module docstring).
+    epc_pk: Mapped[int] = mapped_column(Integer, primary_key=True)
     #: Order of the read within its pass (file order), so equal timestamps stay distinct.
     seq: Mapped[int] = mapped_column(Integer, primary_key=True)
     t_s: Mapped[float] = mapped_column(Float(53))

@@ -1,0 +1,57 @@
+"""The ``hologram`` localizer: the holographic grid-search baseline, as a shelfscan plugin."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress, TagEstimate
+
+from . import __version__
+from .items import item_estimate
+from .locate import locate_tag
+from .params import HologramParams
+
+
+class HologramLocalizer:
+    """Per tag, the maximum of the coherent per-(antenna, channel) hologram over a search box.
+
+    Tags are located independently (reference tags are not located); items from their tags,
+    without orientation. See ``likelihood`` for the model and ``region`` for what is 2D and 3D.
+    """
+
+    name: ClassVar[str] = "hologram"
+    version: ClassVar[str] = __version__
+    Params: ClassVar[type[HologramParams]] = HologramParams
+
+    def localize(
+        self, data: PassData, params: HologramParams | None = None, progress: Progress | None = None
+    ) -> LocalizationResult:
+        params = params if params is not None else HologramParams()
+        if not isinstance(params, HologramParams):
+            params = HologramParams.model_validate(params.model_dump() if hasattr(params, "model_dump") else params)
+        result = LocalizationResult()
+        epcs = data.epcs()
+        by_epc: dict[str, list] = {epc: [] for epc in epcs}
+        for group in data.groups:
+            if group.epc in by_epc:
+                by_epc[group.epc].append(group)
+        located: dict[str, TagEstimate] = {}
+        for done, epc in enumerate(epcs, start=1):
+            outcome = locate_tag(epc, by_epc[epc], params, data.sweeps)
+            if isinstance(outcome, NotLocated):
+                result.not_located.append(outcome)
+            else:
+                located[epc] = outcome
+                result.tags.append(outcome)
+            if progress is not None:
+                progress(done, len(epcs))
+        for item_id in sorted(data.items):
+            item = data.items[item_id]
+            if not any(t.epc in by_epc for t in item.tags):
+                continue  # not read in this pass: nothing to say
+            outcome = item_estimate(item, located)
+            if isinstance(outcome, NotLocated):
+                result.not_located.append(outcome)
+            else:
+                result.items.append(outcome)
+        return result

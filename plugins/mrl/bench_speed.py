@@ -1,0 +1,51 @@
+"""Reads per second of the mrl plugin on one core (not a pytest test).
+
+    /work/main/.venv/bin/python plugins/mrl/bench_speed.py [N_TAGS] [READS_PER_TAG] [PARAM=VALUE ...]
+
+Builds a two-antenna synthetic pass (the tests' generator), then times ``localize`` end to end,
+best of three runs. The target in the issue is at least 500,000 reads/s.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent / "tests"))
+from mrl_synth import make_pass  # noqa: E402
+
+from shelfscan_mrl.plugin import MrlLocalizer, MrlParams  # noqa: E402
+
+
+def main(n_tags: int = 200, reads_per_tag: int = 4000, **params: object) -> None:
+    rng = np.random.default_rng(0)
+    tags = {f"T{k:04d}": np.array([rng.uniform(0.3, 1.7), rng.uniform(0.5, 1.2), rng.uniform(0.1, 0.6)])
+            for k in range(n_tags)}
+    # reads_per_tag over two antennas: each antenna reads each tag reads_per_tag / 2 times
+    duration_s = 20.0
+    data = make_pass(tags, [np.zeros(3), np.array([0.0, 0.0, 0.7])], noise_rad=0.1,
+                     duration_s=duration_s, rate_hz=reads_per_tag / 2 / duration_s)
+    n_reads = sum(g.n for g in data.groups)
+    plugin, params = MrlLocalizer(), MrlParams(**params)
+    # CPU time of this process: a fair "one core" figure even on a machine shared with other jobs.
+    best_cpu_s = best_wall_s = float("inf")
+    for _ in range(3):
+        cpu, wall = time.process_time(), time.perf_counter()
+        result = plugin.localize(data, params)
+        best_cpu_s = min(best_cpu_s, time.process_time() - cpu)
+        best_wall_s = min(best_wall_s, time.perf_counter() - wall)
+    print(f"{n_reads} reads, {n_tags} tags, {len(result.tags)} located: best CPU {best_cpu_s:.3f} s "
+          f"= {n_reads / best_cpu_s:,.0f} reads/s (wall {best_wall_s:.3f} s = {n_reads / best_wall_s:,.0f} reads/s)")
+
+
+if __name__ == "__main__":
+    numbers = [int(a) for a in sys.argv[1:] if "=" not in a]
+    overrides = dict(a.split("=", 1) for a in sys.argv[1:] if "=" in a)
+    main(*numbers, **overrides)

@@ -1,0 +1,92 @@
+"""Least-squares refinement of a line fix from every read (beyond the paper).
+
+The paper's triads use each read once, in a fixed pattern, and combine the candidates by their
+linearised variances (Eq. 4-6): fast and closed-form, but not the most precise use of the reads.
+Starting from the triad estimate, this module fits the phase model of Eq. 2 to all reads of all
+usable segments at once,
+
+    theta_i = (4 pi / lambda_i) sqrt((s_i - x)^2 + rho^2) + Theta_g(i)
+
+with one free offset ``Theta_g`` per segment (it absorbs Eq. 2's ``Theta + 2 k pi``, which
+differs per channel and after every gap), by Gauss-Newton on ``(x, rho)`` with the offsets
+profiled out, and Huber weights against unwrapping slips and outlier reads. Under the paper's
+Gaussian noise model this is the maximum-likelihood estimate.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+_HUBER_K = 2.0
+
+
+class Refined(NamedTuple):
+    along_m: float
+    distance_m: float
+    covariance_m2: np.ndarray  # (2, 2) of (along, distance), scaled by the fit's reduced chi^2 when > 1
+    converged: bool
+
+
+def _segment_means(values: np.ndarray, weight: np.ndarray, first: np.ndarray, length: np.ndarray) -> np.ndarray:
+    """Weighted mean of each contiguous segment, repeated back onto its reads; ``values`` (n, c)."""
+    total = np.add.reduceat(weight, first)
+    sums = np.add.reduceat(values * weight[:, None], first, axis=0)
+    return np.repeat(sums / np.where(total > 0, total, 1.0)[:, None], length, axis=0)
+
+
+def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, wavelength_m: np.ndarray,
+                segment: np.ndarray, along_m: float, distance_m: float, iterations: int = 8) -> Refined:
+    """Gauss-Newton fit of ``(x, rho)`` to the reads of one tag along one sweep.
+
+    Parameters
+    ----------
+    s_m, theta_rad, sigma_rad, wavelength_m : (n,) per read: along-sweep coordinate, unwrapped
+        phase, one-sigma noise, wavelength (already multiplied by any odometry scale).
+    segment : (n,) int, non-decreasing: the unwrapped segment of each read (segments contiguous).
+    along_m, distance_m : the starting point (the triad estimate).
+    """
+    first = np.flatnonzero(np.diff(segment, prepend=-1))
+    length = np.diff(np.append(first, segment.size))
+    n_segments = first.size
+    k_rad_per_m = 4.0 * np.pi / wavelength_m
+    base_weight = 1.0 / sigma_rad**2
+    weight = base_weight
+    x, rho = float(along_m), abs(float(distance_m))
+    converged = False
+    cost = np.inf
+    normal = None
+    for _ in range(iterations):
+        dx = s_m - x
+        r_m = np.sqrt(dx**2 + rho**2)
+        # columns: residual, then d theta / d(x, rho) of the model, k * (-(s - x) / r, rho / r)
+        columns = np.column_stack([theta_rad - k_rad_per_m * r_m, -k_rad_per_m * dx / r_m, k_rad_per_m * rho / r_m])
+        # profiling out the per-segment offsets = removing each segment's weighted mean
+        columns -= _segment_means(columns, weight, first, length)
+        res, des = columns[:, 0], columns[:, 1:]
+        cost = float((weight * res**2).sum())
+        normal = des.T @ (des * weight[:, None])
+        gradient = des.T @ (weight * res)
+        # Huber weights for the next iteration, from this one's residuals
+        normalised = np.abs(res) / sigma_rad
+        weight = base_weight * np.where(normalised <= _HUBER_K, 1.0, _HUBER_K / np.maximum(normalised, 1e-12))
+        try:
+            step = np.linalg.solve(normal, gradient)
+        except np.linalg.LinAlgError:
+            break
+        # A bounded step keeps a poor start from jumping to another branch of the fit.
+        step = step * min(1.0, 0.25 / max(float(np.abs(step).max()), 1e-12))
+        x, rho = x + float(step[0]), abs(rho + float(step[1]))
+        if float(np.abs(step).max()) < 1e-5:
+            converged = True
+            break
+    if normal is None:
+        return Refined(along_m, distance_m, np.full((2, 2), np.nan), False)
+    try:
+        covariance = np.linalg.inv(normal)
+    except np.linalg.LinAlgError:
+        return Refined(along_m, distance_m, np.full((2, 2), np.nan), False)
+    dof = max(theta_rad.size - n_segments - 2, 1)
+    covariance = covariance * max(1.0, cost / dof)
+    return Refined(x, rho, covariance, converged)

@@ -1,0 +1,397 @@
+"""The ``3dloc`` localizer: Algorithm 2 of 3DLoc as a shelfscan plugin.
+
+Per item with tag arrays (``layout.json`` ``array``/``index``): the vertical sweep gives every tag's
+height; the heights give the flip state and the target array (``arrays``, Eq. 7); the horizontal
+sweep gives the target array's centre and rotation angle (``array_fit``, Eq. 5, 8); and those give
+the centroid and full orientation (``centroid``, Eq. 9). Tags outside such items are located one by
+one, height from the vertical sweep and X-Y from the horizontal one.
+
+Documented fallbacks: a pass without a vertical or a horizontal sweep, an item without arrays, a flip
+state the heights cannot decide, or no array with two tags on the horizontal sweep give
+``NotLocated(kind="item")`` with the reason (``--plugin auto`` routes items without arrays and passes
+without a vertical sweep to ``mrl``). An unread target array falls back to another level array.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
+from shelfscan.localize.api import (
+    ItemEstimate,
+    ItemLayout,
+    LocalizationResult,
+    NotLocated,
+    Orientation,
+    PassData,
+    Progress,
+    Sweep,
+    TagEstimate,
+)
+
+from . import __version__
+from .array_fit import fit_array, profile_residuals, refit_pose
+from .arrays import UP_AXES, array_center_height, array_roles, choose_target_array, fit_flip_state, flip_matrix
+from .centroid import item_rotation, object_centroid, quaternion_xyzw, up_axis_of, yaw_of
+from .sweeps import SweepSettings, TagLine, best_lines
+
+#: One-sigma height of a tag from the vertical sweep is never reported below this.
+MIN_SIGMA_M = 0.005
+
+
+class ThreeDLocParams(BaseModel):
+    """Parameters of ``3dloc``; defaults are the paper's choices where it makes one."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    window_m: float = Field(0.15, gt=0, description="Algorithm 1 window width w (paper: 15 cm, Fig. 12)")
+    suppression: bool = Field(True, description="run Algorithm 1 (multipath suppression)")
+    # A sweep gives only a handful of windows per tag, on which a one-class SVM with a small nu
+    # flags at most one window and which one is erratic; nu = 0.5 lets it flag the outer half and
+    # the two significance guards below decide which of those are outliers (tests/bench measure it).
+    svm_nu: float = Field(0.5, gt=0, le=1, description="OneClassSVM nu on the window slopes")
+    svm_gamma: float = Field(0.3, gt=0, description="OneClassSVM RBF gamma on slopes in units of their robust spread")
+    min_relative_slope_deviation: float = Field(
+        0.25, ge=0, description="an SVM-rejected window is removed only if its slope is this far from the median"
+    )
+    min_slope_sigmas: float = Field(
+        3.0, ge=0, description="an SVM-rejected window is removed only if its slope is this many standard errors off"
+    )
+    max_pair_spacing_wavelengths: float = Field(
+        0.25, gt=0, le=0.25, description="largest pair spacing in wavelengths (Eq. 3 needs <= 1/4)"
+    )
+    min_pair_spacing_m: float = Field(0.01, ge=0, description="smallest pair spacing; shorter pairs are noise")
+    min_points: int = Field(10, ge=3, description="fewest AoA points for a tag's line")
+    refine_cos: bool = Field(
+        True, description="refit Eq. 4/8 on cos(theta) residuals, where phase noise is additive (False: cot, as Eq. 6/8)"
+    )
+    weighted_fit: bool = Field(
+        True, description="weight AoA points by their inverse variance in Eq. 6/8 (False: the paper's plain LS)"
+    )
+    height_outlier_m: float = Field(0.1, gt=0, description="height residual treated as an outlier in the flip fit")
+    flip_min_cost_ratio: float = Field(1.25, ge=1, description="runner-up flip state must cost this many times more")
+    xy_fit_tags: Literal["target", "facing"] = Field(
+        "target", description="tags in the X-Y fit (Eq. 8): the target array's (the paper), or, after that fit, "
+        "every array tag whose face looks at the antenna track under the fitted pose"
+    )
+    facing_min_cos: float = Field(0.25, ge=-1, le=1, description="'facing': least cosine between a tag's face "
+                                  "normal and the direction to the antenna track")
+    verify_flip_on_horizontal: bool = Field(
+        True, description="try every flip state the heights allow and keep the one that best explains all "
+        "tags' horizontal point sets (False: the heights alone decide, Sec. IV-C-1)"
+    )
+    flip_tie_ratio: float = Field(1.01, ge=1, description="with verification, a runner-up flip state within "
+                                  "this factor of the best horizontal cost makes the flip state undecided")
+    flip_candidate_ratio: float = Field(3.0, ge=1, description="flip states within this factor of the best "
+                                        "height cost are tried on the horizontal sweep")
+    case_margin_rad: float = Field(0.35, ge=0, le=np.pi / 2, description="widening of Fig. 6's case range")
+    search_radius_m: float = Field(0.25, gt=0, description="X-Y search radius around the per-tag estimate")
+
+    def sweep_settings(self) -> SweepSettings:
+        return SweepSettings(
+            max_pair_spacing_wavelengths=self.max_pair_spacing_wavelengths,
+            min_pair_spacing_m=self.min_pair_spacing_m,
+            suppression=self.suppression,
+            window_m=self.window_m,
+            svm_nu=self.svm_nu,
+            svm_gamma=self.svm_gamma,
+            min_relative_slope_deviation=self.min_relative_slope_deviation,
+            min_slope_sigmas=self.min_slope_sigmas,
+            min_points=self.min_points,
+            weighted_fit=self.weighted_fit,
+            refine_cos=self.refine_cos,
+        )
+
+
+def face_normal(offset_m: np.ndarray, dims_m: np.ndarray | None) -> np.ndarray:
+    """Outward normal of the box face a tag sits on: the item axis along which its offset reaches
+    furthest towards the box's half-size (``dims_m``; without dimensions, its largest component)."""
+    o = np.asarray(offset_m, dtype=float)
+    half = 0.5 * np.asarray(dims_m, dtype=float) if dims_m is not None else np.ones(3)
+    k = int(np.argmax(np.abs(o) / half))
+    n = np.zeros(3)
+    n[k] = 1.0 if o[k] >= 0 else -1.0
+    return n
+
+
+def boresight_side(sweep: Sweep, fallback: list[Sweep]) -> np.ndarray | None:
+    """Unit vector perpendicular to a horizontal sweep and its ``up``, on the side the antenna faces.
+
+    From the sweep's boresight; without one, from a vertical sweep's ``up x direction`` (which the
+    core defines to point along its boresight side). ``None`` if neither is known.
+    """
+    candidates = [sweep.boresight] + [s.boresight for s in fallback] + [
+        np.cross(s.up, s.direction) for s in fallback if s.kind == "vertical"
+    ]
+    for b in candidates:
+        b = np.asarray(b, dtype=float)
+        if not np.all(np.isfinite(b)):
+            continue
+        w = b - (b @ sweep.direction) * sweep.direction - (b @ sweep.up) * sweep.up
+        n = np.linalg.norm(w)
+        if n > 1e-6:
+            return w / n
+    return None
+
+
+def tag_xyz_on_horizontal(tl: TagLine, height_m: float, side: np.ndarray) -> np.ndarray:
+    """A tag's position from its horizontal-sweep line and known height.
+
+    The line gives the foot point ``x0`` and the distance ``d0`` from the sweep (Eq. 4); the height
+    above the foot point ``dz`` turns the distance into depth on the boresight side,
+    ``depth = sqrt(d0^2 - dz^2)``.
+    """
+    s = tl.sweep
+    foot = tl.foot_xyz_m()
+    dz = (height_m - foot[2]) / s.up[2]
+    depth = np.sqrt(max(tl.line.distance_m**2 - dz * dz, 0.0))
+    return foot + dz * s.up + depth * side
+
+
+class ThreeDLocLocalizer:
+    """3DLoc: AoA from a moving antenna, Algorithm 1, and calibration by three orthogonal tag arrays."""
+
+    name = "3dloc"
+    version = __version__
+    Params = ThreeDLocParams
+
+    def localize(
+        self, data: PassData, params: BaseModel | None = None, progress: Progress | None = None
+    ) -> LocalizationResult:
+        p = params if isinstance(params, ThreeDLocParams) else ThreeDLocParams.model_validate(
+            params.model_dump() if isinstance(params, BaseModel) else (params or {})
+        )
+        settings = p.sweep_settings()
+        vertical = [s for s in data.sweeps if s.kind == "vertical"]
+        horizontal = [s for s in data.sweeps if s.kind == "horizontal"]
+        v_lines = best_lines(data.groups, vertical, settings) if vertical else {}
+        h_lines = best_lines(data.groups, horizontal, settings) if horizontal else {}
+        reads = defaultdict(int)
+        for tl in list(v_lines.values()) + list(h_lines.values()):
+            reads[tl.epc] += tl.reads_used
+
+        result = LocalizationResult()
+        covered: set[str] = set()
+        item_ids = sorted(data.items)
+        for k, item_id in enumerate(item_ids):
+            item = data.items[item_id]
+            outcome = self._locate_item(item, vertical, horizontal, v_lines, h_lines, p)
+            if isinstance(outcome, NotLocated):
+                result.not_located.append(outcome)
+            else:
+                est, rotation = outcome
+                result.items.append(est)
+                for t in item.tags:
+                    if t.epc in v_lines or t.epc in h_lines:
+                        pos = est.position_m + rotation @ t.offset_m
+                        result.tags.append(TagEstimate(t.epc, pos, est.sigma_m.copy(), est.quality, reads[t.epc]))
+                        covered.add(t.epc)
+            if progress is not None:
+                progress(k + 1, len(item_ids))
+
+        for epc in data.epcs():
+            if epc in covered:
+                continue
+            est = self._locate_bare_tag(epc, v_lines, h_lines, vertical, reads[epc])
+            if isinstance(est, NotLocated):
+                result.not_located.append(est)
+            else:
+                result.tags.append(est)
+        return result
+
+    def _locate_item(
+        self,
+        item: ItemLayout,
+        vertical: list[Sweep],
+        horizontal: list[Sweep],
+        v_lines: dict[str, TagLine],
+        h_lines: dict[str, TagLine],
+        p: ThreeDLocParams,
+    ) -> NotLocated | tuple[ItemEstimate, np.ndarray]:
+        def fail(reason: str) -> NotLocated:
+            return NotLocated(item.item_id, reason, kind="item")
+
+        tags = [t for t in item.tags if t.array is not None]
+        if not tags:
+            return fail("the item has no tag arrays in layout.json (tags[].array/index); 3dloc needs them, mrl does not")
+        if not vertical:
+            return fail("the pass has no vertical sweep, which 3dloc needs for the tags' heights (Sec. III-C-1)")
+        if not horizontal:
+            return fail("the pass has no horizontal sweep, which 3dloc needs for the X-Y position (Sec. IV-C-2)")
+
+        # Algorithm 2, lines 2-4: heights from the vertical sweep score the flip states.
+        heard = [t for t in tags if t.epc in v_lines]
+        n_arrays_heard = len({t.array for t in heard})
+        if len(heard) < 3 or n_arrays_heard < 2:
+            return fail(
+                f"only {len(heard)} tags in {n_arrays_heard} arrays were located on the vertical sweep; "
+                "the flip state needs at least 3 tags in 2 arrays"
+            )
+        z_hat = np.array([v_lines[t.epc].foot_xyz_m()[2] for t in heard])
+        offsets = np.array([t.offset_m for t in heard])
+        flip = fit_flip_state(z_hat, offsets, p.height_outlier_m, min_cost_ratio=p.flip_min_cost_ratio)
+        order = np.argsort(flip.cost_m2)
+        floor = len(heard) * 0.01**2
+        candidates = [UP_AXES[k] for k in order
+                      if flip.cost_m2[k] <= p.flip_candidate_ratio * max(flip.cost_m2[order[0]], floor)]
+        if not p.verify_flip_on_horizontal:
+            if flip.ambiguous:
+                return fail(
+                    f"the tags' heights do not decide the flip state: up {UP_AXES[order[0]]} and "
+                    f"{UP_AXES[order[1]]} fit about equally (costs {flip.cost_m2[order[0]]:.2e} and "
+                    f"{flip.cost_m2[order[1]]:.2e} m^2)"
+                )
+            candidates = [flip.up_axis]
+
+        by_array: dict[str, list] = defaultdict(list)
+        for t in tags:
+            by_array[t.array].append(t)
+        for a in by_array:
+            by_array[a].sort(key=lambda t: (t.index if t.index is not None else 0, t.epc))
+
+        poses = []
+        reasons = []
+        for up in candidates:
+            pose = self._pose_for_flip(item, by_array, up, heard, z_hat, vertical, v_lines, h_lines, p)
+            (poses if not isinstance(pose, str) else reasons).append(pose)
+        if not poses:
+            return fail(reasons[0])
+        # The flip states the heights allow are told apart by how well each pose explains every tag's
+        # horizontal point set, not only the target array's (an extension of Sec. IV-C-1).
+        costs = np.array([pose["all_cost"] for pose in poses])
+        best = int(np.argmin(costs))
+        pose = poses[best]
+        if len(poses) > 1:
+            runner_up = np.min(np.delete(costs, best))
+            if runner_up < p.flip_tie_ratio * costs[best]:
+                return fail(
+                    f"neither the heights nor the horizontal sweep decide the flip state: up {pose['up']} "
+                    f"and {poses[int(np.argsort(costs)[1])]['up']} fit about equally"
+                )
+        rotation, fit = pose["rotation"], pose["fit"]
+        position = object_centroid(fit.center_xyz_m, pose["array_offset"], rotation)
+
+        lever = np.linalg.norm((rotation @ pose["array_offset"])[:2])
+        sigma_xy = np.sqrt(fit.sigma_xy_m**2 + (lever * fit.sigma_alpha_rad) ** 2)
+        r_z = z_hat - position[2] - (offsets @ rotation.T)[:, 2]
+        r_z = r_z[np.abs(r_z) < p.height_outlier_m]
+        sigma_z = float(np.std(r_z) / np.sqrt(len(r_z))) if len(r_z) > 1 else np.nan
+        sigma = np.array([*sigma_xy, sigma_z])
+        sigma = np.where(np.isfinite(sigma), np.maximum(sigma, MIN_SIGMA_M), 1.0)
+        quality = "good"
+        if pose["n_used"] < pose["n_target"] or len(candidates) > 1 or pose["role"] != "side":
+            quality = "fair"
+        if np.max(sigma) > 0.1:
+            quality = "poor"
+        orientation = Orientation(quaternion_xyzw(rotation), yaw_of(rotation), up_axis_of(rotation))
+        return ItemEstimate(item.item_id, position, sigma, quality, orientation), rotation
+
+    def _pose_for_flip(
+        self,
+        item: ItemLayout,
+        by_array: dict[str, list],
+        up: str,
+        heard: list,
+        z_hat: np.ndarray,
+        vertical: list[Sweep],
+        v_lines: dict[str, TagLine],
+        h_lines: dict[str, TagLine],
+        p: ThreeDLocParams,
+    ) -> dict | str:
+        """Algorithm 2, lines 5-8, under one flip state: target array, Eq. 7, Eq. 5 and 8."""
+        offsets_by_array = {a: np.array([t.offset_m for t in ts]) for a, ts in by_array.items()}
+        roles = array_roles(offsets_by_array, up)
+        usable = {a: sum(t.epc in h_lines for t in ts) for a, ts in by_array.items()}
+        target = choose_target_array(roles, usable)
+        if target is None:
+            return "no level tag array has two tags located on the horizontal sweep (Sec. IV-C-2)"
+
+        ts = by_array[target]
+        f = flip_matrix(up)
+        array_offset = offsets_by_array[target].mean(axis=0)
+        rel_all = (offsets_by_array[target] - array_offset) @ f.T
+        in_v = np.array([t.epc in v_lines for t in ts])
+        if in_v.any():
+            # Eq. 7 on the target array's own heights.
+            z_c = array_center_height(
+                np.array([v_lines[t.epc].foot_xyz_m()[2] for t, ok in zip(ts, in_v) if ok]), rel_all[in_v, 2]
+            )
+        else:
+            z_o = float(np.median(z_hat - (np.array([t.offset_m for t in heard]) @ f.T)[:, 2]))
+            z_c = z_o + float((f @ array_offset)[2])
+
+        sweeps = [h_lines[t.epc].sweep for t in ts if t.epc in h_lines]
+        sweep = max(sweeps, key=lambda s: sum(x is s for x in sweeps))
+        used = [i for i, t in enumerate(ts) if t.epc in h_lines and h_lines[t.epc].sweep is sweep]
+        if len(used) < 2:
+            return "the target array's tags were not located on one horizontal sweep"
+        side = boresight_side(sweep, vertical)
+        if side is None:
+            return "the antenna boresight is unknown, so the side of the sweep the item is on is unknown"
+        per_tag_xy = np.array(
+            [tag_xyz_on_horizontal(h_lines[ts[i].epc], z_c + rel_all[i, 2], side)[:2] for i in used]
+        )
+        x, y, weight, tag_index = self._stack_points([h_lines[ts[i].epc] for i in used], p)
+        fit = fit_array(
+            x, y, tag_index, rel_all[used], z_c, per_tag_xy, sweep.start_m, sweep.direction,
+            first=0, last=len(used) - 1, case_margin_rad=p.case_margin_rad, search_radius_m=p.search_radius_m,
+            weight=weight if p.weighted_fit else None, cos_residuals=p.refine_cos,
+        )
+        rotation = item_rotation(up, fit.alpha_rad)
+        all_tags = [t for t in item.tags if t.array is not None and t.epc in h_lines
+                    and h_lines[t.epc].sweep is sweep]
+        if p.xy_fit_tags == "facing":
+            facing = [t for t in all_tags
+                      if (rotation @ face_normal(t.offset_m, item.dims_m)) @ -side >= p.facing_min_cos]
+            if len(facing) >= 2:
+                xf, yf, wf, itf = self._stack_points([h_lines[t.epc] for t in facing], p)
+                rel_f = (np.array([t.offset_m for t in facing]) - array_offset) @ f.T
+                fit = refit_pose(fit, xf, yf, itf, rel_f, sweep.start_m, sweep.direction,
+                                 wf if p.weighted_fit else None, p.refine_cos, p.search_radius_m, p.case_margin_rad)
+                rotation = item_rotation(up, fit.alpha_rad)
+        centroid = object_centroid(fit.center_xyz_m, array_offset, rotation)
+        # Every array tag heard on this sweep, placed by the pose: the evidence for this flip state.
+        xa, ya, wa, ia = self._stack_points([h_lines[t.epc] for t in all_tags], p)
+        tag_xyz = centroid + np.array([t.offset_m for t in all_tags]) @ rotation.T
+        r = profile_residuals(tag_xyz, xa, ya, ia, sweep.start_m, sweep.direction,
+                              np.sqrt(wa) if p.weighted_fit else 1.0, p.refine_cos)
+        return {"up": up, "rotation": rotation, "fit": fit, "array_offset": array_offset, "role": roles[target],
+                "n_used": len(used), "n_target": len(ts), "all_cost": float(np.mean(r * r))}
+
+    @staticmethod
+    def _stack_points(lines: list[TagLine], p: ThreeDLocParams):
+        """The point sets of several tags as one ``(x, y, weight, tag index)``, ``y`` in Eq. 8's space."""
+        x = np.concatenate([tl.x_m for tl in lines])
+        y = np.concatenate([tl.cos_theta if p.refine_cos else tl.cot_theta for tl in lines])
+        w = np.concatenate([tl.weight for tl in lines])
+        tag = np.concatenate([np.full(tl.x_m.shape[0], k) for k, tl in enumerate(lines)])
+        finite = np.isfinite(y)
+        return x[finite], y[finite], w[finite], tag[finite]
+
+    def _locate_bare_tag(
+        self,
+        epc: str,
+        v_lines: dict[str, TagLine],
+        h_lines: dict[str, TagLine],
+        vertical: list[Sweep],
+        reads_used: int,
+    ) -> TagEstimate | NotLocated:
+        if epc not in v_lines or epc not in h_lines:
+            missing = "vertical" if epc not in v_lines else "horizontal"
+            return NotLocated(epc, f"no usable AoA line on a {missing} sweep for this tag", kind="tag")
+        v, h = v_lines[epc], h_lines[epc]
+        side = boresight_side(h.sweep, vertical)
+        if side is None:
+            return NotLocated(epc, "the antenna boresight is unknown", kind="tag")
+        z = v.foot_xyz_m()[2]
+        pos = tag_xyz_on_horizontal(h, z, side)
+        sigma = np.array([h.line.sigma_foot_m, h.line.sigma_distance_m, v.line.sigma_foot_m])
+        sigma = np.where(np.isfinite(sigma), np.maximum(sigma, MIN_SIGMA_M), 1.0)
+        # Along the sweep and its depth are the sweep's axes; report them on map x-y when aligned.
+        dir_xy = np.abs(h.sweep.direction[:2])
+        if dir_xy[1] > dir_xy[0]:
+            sigma = sigma[[1, 0, 2]]
+        quality = "fair" if np.max(sigma) < 0.1 else "poor"
+        return TagEstimate(epc, pos, sigma, quality, reads_used)

@@ -1,0 +1,112 @@
+"""The HTTP API: ``create_app(settings)`` builds it; nothing connects until the lifespan starts."""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from sqlalchemy import Engine
+
+from shelfscan.api.deps import TokenCache
+from shelfscan.api.middleware import RequestContext
+from shelfscan.config import Settings, get_settings
+from shelfscan.errors import ShelfscanError
+
+log = logging.getLogger("shelfscan.api")
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or get_settings()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        from shelfscan.db.engine import is_sqlite, open_engine, session_factory
+
+        engine = open_engine(settings.database_url)
+        app.state.engine = engine
+        app.state.sessions = session_factory(engine)
+        app.state.reader = reader_engine(engine)
+        worker = thread = None
+        run_worker = settings.serve_worker if settings.serve_worker is not None else is_sqlite(engine)
+        if run_worker:
+            from shelfscan.jobs.worker import start_in_thread
+
+            worker, thread = start_in_thread(engine, settings)
+        log.info("api started", extra={"database": engine.url.render_as_string(hide_password=True),
+                                       "in_process_worker": bool(run_worker)})
+        try:
+            yield
+        finally:
+            if worker is not None and thread is not None:
+                worker.stop.set()
+                thread.join(timeout=settings.job_lease_s)
+            app.state.reader.dispose()
+            engine.dispose()
+
+    app = FastAPI(title="shelfscan", version="1", lifespan=lifespan,
+                  description="Where every RFID-tagged item in the warehouse is, from robot passes.")
+    app.state.settings = settings
+    app.state.token_cache = TokenCache(settings.token_cache_s)
+
+    @app.exception_handler(ShelfscanError)
+    async def shelfscan_error(request: Request, exc: ShelfscanError) -> JSONResponse:
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
+        return JSONResponse({"detail": exc.message}, status_code=exc.status_code, headers=headers)
+
+    @app.exception_handler(Exception)
+    async def unexpected_error(request: Request, exc: Exception) -> JSONResponse:
+        from shelfscan.observability.logging import request_id
+
+        log.error("unhandled error", exc_info=exc, extra={"path": request.url.path})
+        return JSONResponse({"detail": f"internal error (request id {request_id.get()}); see the service log"},
+                            status_code=500)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = exc.errors()
+        parts = []
+        for err in errors:
+            where = ".".join(str(p) for p in err.get("loc", ()))
+            parts.append(f"{where}: {err.get('msg')}")
+        return JSONResponse({"detail": "; ".join(parts) or "invalid request",
+                             "errors": [{"loc": list(e.get("loc", ())), "msg": e.get("msg")} for e in errors]},
+                            status_code=422)
+
+    from shelfscan.api.routers import health, layout, passes, plugins
+    from shelfscan.inventory import views as inventory_views
+    from shelfscan.jobs import views as job_views
+    from shelfscan.reports import views as report_views
+
+    app.include_router(health.router)
+    for router in (passes.router, job_views.router, inventory_views.router, report_views.router, layout.router,
+                   plugins.router):
+        app.include_router(router, prefix="/v1")
+    app.add_middleware(RequestContext, access_log=settings.access_log)
+    return app
+
+
+def app_from_environment() -> FastAPI:
+    """The app for a process started by uvicorn itself (``serve --processes N``): settings from the environment."""
+    from shelfscan.observability.logging import configure
+
+    settings = get_settings()
+    configure(settings.log_level)
+    return create_app(settings)
+
+
+def reader_engine(engine: Engine) -> Engine:
+    """The engine of one-statement reads (fetch-location): autocommit, so no BEGIN/COMMIT trips.
+
+    On PostgreSQL it has its own pool without a ping on checkout, which would double the round
+    trips of a fetch; after a database restart the first request on a dead connection fails and
+    SQLAlchemy then discards the whole pool, so the next ones reconnect.
+    """
+    from sqlalchemy import create_engine
+
+    if engine.dialect.name == "sqlite":
+        return engine.execution_options(isolation_level="AUTOCOMMIT")
+    return create_engine(engine.url, isolation_level="AUTOCOMMIT", pool_size=20, max_overflow=20, pool_recycle=300)

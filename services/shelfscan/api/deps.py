@@ -1,0 +1,112 @@
+"""What endpoints depend on: a database session, the settings, and an authorised caller."""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Awaitable, Callable, Iterator
+from typing import Annotated, TypeVar
+
+from fastapi import Depends, Request
+from fastapi.concurrency import run_in_threadpool
+from sqlalchemy import Connection, Engine
+from sqlalchemy.orm import Session
+
+from shelfscan.auth.service import AuthError, Principal, ScopeError, digest, verify
+from shelfscan.config import Settings
+
+T = TypeVar("T")
+
+
+def get_engine(request: Request) -> Engine:
+    return request.app.state.engine
+
+
+def get_settings_dep(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    """A session per request: committed when the endpoint returns, rolled back when it raises."""
+    with request.app.state.sessions() as session:
+        with session.begin():
+            yield session
+
+
+SessionDep = Annotated[Session, Depends(get_db)]
+EngineDep = Annotated[Engine, Depends(get_engine)]
+SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
+
+
+class TokenCache:
+    """Verified tokens by digest for ``token_cache_s`` seconds, so a fetch costs one query, not two."""
+
+    def __init__(self, ttl_s: float) -> None:
+        self.ttl_s = ttl_s
+        self._entries: dict[str, tuple[float, Principal]] = {}
+        self._lock = threading.Lock()
+
+    def get(self, key: str) -> Principal | None:
+        with self._lock:
+            hit = self._entries.get(key)
+        if hit is None or hit[0] < time.monotonic():
+            return None
+        return hit[1]
+
+    def put(self, key: str, principal: Principal) -> None:
+        if self.ttl_s <= 0:
+            return
+        with self._lock:
+            if len(self._entries) > 10_000:
+                self._entries.clear()
+            self._entries[key] = (time.monotonic() + self.ttl_s, principal)
+
+
+def _bearer(request: Request) -> str:
+    header = request.headers.get("authorization")
+    if not header:
+        raise AuthError("no API token: send the header 'Authorization: Bearer <token>'")
+    scheme, _, token = header.partition(" ")
+    if scheme.lower() != "bearer" or not token.strip():
+        raise AuthError("the Authorization header must be 'Bearer <token>'")
+    return token.strip()
+
+
+def _verify(request: Request, token: str) -> Principal:
+    with request.app.state.sessions() as session:
+        return verify(session, token)
+
+
+def require(*any_of: str) -> Callable[..., Awaitable[Principal]]:
+    """A dependency admitting a token with any of the scopes ``any_of`` (``admin`` admits all).
+
+    It is async so that a cached token costs no trip through the thread pool.
+    """
+
+    async def check(request: Request) -> Principal:
+        token = _bearer(request)
+        cache: TokenCache = request.app.state.token_cache
+        key = digest(token)
+        principal = cache.get(key)
+        if principal is None:
+            principal = await run_in_threadpool(_verify, request, token)
+            cache.put(key, principal)
+        if not principal.allows(*any_of):
+            raise ScopeError(f"this token has scope(s) {', '.join(sorted(principal.scopes))}; "
+                             f"this endpoint needs {' or '.join(any_of)}")
+        request.state.principal = principal
+        return principal
+
+    return check
+
+
+def read_only(request: Request, work: Callable[[Connection], T]) -> T:
+    """Run ``work`` on an autocommit connection: one statement is one round trip, no BEGIN/COMMIT."""
+    with request.app.state.reader.connect() as connection:
+        return work(connection)
+
+
+ReadAccess = Depends(require("read"))
+IngestAccess = Depends(require("ingest"))
+AdminAccess = Depends(require("admin"))
+ReadOrIngestAccess = Depends(require("read", "ingest"))

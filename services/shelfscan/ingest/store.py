@@ -1,0 +1,140 @@
+"""Writing a pass's reads into ``reads``, inside the caller's one transaction.
+
+PostgreSQL gets binary ``COPY`` (see :mod:`shelfscan.ingest.pg_copy`); SQLite gets one prepared
+``executemany`` per chunk on the raw DBAPI connection. Rows of a chunk are written in primary-key
+order ``(epc_pk, seq)``, which keeps index inserts local.
+"""
+
+from __future__ import annotations
+
+import itertools
+import queue
+import threading
+from types import TracebackType
+
+import numpy as np
+from sqlalchemy import Connection
+
+from shelfscan.ingest.batch import Batch
+from shelfscan.ingest.pg_copy import COLUMNS, HEADER, TRAILER, encode_rows
+from shelfscan.passes.epcs import intern_epcs
+
+_COPY_SQL = f"COPY reads ({', '.join(COLUMNS)}) FROM STDIN (FORMAT BINARY)"
+_INSERT_SQL = f"INSERT INTO reads ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})"
+
+
+class ReadStore:
+    """Appends batches of one pass's reads, numbering them ``seq`` 0, 1, ... in file order."""
+
+    def __init__(self, connection: Connection, pass_pk: int) -> None:
+        self.connection = connection
+        self.pass_pk = pass_pk
+        self.postgres = connection.dialect.name == "postgresql"
+        self.epc_keys: dict[str, int] = {}
+        self.epcs_seen: set[int] = set()
+        self.stored = 0
+
+    def write(self, batch: Batch) -> None:
+        n = len(batch)
+        if n == 0:
+            return
+        new = [e for e in batch.epcs if e not in self.epc_keys]
+        if new:
+            self.epc_keys.update(intern_epcs(self.connection, new))
+        keys = np.fromiter((self.epc_keys[e] for e in batch.epcs), dtype=np.int64, count=len(batch.epcs))
+        epc_pk = keys[batch.epc_index]
+        self.epcs_seen.update(np.unique(epc_pk).tolist())
+        seq = np.arange(self.stored, self.stored + n, dtype=np.int64)
+        order = np.argsort(epc_pk, kind="stable")  # seq is ascending already
+        c = batch.columns
+        values = {name: c[name][order] for name in ("t_s", "antenna_port", "phase_rad", "rssi_dbm",
+                  "antenna_x_m", "antenna_y_m", "antenna_z_m", "boresight_x", "boresight_y",
+                  "boresight_z", "channel_index", "doppler_hz")}
+        values["pass_pk"] = np.full(n, self.pass_pk, dtype=np.int64)
+        values["epc_pk"] = epc_pk[order]
+        values["seq"] = seq[order]
+        values["frequency_hz"] = np.rint(c["frequency_hz"][order]).astype(np.int64)
+        reader_ids = c["reader_id"][order]
+        if self.postgres:
+            self._copy(values, reader_ids)
+        else:
+            self._insert(values, reader_ids)
+        self.stored += n
+
+    def _copy(self, values: dict[str, np.ndarray], reader_ids: np.ndarray) -> None:
+        payload = HEADER + encode_rows(values, reader_ids) + TRAILER
+        cursor = self.connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
+        try:
+            with cursor.copy(_COPY_SQL) as copy:
+                copy.write(payload)
+        finally:
+            cursor.close()
+
+    def _insert(self, values: dict[str, np.ndarray], reader_ids: np.ndarray) -> None:
+        n = len(values["seq"])
+
+        def column(name: str) -> object:
+            array = values[name]
+            if name == "channel_index":
+                if (array == -1).all():
+                    return itertools.repeat(None, n)
+                return [None if v == -1 else v for v in array.tolist()]
+            # SQLite stores a bound NaN as NULL, which is what NaN (unknown) means here.
+            return array.tolist()
+
+        columns = [column(name) for name in COLUMNS[:-1]]
+        columns.append(reader_ids.tolist())
+        cursor = self.connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
+        try:
+            cursor.executemany(_INSERT_SQL, zip(*columns))
+        finally:
+            cursor.close()
+
+
+class BackgroundWriter:
+    """Runs ``store.write`` on a thread, so parsing the next chunk overlaps the database's work.
+
+    At most ``depth`` batches wait, which keeps memory bounded by a few chunks. An error on the
+    writer thread is raised in the caller at the next ``submit`` or at the end.
+    """
+
+    _STOP = object()
+
+    def __init__(self, store: ReadStore, *, threaded: bool, depth: int = 2) -> None:
+        self.store = store
+        self.threaded = threaded
+        self._queue: queue.Queue[object] = queue.Queue(maxsize=depth)
+        self._error: BaseException | None = None
+        self._thread: threading.Thread | None = None
+
+    def __enter__(self) -> BackgroundWriter:
+        if self.threaded:
+            self._thread = threading.Thread(target=self._run, name="shelfscan-ingest-writer", daemon=True)
+            self._thread.start()
+        return self
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            if item is self._STOP:
+                return
+            if self._error is None:
+                try:
+                    self.store.write(item)  # type: ignore[arg-type]
+                except BaseException as exc:  # re-raised on the caller's thread
+                    self._error = exc
+
+    def submit(self, batch: Batch) -> None:
+        if self._error is not None:
+            raise self._error
+        if self._thread is None:
+            self.store.write(batch)
+        else:
+            self._queue.put(batch)
+
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
+        if self._thread is not None:
+            self._queue.put(self._STOP)
+            self._thread.join()
+        if exc is None and self._error is not None:
+            raise self._error

@@ -1,0 +1,55 @@
+"""Fusing an item's estimates from several passes into its current position.
+
+The rule (documented in docs/service.md):
+
+1. Per pass keep one estimate: the one with the smallest total variance (several plugins run on
+   the same reads are not independent measurements, so they are never averaged together).
+2. Order passes newest first. The newest estimate always counts. An older one counts only if it is
+   no older than ``window_s`` before the newest and agrees with the newest on every axis within
+   ``k * sqrt(sigma_new^2 + sigma_old^2)``; one that disagrees means the item was moved, so it and
+   everything older are dropped.
+3. The position is the inverse-variance weighted mean per axis, and its sigma
+   ``1 / sqrt(sum 1 / sigma_i^2)``; orientation comes from the newest estimate that has one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Fused:
+    position_m: np.ndarray
+    sigma_m: np.ndarray
+    #: Index (into the inputs) of the newest estimate kept, and of all those kept.
+    newest: int
+    used: tuple[int, ...]
+
+
+def fuse(position_m: np.ndarray, sigma_m: np.ndarray, t_s: np.ndarray, *, window_s: float, k: float) -> Fused:
+    """Fuse ``n`` per-pass estimates (``position_m``, ``sigma_m``: ``(n, 3)``; ``t_s``: ``(n,)``).
+
+    Estimates must be one per pass. ``t_s`` is the observation time in seconds (any epoch).
+    """
+    position_m = np.asarray(position_m, dtype=float).reshape(-1, 3)
+    sigma_m = np.maximum(np.asarray(sigma_m, dtype=float).reshape(-1, 3), 1e-6)
+    t_s = np.asarray(t_s, dtype=float).reshape(-1)
+    if position_m.shape[0] == 0:
+        raise ValueError("nothing to fuse")
+    order = np.argsort(-t_s, kind="stable")
+    newest = int(order[0])
+    used = [newest]
+    for i in order[1:]:
+        if t_s[newest] - t_s[i] > window_s:
+            break
+        # Agreement with the newest estimate: |x_new - x_old| <= k * sqrt(s_new^2 + s_old^2) per axis.
+        limit = k * np.hypot(sigma_m[newest], sigma_m[i])
+        if np.any(np.abs(position_m[i] - position_m[newest]) > limit):
+            break
+        used.append(int(i))
+    w = 1.0 / sigma_m[used] ** 2
+    mean = (w * position_m[used]).sum(axis=0) / w.sum(axis=0)
+    sigma = 1.0 / np.sqrt(w.sum(axis=0))
+    return Fused(position_m=mean, sigma_m=sigma, newest=newest, used=tuple(used))

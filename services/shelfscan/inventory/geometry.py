@@ -1,0 +1,74 @@
+"""Items against slots: containment, distance to a box, misplacement confidence, approach face."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+
+def containing_box(position_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray) -> int | None:
+    """Index of the smallest box (rows of ``(n, 3)`` arrays) that contains the point, or None."""
+    if box_min_m.shape[0] == 0:
+        return None
+    inside = np.all((box_min_m <= position_m) & (position_m <= box_max_m), axis=1)
+    idx = np.flatnonzero(inside)
+    if idx.size == 0:
+        return None
+    volume = np.prod(box_max_m[idx] - box_min_m[idx], axis=1)
+    return int(idx[np.argmin(volume)])
+
+
+def distance_to_box(position_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray) -> tuple[float, np.ndarray]:
+    """Euclidean distance from a point to an axis-aligned box (0 inside), and the offset vector
+    from the nearest box point to the point."""
+    nearest = np.clip(position_m, box_min_m, box_max_m)
+    offset = np.asarray(position_m, dtype=float) - nearest
+    return float(np.linalg.norm(offset)), offset
+
+
+def outside_confidence(distance_m: float, offset_m: np.ndarray, sigma_m: np.ndarray, margin_m: float) -> float:
+    """Probability that the true position lies more than ``margin_m`` outside the box.
+
+    Along the direction ``u`` from the box to the estimate the position error is taken as normal with
+    sigma ``sqrt(sum u_i^2 sigma_i^2)``; the confidence is ``Phi((d - margin) / sigma_u)``.
+    Inside the box it is 0.
+    """
+    if distance_m <= 0.0:
+        return 0.0
+    u = offset_m / distance_m
+    sigma_u = float(np.sqrt(np.sum(u**2 * np.asarray(sigma_m, dtype=float) ** 2)))
+    sigma_u = max(sigma_u, 1e-9)
+    z = (distance_m - margin_m) / sigma_u
+    return 0.5 * (1.0 + math.erf(z / math.sqrt(2.0)))
+
+
+def is_misplaced(distance_m: float, offset_m: np.ndarray, sigma_m: np.ndarray, *, margin_m: float, k_sigma: float) -> bool:
+    """Outside the slot by more than ``margin + k * sigma_u`` (sigma along the way out, as above)."""
+    if distance_m <= 0.0:
+        return False
+    u = offset_m / distance_m
+    sigma_u = float(np.sqrt(np.sum(u**2 * np.asarray(sigma_m, dtype=float) ** 2)))
+    return distance_m > margin_m + k_sigma * sigma_u
+
+
+def quaternion_matrix(q_xyzw: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a unit quaternion ``[x, y, z, w]`` (item frame -> map)."""
+    x, y, z, w = np.asarray(q_xyzw, dtype=float) / np.linalg.norm(q_xyzw)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+    ])
+
+
+def approach_normal(toward_m: np.ndarray, rotation: np.ndarray | None = None) -> np.ndarray:
+    """The outward face normal (map frame) of a box that points most nearly along ``toward_m``.
+
+    ``toward_m`` is the horizontal direction from the box to where it was read from (the aisle side);
+    the faces' normals are the item axes ``+-R e_i``. An arm approaches along the negative of it.
+    """
+    r = np.eye(3) if rotation is None else rotation
+    normals = np.concatenate([r.T, -r.T])  # rows: R e_x, R e_y, R e_z, then their negatives
+    toward = np.asarray(toward_m, dtype=float)
+    return normals[int(np.argmax(normals @ toward))]

@@ -1,0 +1,49 @@
+"""Where every item is now: one row per item, the fusion of its newest estimates.
+
+Rewritten whenever estimates of the item are written (``inventory.service.refresh_positions``), so
+that the fetch-location endpoint is one primary-key lookup and the misplacement report one scan.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+
+from sqlalchemy import Boolean, Float, ForeignKey, Integer, String
+from sqlalchemy.orm import Mapped, mapped_column
+
+from shelfscan.db.base import Base, UtcDateTime, utcnow
+
+
+class ItemPosition(Base):
+    __tablename__ = "item_positions"
+
+    item_pk: Mapped[int] = mapped_column(ForeignKey("items.id", ondelete="CASCADE"), primary_key=True)
+    x_m: Mapped[float] = mapped_column(Float)
+    y_m: Mapped[float] = mapped_column(Float)
+    z_m: Mapped[float] = mapped_column(Float)
+    sigma_x_m: Mapped[float] = mapped_column(Float)
+    sigma_y_m: Mapped[float] = mapped_column(Float)
+    sigma_z_m: Mapped[float] = mapped_column(Float)
+    qx: Mapped[float | None] = mapped_column(Float)
+    qy: Mapped[float | None] = mapped_column(Float)
+    qz: Mapped[float | None] = mapped_column(Float)
+    qw: Mapped[float | None] = mapped_column(Float)
+    yaw_rad: Mapped[float | None] = mapped_column(Float)
+    up_axis: Mapped[str | None] = mapped_column(String(2))
+    #: Outward normal (map frame, unit) of the box face that looks toward where the robot read it from.
+    approach_x: Mapped[float | None] = mapped_column(Float)
+    approach_y: Mapped[float | None] = mapped_column(Float)
+    approach_z: Mapped[float | None] = mapped_column(Float)
+    #: The slot that contains the position, if any.
+    slot_pk: Mapped[int | None] = mapped_column(ForeignKey("slots.id", ondelete="SET NULL"), index=True)
+    #: The newest estimate fused: its pass, plugin and observation time.
+    pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
+    plugin: Mapped[str] = mapped_column(String(64))
+    observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    passes_fused: Mapped[int] = mapped_column(Integer, default=1)
+    #: Distance from the position to the item's assigned slot (0 inside); null without an assigned slot.
+    distance_m: Mapped[float | None] = mapped_column(Float)
+    misplaced: Mapped[bool] = mapped_column(Boolean, default=False, index=True)
+    #: Probability that the item really lies outside its slot by more than the margin.
+    confidence: Mapped[float | None] = mapped_column(Float)
+    updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

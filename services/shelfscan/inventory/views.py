@@ -1,0 +1,99 @@
+"""Fetch-location (what picking robots call) and inventory queries over HTTP."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from fastapi import APIRouter, Request
+from fastapi.concurrency import run_in_threadpool
+from fastapi.responses import JSONResponse
+from pydantic import BaseModel, Field
+
+from shelfscan.api.deps import ReadAccess, SessionDep, read_only
+from shelfscan.inventory import service
+
+router = APIRouter(tags=["inventory"], dependencies=[ReadAccess])
+
+
+class Orientation(BaseModel):
+    quaternion_xyzw: list[float]
+    yaw_rad: float | None
+    up_axis: str | None
+
+
+class ItemLocation(BaseModel):
+    """formats.md section 4, plus what a picking arm needs beyond it."""
+
+    item_id: str | None
+    epc: str | None = Field(None, description="present when asked by EPC")
+    position_m: list[float] = Field(..., description="centroid in map")
+    sigma_m: list[float] = Field(..., description="one-sigma uncertainty per axis")
+    orientation: Orientation | None = Field(None, description="only where the method estimates it")
+    slot_id: str | None = Field(..., description="the slot containing position_m")
+    plugin: str
+    pass_id: str
+    observed_at: str | None
+    assigned_slot_id: str | None = None
+    misplaced: bool | None = None
+    distance_m: float | None = Field(None, description="distance outside the assigned slot")
+    confidence: float | None = None
+    passes_fused: int | None = None
+    approach_normal: list[float] | None = Field(
+        None, description="boxes: outward normal (map) of the face toward the aisle; approach along its negative")
+
+
+class BatchRequest(BaseModel):
+    ids: list[str] = Field(..., description="item ids or EPCs, at most 1000")
+
+
+class NotFound(BaseModel):
+    id: str
+    reason: str
+
+
+class BatchResponse(BaseModel):
+    locations: list[ItemLocation]
+    not_found: list[NotFound]
+
+
+@router.get("/locations/{key}", response_model=ItemLocation,
+            responses={404: {"description": "unknown id, or known but never located; detail says which"}})
+async def fetch_location(key: str, request: Request) -> JSONResponse:
+    """The newest position of an item, by item id or by the EPC of one of its tags."""
+    return JSONResponse(await run_in_threadpool(read_only, request, lambda conn: service.locate_fast(conn, key)))
+
+
+@router.post("/locations/batch", response_model=BatchResponse)
+async def fetch_locations(body: BatchRequest, request: Request) -> JSONResponse:
+    """Many items at once; ids that have no position are listed in ``not_found`` with the reason."""
+    keys = service.parse_keys(body.ids)
+    return JSONResponse(await run_in_threadpool(read_only, request, lambda conn: service.locate_many(conn, keys)))
+
+
+@router.get("/slots/{slot_id}/items")
+def slot_items(slot_id: str, session: SessionDep) -> dict[str, Any]:
+    """Items assigned to a slot and items observed in it."""
+    return service.items_in_slot(session, slot_id)
+
+
+@router.get("/inventory/misplaced")
+def misplaced(session: SessionDep) -> list[dict[str, Any]]:
+    return service.misplaced_rows(session)
+
+
+@router.get("/inventory/missing")
+def missing(session: SessionDep, pass_id: str | None = None) -> dict[str, Any]:
+    """Items expected in a slot the pass scanned that it did not see (newest pass by default)."""
+    return service.missing_items(session, pass_id=pass_id)
+
+
+@router.get("/inventory/unexpected")
+def unexpected(session: SessionDep, pass_id: str | None = None) -> dict[str, Any]:
+    """EPCs the pass read that are not in the layout (newest pass by default)."""
+    return service.unexpected_epcs(session, pass_id=pass_id)
+
+
+@router.get("/positions")
+def positions(session: SessionDep, pass_id: str | None = None, plugin: str | None = None) -> list[dict[str, Any]]:
+    """Every located item, as ``shelfscan positions``."""
+    return service.item_positions(session, pass_id=pass_id, plugin=plugin)

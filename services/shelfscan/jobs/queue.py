@@ -1,0 +1,124 @@
+"""The job queue on the jobs table: enqueue, claim with a lease, renew it, finish, retry, fail.
+
+Claiming takes the oldest runnable job - queued and due, or running under a lease that has expired
+(its worker died) - with ``SELECT ... FOR UPDATE SKIP LOCKED`` on PostgreSQL, so any number of
+workers on any hosts never block on or take the same row. Every state change is a conditional
+``UPDATE`` that names the state (and lease owner) it expects, which fences off a worker that lost
+its lease and makes claiming safe on SQLite too, where ``FOR UPDATE`` does not exist.
+
+Lease times come from the workers' clocks: hosts must keep time (NTP) to within a small fraction
+of ``job_lease_s``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any
+
+from sqlalchemy import Engine, and_, or_, select, update
+from sqlalchemy.orm import Session
+
+from shelfscan.db.base import utcnow
+from shelfscan.db.engine import session_scope
+from shelfscan.jobs.models import Job
+from shelfscan.jobs.service import create_job
+
+
+@dataclass(frozen=True)
+class ClaimedJob:
+    """What a worker needs of a job it holds; a plain value, so no session has to stay open."""
+
+    id: int
+    kind: str
+    pass_pk: int | None
+    plugin: str | None
+    params: dict[str, Any]
+    attempts: int
+    max_attempts: int
+
+
+def enqueue(session: Session, kind: str, *, pass_pk: int | None = None, plugin: str | None = None,
+            params: dict[str, Any] | None = None, max_attempts: int = 3, run_after: datetime | None = None) -> Job:
+    job = create_job(session, pass_pk=pass_pk, plugin=plugin, params=params or {}, kind=kind, max_attempts=max_attempts)
+    if run_after is not None:
+        job.run_after = run_after
+    return job
+
+
+def _runnable(now: datetime):  # type: ignore[no-untyped-def]
+    return or_(
+        and_(Job.state == "queued", Job.run_after <= now),
+        and_(Job.state == "running", Job.lease_expires_at < now),
+    )
+
+
+def claim(engine: Engine, owner: str, lease_s: float, *, kinds: list[str] | None = None) -> ClaimedJob | None:
+    """Take the next runnable job for ``owner``, or None when there is nothing to do."""
+    while True:
+        now = utcnow()
+        with session_scope(engine) as session:
+            query = select(Job).where(_runnable(now)).order_by(Job.run_after, Job.id).limit(1)
+            if kinds is not None:
+                query = query.where(Job.kind.in_(kinds))
+            job = session.scalars(query.with_for_update(skip_locked=True)).first()
+            if job is None:
+                return None
+            if job.state == "running" and job.attempts >= job.max_attempts:
+                # Its last worker died holding it: no attempts are left to give.
+                session.execute(update(Job).where(Job.id == job.id, Job.state == "running").values(
+                    state="failed", finished_at=now, lease_owner=None, lease_expires_at=None,
+                    error=f"worker {job.lease_owner} stopped renewing its lease during attempt {job.attempts} "
+                          f"of {job.max_attempts}"))
+                continue
+            claimed = ClaimedJob(id=job.id, kind=job.kind, pass_pk=job.pass_pk, plugin=job.plugin,
+                                 params=dict(job.params or {}), attempts=job.attempts + 1, max_attempts=job.max_attempts)
+            won = session.execute(
+                update(Job)
+                .where(Job.id == job.id, Job.state == job.state, Job.attempts == job.attempts)
+                .values(state="running", attempts=claimed.attempts, lease_owner=owner,
+                        lease_expires_at=now + timedelta(seconds=lease_s), started_at=now, error=None)
+                .execution_options(synchronize_session=False)
+            ).rowcount
+            if won != 1:
+                continue  # another worker took it between our read and our write (SQLite)
+            return claimed
+
+
+def renew(engine: Engine, job_id: int, owner: str, lease_s: float) -> bool:
+    """Extend ``owner``'s lease; False when the job is no longer theirs."""
+    with session_scope(engine) as session:
+        return session.execute(
+            update(Job).where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
+            .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
+        ).rowcount == 1
+
+
+def succeed(engine: Engine, job_id: int, owner: str, result: dict[str, Any]) -> bool:
+    with session_scope(engine) as session:
+        return session.execute(
+            update(Job).where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
+            .values(state="succeeded", finished_at=utcnow(), result=result, lease_owner=None, lease_expires_at=None)
+        ).rowcount == 1
+
+
+def retry_delay_s(attempt: int, backoff_s: float) -> float:
+    """Wait before the attempt after ``attempt``: ``backoff * 2**(attempt - 1)``."""
+    return backoff_s * 2 ** max(attempt - 1, 0)
+
+
+def fail(engine: Engine, job: ClaimedJob, owner: str, error: str, backoff_s: float, *, retry: bool = True) -> str | None:
+    """Record a failed attempt: back to ``queued`` after a backoff while attempts remain, else
+    ``failed``. Returns the new state, or None when the job was no longer ``owner``'s."""
+    now = utcnow()
+    final = not retry or job.attempts >= job.max_attempts
+    values: dict[str, Any] = {"error": error, "lease_owner": None, "lease_expires_at": None}
+    if final:
+        values.update(state="failed", finished_at=now)
+    else:
+        values.update(state="queued", run_after=now + timedelta(seconds=retry_delay_s(job.attempts, backoff_s)))
+    with session_scope(engine) as session:
+        changed = session.execute(
+            update(Job).where(Job.id == job.id, Job.state == "running", Job.lease_owner == owner).values(**values)
+        ).rowcount
+    return values["state"] if changed == 1 else None

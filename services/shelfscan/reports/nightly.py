@@ -1,0 +1,128 @@
+"""The nightly run: localize what the night's passes still lack, then make, store and send the
+misplacement report.
+
+The night of date ``D`` is the 24 hours before ``D`` at ``night_ends_hour_utc``; a pass belongs
+to it by its start time (its ingestion time when the file gave none). A pass "lacks" a plugin of
+``auto_localize_plugins`` when no localize job of that plugin on it has succeeded.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from datetime import UTC, date, datetime, time, timedelta
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, func, select
+
+from shelfscan.config import Settings
+from shelfscan.db.base import utcnow
+from shelfscan.db.engine import session_scope
+from shelfscan.errors import InputError, ShelfscanError
+from shelfscan.jobs.models import Job
+from shelfscan.passes.models import Pass
+from shelfscan.reports.models import Report
+
+log = logging.getLogger("shelfscan.nightly")
+
+
+class WebhookError(ShelfscanError):
+    status_code = 502
+
+
+def night_window(day: date, settings: Settings) -> tuple[datetime, datetime]:
+    end = datetime.combine(day, time(hour=settings.night_ends_hour_utc), tzinfo=UTC)
+    return end - timedelta(days=1), end
+
+
+def parse_date(value: str | date | None) -> date:
+    if value is None:
+        return utcnow().date()
+    if isinstance(value, date):
+        return value
+    try:
+        return date.fromisoformat(value)
+    except ValueError as exc:
+        raise InputError(f"date: {value!r} is not an ISO date (YYYY-MM-DD)") from exc
+
+
+def run_nightly(engine: Engine, settings: Settings, *, date: str | date | None = None, schedule: str = "manual",
+                period: str | None = None, job_pk: int | None = None) -> dict[str, Any]:
+    from shelfscan.inventory.service import refresh_positions
+    from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
+    from shelfscan.localize.runner import run_localization
+    from shelfscan.reports.service import misplacement_report, render_report
+
+    day = parse_date(date)
+    period = period or day.isoformat()
+    start, end = night_window(day, settings)
+    plugins = settings.auto_localize_plugins or ["auto"]
+    with session_scope(engine) as session:
+        started = func.coalesce(Pass.started_at, Pass.created_at)
+        passes = session.execute(select(Pass.id, Pass.pass_id).where(started >= start, started < end, Pass.reads_pruned_at.is_(None))
+                                 .order_by(started, Pass.id)).all()
+        done = set(session.execute(select(Job.pass_pk, Job.plugin).where(Job.kind == "localize", Job.state == "succeeded",
+                                                                           Job.pass_pk.in_([p for p, _ in passes]))).all())
+    localized, failures = [], []
+    for pass_pk, pass_id in passes:
+        for plugin in plugins:
+            if (pass_pk, plugin) in done:
+                continue
+            with session_scope(engine) as session:
+                job = create_job(session, pass_pk=pass_pk, plugin=plugin, params={})
+                mark_running(session, job, owner=f"nightly:{job_pk}")
+                local_job = job.id
+            try:
+                result = run_localization(engine, pass_id, plugin, None, job_pk=local_job)
+                with session_scope(engine) as session:
+                    refresh_positions(session, pass_pk=pass_pk, settings=settings)
+                    mark_succeeded(session, session.get(Job, local_job), json.loads(json.dumps(result, default=str)))
+                localized.append({"pass_id": pass_id, "plugin": plugin, "job_id": local_job})
+            except Exception as exc:  # one bad pass must not keep the report from the others
+                with session_scope(engine) as session:
+                    mark_failed(session, session.get(Job, local_job), str(exc))
+                failures.append({"pass_id": pass_id, "plugin": plugin, "job_id": local_job, "error": str(exc)})
+                log.warning("nightly localization failed", extra={"pass_id": pass_id, "plugin": plugin, "error": str(exc)})
+
+    with session_scope(engine) as session:
+        report = misplacement_report(session)
+        rows = report["rows"]
+        summary = {**report["summary"], "date": day.isoformat(), "passes": [p for _, p in passes],
+                   "localized": localized, "localization_failures": failures}
+        stored = session.scalar(select(Report).where(Report.schedule == schedule, Report.period == period))
+        if stored is None:
+            stored = Report(schedule=schedule, period=period)
+            session.add(stored)
+        stored.kind, stored.rows, stored.summary, stored.job_pk = "misplaced", rows, summary, job_pk
+        stored.status, stored.finished_at = "done", utcnow()
+        session.flush()
+        report_id = stored.id
+        files = []
+        if settings.report_dir:
+            folder = Path(settings.report_dir)
+            folder.mkdir(parents=True, exist_ok=True)
+            for fmt in ("json", "csv", "html"):
+                text, _ = render_report(session, fmt, rows, title=f"misplaced items, night of {day.isoformat()}")
+                path = folder / f"misplaced-{day.isoformat()}.{fmt}"
+                path.write_text(text)
+                files.append(str(path))
+    webhook = None
+    if settings.report_webhook_url:
+        webhook = _post(settings, {"date": day.isoformat(), "report_id": report_id, "summary": summary, "rows": rows})
+        with session_scope(engine) as session:
+            session.get(Report, report_id).webhook_status = webhook
+    return {"report_id": report_id, "date": day.isoformat(), "passes": len(passes), "localized": len(localized),
+            "localization_failures": len(failures), "misplaced": len(rows), "files": files, "webhook": webhook}
+
+
+def _post(settings: Settings, body: dict[str, Any]) -> str:
+    import httpx
+
+    try:
+        response = httpx.post(settings.report_webhook_url, json=body, timeout=settings.report_webhook_timeout_s)  # type: ignore[arg-type]
+    except httpx.HTTPError as exc:
+        raise WebhookError(f"report webhook {settings.report_webhook_url}: {type(exc).__name__}: {exc}") from exc
+    if response.status_code >= 300:
+        raise WebhookError(f"report webhook {settings.report_webhook_url} answered {response.status_code}")
+    return f"{response.status_code}"

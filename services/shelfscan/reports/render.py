@@ -1,0 +1,110 @@
+"""The misplacement report as CSV and as a readable HTML page with a plan view of the aisle."""
+
+from __future__ import annotations
+
+import csv
+import html
+import io
+from collections.abc import Sequence
+from typing import Any
+
+#: formats.md section 4, in this order.
+ROW_FIELDS = ("item_id", "assigned_slot_id", "observed_slot_id", "position_m", "distance_m", "confidence", "pass_id")
+
+
+def report_rows(rows: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Just the fixed fields of formats.md section 4 (the service keeps more per row)."""
+    return [{k: r[k] for k in ROW_FIELDS} for r in rows]
+
+
+def to_csv(rows: Sequence[dict[str, Any]]) -> str:
+    out = io.StringIO()
+    writer = csv.writer(out, lineterminator="\n")
+    writer.writerow(["item_id", "assigned_slot_id", "observed_slot_id", "x_m", "y_m", "z_m", "distance_m",
+                     "confidence", "pass_id"])
+    for r in rows:
+        x, y, z = r["position_m"]
+        writer.writerow([r["item_id"], r["assigned_slot_id"] or "", r["observed_slot_id"] or "", f"{x:.4f}", f"{y:.4f}",
+                         f"{z:.4f}", f"{r['distance_m']:.4f}", f"{r['confidence']:.4f}", r["pass_id"]])
+    return out.getvalue()
+
+
+def to_html(rows: Sequence[dict[str, Any]], slots: Sequence[dict[str, Any]], *, title: str) -> str:
+    """A page with an SVG plan (top view, map x to the right, map y up) and the table of rows.
+
+    Each misplaced item is drawn at its assigned slot's centre (square) and at its observed
+    position (dot), joined by a line.
+    """
+    esc = html.escape
+    svg = _plan(rows, slots)
+    body_rows = "\n".join(
+        f"<tr><td>{esc(r['item_id'])}</td><td>{esc(r['assigned_slot_id'] or '')}</td>"
+        f"<td>{esc(r['observed_slot_id'] or '—')}</td>"
+        f"<td>{', '.join(f'{v:.2f}' for v in r['position_m'])}</td><td>{r['distance_m']:.3f}</td>"
+        f"<td>{r['confidence']:.2f}</td><td>{esc(r['pass_id'])}</td></tr>"
+        for r in rows
+    )
+    return f"""<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><title>{esc(title)}</title>
+<style>
+body {{ font-family: system-ui, sans-serif; margin: 2em; color: #222; }}
+table {{ border-collapse: collapse; margin-top: 1em; }}
+td, th {{ border: 1px solid #ccc; padding: 0.3em 0.6em; text-align: left; }}
+th {{ background: #f3f3f3; }}
+.legend span {{ margin-right: 1.5em; }}
+svg {{ border: 1px solid #ddd; background: #fcfcfc; max-width: 100%; height: auto; }}
+</style></head><body>
+<h1>{esc(title)}</h1>
+<p>{len(rows)} misplaced item(s).</p>
+<p class="legend"><span>&#9632; assigned slot</span><span style="color:#c0392b">&#9679; observed position</span></p>
+{svg}
+<table><thead><tr><th>item</th><th>assigned slot</th><th>observed slot</th><th>position (m)</th>
+<th>distance (m)</th><th>confidence</th><th>pass</th></tr></thead>
+<tbody>
+{body_rows}
+</tbody></table>
+</body></html>
+"""
+
+
+def _plan(rows: Sequence[dict[str, Any]], slots: Sequence[dict[str, Any]]) -> str:
+    by_id = {s["slot_id"]: s for s in slots}
+    xs = [v for s in slots for v in (s["min_m"][0], s["max_m"][0])] + [r["position_m"][0] for r in rows]
+    ys = [v for s in slots for v in (s["min_m"][1], s["max_m"][1])] + [r["position_m"][1] for r in rows]
+    if not xs:
+        return "<p>(no slots in the layout)</p>"
+    pad = 0.5
+    x0, x1, y0, y1 = min(xs) - pad, max(xs) + pad, min(ys) - pad, max(ys) + pad
+    width_px = 1000.0
+    scale = width_px / max(x1 - x0, 1e-6)
+    height_px = max((y1 - y0) * scale, 120.0)
+
+    def px(x: float, y: float) -> tuple[float, float]:
+        return (x - x0) * scale, height_px - (y - y0) * scale
+
+    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width_px:.0f} {height_px:.0f}" '
+             f'width="{width_px:.0f}" height="{height_px:.0f}" role="img" aria-label="plan view">']
+    seen = set()
+    for s in slots:
+        key = (round(s["min_m"][0], 3), round(s["min_m"][1], 3), round(s["max_m"][0], 3), round(s["max_m"][1], 3))
+        if key in seen:  # slots stacked on levels share one footprint
+            continue
+        seen.add(key)
+        ax, ay = px(s["min_m"][0], s["max_m"][1])
+        w, h = (s["max_m"][0] - s["min_m"][0]) * scale, (s["max_m"][1] - s["min_m"][1]) * scale
+        parts.append(f'<rect x="{ax:.1f}" y="{ay:.1f}" width="{w:.1f}" height="{h:.1f}" fill="none" stroke="#bbb"/>')
+    for r in rows:
+        ox, oy = px(r["position_m"][0], r["position_m"][1])
+        slot = by_id.get(r["assigned_slot_id"])
+        label = html.escape(r["item_id"])
+        if slot is not None:
+            cx = (slot["min_m"][0] + slot["max_m"][0]) / 2
+            cy = (slot["min_m"][1] + slot["max_m"][1]) / 2
+            sx, sy = px(cx, cy)
+            parts.append(f'<line x1="{sx:.1f}" y1="{sy:.1f}" x2="{ox:.1f}" y2="{oy:.1f}" stroke="#c0392b" stroke-dasharray="4 3"/>')
+            parts.append(f'<rect x="{sx - 4:.1f}" y="{sy - 4:.1f}" width="8" height="8" fill="#222"><title>{label}: assigned '
+                         f'{html.escape(r["assigned_slot_id"])}</title></rect>')
+        parts.append(f'<circle cx="{ox:.1f}" cy="{oy:.1f}" r="5" fill="#c0392b"><title>{label}: observed</title></circle>')
+        parts.append(f'<text x="{ox + 7:.1f}" y="{oy - 7:.1f}" font-size="11">{label}</text>')
+    parts.append("</svg>")
+    return "\n".join(parts)

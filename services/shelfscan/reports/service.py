@@ -1,0 +1,69 @@
+"""The misplacement report: computed from the current inventory, rendered, stored."""
+
+from __future__ import annotations
+
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from shelfscan.errors import InputError, NotFoundError
+from shelfscan.inventory.service import misplaced_rows
+from shelfscan.reports import render
+from shelfscan.reports.models import Report
+from shelfscan.sites.models import Slot
+
+FORMATS = ("json", "csv", "html")
+
+
+def slot_boxes(session: Session) -> list[dict[str, Any]]:
+    return [{"slot_id": s.slot_id, "aisle_id": s.aisle_id, "min_m": [s.min_x_m, s.min_y_m, s.min_z_m],
+             "max_m": [s.max_x_m, s.max_y_m, s.max_z_m]} for s in session.scalars(select(Slot).order_by(Slot.slot_id))]
+
+
+def misplacement_report(session: Session) -> dict[str, Any]:
+    """``{"rows": [...], "summary": {...}}``: rows as formats.md section 4, most confident first."""
+    rows = render.report_rows(misplaced_rows(session))
+    by_slot: dict[str, int] = {}
+    for r in rows:
+        by_slot[r["assigned_slot_id"]] = by_slot.get(r["assigned_slot_id"], 0) + 1
+    summary = {"misplaced": len(rows), "by_assigned_slot": dict(sorted(by_slot.items())),
+               "not_in_any_slot": sum(1 for r in rows if r["observed_slot_id"] is None)}
+    return {"rows": rows, "summary": summary}
+
+
+def render_report(session: Session, fmt: str, rows: list[dict[str, Any]] | None = None, *,
+                  title: str = "shelfscan: misplaced items") -> tuple[str, str]:
+    """The report as ``(text, media type)`` in ``fmt``."""
+    import json
+
+    if fmt not in FORMATS:
+        raise InputError(f"format: {fmt!r} is not one of {', '.join(FORMATS)}")
+    rows = misplacement_report(session)["rows"] if rows is None else rows
+    if fmt == "json":
+        return json.dumps(rows), "application/json"
+    if fmt == "csv":
+        return render.to_csv(rows), "text/csv; charset=utf-8"
+    return render.to_html(rows, slot_boxes(session), title=title), "text/html; charset=utf-8"
+
+
+def report_json(report: Report, *, with_rows: bool = True) -> dict[str, Any]:
+    out = {"report_id": report.id, "schedule": report.schedule, "period": report.period, "kind": report.kind,
+           "status": report.status, "job_id": report.job_pk, "summary": report.summary,
+           "webhook_status": report.webhook_status,
+           "created_at": report.created_at.isoformat() if report.created_at else None,
+           "finished_at": report.finished_at.isoformat() if report.finished_at else None}
+    if with_rows:
+        out["rows"] = report.rows
+    return out
+
+
+def list_reports(session: Session, limit: int = 100) -> list[dict[str, Any]]:
+    return [report_json(r, with_rows=False) for r in session.scalars(select(Report).order_by(Report.id.desc()).limit(limit))]
+
+
+def get_report(session: Session, report_id: int) -> Report:
+    report = session.get(Report, report_id)
+    if report is None:
+        raise NotFoundError(f"report {report_id} does not exist")
+    return report

@@ -1,0 +1,1 @@
+"""Retention: dropping the raw reads of old passes while keeping passes, estimates and reports."""

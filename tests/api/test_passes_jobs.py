@@ -1,0 +1,91 @@
+"""Pass upload (streamed, size-limited, idempotent), pass listing, and jobs over HTTP."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+
+def _csv(n: int = 40, epc: str = "E2801160600002091234AAAA", phase_rad: float | None = None) -> bytes:
+    lines = ["timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz,antenna_x_m,antenna_y_m,antenna_z_m"]
+    for i in range(n):
+        x = 0.05 * i
+        d = math.dist((x, 0.0, 0.8), (1.0, 0.6, 0.8))
+        phase = (4 * math.pi * d * 920.625e6 / 299792458.0) % (2 * math.pi) if phase_rad is None else phase_rad
+        lines.append(f"{1765584000 + 0.05 * i:.6f},{epc},1,{phase:.5f},-61.5,920625000,{x:.4f},0.0000,0.8000")
+    return ("\n".join(lines) + "\n").encode()
+
+
+def _count(c, path: str) -> int:  # type: ignore[no-untyped-def]
+    return len(c.get(path, params={"limit": 1000}).json())
+
+
+def test_upload_stores_queues_localization_and_is_idempotent(server):
+    body = _csv()
+    with server.client("ingest") as c:
+        first = c.post("/v1/passes", params={"filename": "night.csv", "pass_id": "API-P1"}, content=body,
+                       headers={"Content-Type": "application/octet-stream"})
+        again = c.post("/v1/passes", params={"filename": "night.csv", "pass_id": "API-P1"}, content=body)
+        shown = c.get("/v1/passes/API-P1")
+        jobs = c.get("/v1/jobs", params={"pass_id": "API-P1"}).json()
+    assert first.status_code == 201, first.text
+    assert first.json()["pass_id"] == "API-P1" and first.json()["reads_stored"] == 40
+    assert first.json()["duplicate"] is False and len(first.json()["job_ids"]) == 1
+    assert again.status_code == 200 and again.json()["duplicate"] is True and again.json()["job_ids"] == []
+    assert shown.status_code == 200 and shown.json()["reads_stored"] == 40
+    assert [j["job_id"] for j in jobs] == first.json()["job_ids"]
+    assert jobs[0]["kind"] == "localize" and jobs[0]["plugin"] == "auto"
+
+
+def test_bad_uploads_are_refused_and_change_nothing(server):
+    with server.client("ingest") as c:
+        before = _count(c, "/v1/passes"), _count(c, "/v1/jobs")
+        wrong_name = c.post("/v1/passes", params={"filename": "night.txt"}, content=_csv())
+        no_name = c.post("/v1/passes", content=_csv())
+        empty = c.post("/v1/passes", params={"filename": "x.csv"}, content=b"")
+        bad_phase = c.post("/v1/passes", params={"filename": "bad.csv"}, content=_csv(phase_rad=7.9))
+        too_big = c.post("/v1/passes", params={"filename": "big.csv"}, content=b"0" * (5 * 1024 * 1024))
+        after = _count(c, "/v1/passes"), _count(c, "/v1/jobs")
+    assert wrong_name.status_code == 422 and "filename" in wrong_name.json()["detail"]
+    assert no_name.status_code == 422 and "filename" in no_name.json()["detail"]
+    assert empty.status_code == 422 and "empty" in empty.json()["detail"]
+    assert bad_phase.status_code == 422 and "phase_rad" in bad_phase.json()["detail"], bad_phase.text
+    assert too_big.status_code == 413 and "limit" in too_big.json()["detail"]
+    assert after == before
+
+
+def test_unknown_pass_is_404(server):
+    with server.client("read") as c:
+        r = c.get("/v1/passes/NOPE")
+    assert r.status_code == 404 and "NOPE" in r.json()["detail"]
+
+
+def test_start_job_checks_input_first(server):
+    with server.client("ingest") as c:
+        c.post("/v1/passes", params={"filename": "jobs.csv", "pass_id": "API-J1"}, content=_csv(epc="E280116060000209FFFF0001"))
+    with server.client("admin") as c:
+        before = _count(c, "/v1/jobs")
+        no_pass = c.post("/v1/jobs", json={"pass_id": "NOPE"})
+        no_plugin = c.post("/v1/jobs", json={"pass_id": "API-J1", "plugin": "nope"})
+        bad_param = c.post("/v1/jobs", json={"pass_id": "API-J1", "plugin": "mrl", "params": {"no_such_param": 1}})
+        missing = c.post("/v1/jobs", json={"plugin": "mrl"})
+        assert _count(c, "/v1/jobs") == before
+        ok = c.post("/v1/jobs", json={"pass_id": "API-J1", "plugin": "mrl"})
+        shown = c.get(f"/v1/jobs/{ok.json()['job_id']}")
+        unknown = c.get("/v1/jobs/987654")
+    assert no_pass.status_code == 404 and "NOPE" in no_pass.json()["detail"]
+    assert no_plugin.status_code == 422 and "plugin" in no_plugin.json()["detail"]
+    assert bad_param.status_code == 422 and "no_such_param" in bad_param.json()["detail"]
+    assert missing.status_code == 422 and "pass_id" in missing.json()["detail"]
+    assert ok.status_code == 202 and ok.json()["plugin"] == "mrl" and ok.json()["pass_id"] == "API-J1"
+    assert shown.status_code == 200 and shown.json()["job_id"] == ok.json()["job_id"]
+    assert set(shown.json()) >= {"state", "attempts", "created_at", "started_at", "finished_at", "error"}
+    assert unknown.status_code == 404 and "987654" in unknown.json()["detail"]
+
+
+@pytest.mark.parametrize("query", [{"state": "bogus"}, {"limit": 0}])
+def test_bad_job_filters_are_4xx(server, query):
+    with server.client("read") as c:
+        r = c.get("/v1/jobs", params=query)
+    assert r.status_code == 422

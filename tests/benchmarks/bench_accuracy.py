@@ -1,0 +1,378 @@
+"""Accuracy of every installed localization plugin on the simulator presets and on real reads.
+
+    .venv/bin/python tests/benchmarks/bench_accuracy.py [--plugins mrl,hologram,3dloc]
+        [--presets mrl-2d,...] [--seeds N] [--boxes N] [--quick] [--no-write]
+
+For each preset and seed it simulates a pass, builds the plugin input exactly as the service does
+(``shelfscan.localize.prepare.build_pass_data``), runs each plugin through the service's runner
+(``shelfscan.localize.runner.localize_pass_data``) and scores every located tag against
+truth.json beside the Cramér-Rao bound (``shelfscan.sim.crlb``). Then the same on the real AdaRF
+passes (skipped when ../shared/data/adarf-d1 is absent), and object-level scores on the 3DLoc
+presets. Tables go to the ``per-tag``, ``adarf`` and ``objects`` blocks of docs/accuracy.md and the
+``localize-speed`` block of docs/benchmarks.md, each under the command that made it.
+Progress goes to stderr, the tables also to stdout. Not collected by pytest.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from _report import replace_block  # noqa: E402
+from accuracy_data import ADARF_DIR, adarf_passes  # noqa: E402
+from accuracy_scoring import (  # noqa: E402
+    ObjectScore,
+    TrackFrame,
+    percentiles,
+    score_object,
+    share_within,
+    tag_errors_m,
+    target_array,
+    track_frame,
+)
+
+from shelfscan.localize.api import PassData  # noqa: E402
+from shelfscan.localize.prepare import build_pass_data  # noqa: E402
+from shelfscan.localize.registry import PluginRegistry, installed  # noqa: E402
+from shelfscan.localize.runner import localize_pass_data  # noqa: E402
+from shelfscan.sim import simulate  # noqa: E402
+from shelfscan.sim.crlb import tag_crlb_m  # noqa: E402
+
+PRESETS = ("mrl-2d", "mrl-3d", "3dloc-free", "3dloc-multipath", "aisle")
+#: presets whose tags lie in the plane of one straight sweep: scored along track and in depth
+PLANAR_PRESETS = {"mrl-2d"}
+OBJECT_PRESETS = ("3dloc-free", "3dloc-multipath")
+#: the papers' claims, as (limits per scored axis in m, share of tags that must be within them)
+TAG_TARGETS = {
+    "mrl-2d": ((0.05, 0.05), 0.90, "MRL: < 5 cm per axis for >= 90 % of tags"),
+    "mrl-3d": ((0.07, 0.07, 0.12), 0.80, "MRL: X, Y < 7 cm and Z < 12 cm for >= 80 %"),
+}
+#: 3DLoc Sec. VI: object centroid mean error, and target-array centre (3DLoc vs its hologram baseline)
+CENTROID_TARGET_M = {"3dloc-free": 0.10, "3dloc-multipath": 0.153}
+ARRAY_CENTRE_TARGET_M = {"3dloc-multipath": {"3dloc": 0.08, "hologram": 0.167}}
+#: the data set's README: a plain per-channel hologram on all 24 experiments of the split
+ADARF_REFERENCE = "plain hologram (data README, 24 experiments) | - | 2.5 / 4.9 | 9.5 / 23 | about +7 | - | -"
+
+
+def progress(message: str) -> None:
+    print(f"[bench_accuracy {time.strftime('%H:%M:%S')}] {message}", file=sys.stderr, flush=True)
+
+
+@dataclass
+class Score:
+    """Everything measured for one plugin on one group of passes."""
+
+    axes: tuple[str, ...]
+    errors_m: list[np.ndarray] = field(default_factory=list)  # signed, per pass (n, d)
+    crlb_m: list[np.ndarray] = field(default_factory=list)  # per read tag (n, d)
+    tags_read: int = 0
+    tags_located: int = 0
+    seconds: float = 0.0
+    reads: int = 0
+    objects: list[ObjectScore] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)
+
+    def all_errors(self) -> np.ndarray:
+        return np.concatenate(self.errors_m) if self.errors_m else np.zeros((0, len(self.axes)))
+
+    def all_crlb(self) -> np.ndarray:
+        return np.concatenate(self.crlb_m) if self.crlb_m else np.zeros((0, len(self.axes)))
+
+
+def select_plugins(registry: PluginRegistry, wanted: Sequence[str] | None) -> list[str]:
+    names = registry.names()
+    if wanted is None:
+        return names
+    missing = [w for w in wanted if w not in names]
+    if missing:
+        progress(f"not installed, skipped: {', '.join(missing)} (installed: {', '.join(names) or 'none'})")
+    return [w for w in wanted if w in names]
+
+
+def frame_of(data: PassData) -> TrackFrame:
+    """The pass's longest sweep, or the best line through all antenna positions."""
+    if data.sweeps:
+        s = max(data.sweeps, key=lambda s: s.length_m)
+        return TrackFrame(np.asarray(s.start_m, float), np.asarray(s.direction, float))
+    return track_frame(np.concatenate([g.antenna_xyz_m for g in data.groups]))
+
+
+def planar_crlb(bound_xyz_m: np.ndarray, frame: TrackFrame) -> np.ndarray:
+    """Along-track and depth bounds from per-map-axis bounds: the map axes nearest each direction.
+
+    Exact for the planar presets, whose track runs along a map axis and whose tags lie in the
+    antenna's horizontal plane (the bound is then infinite on z and finite on the other two).
+    """
+    along = int(np.argmax(np.abs(frame.direction)))
+    depth = next(i for i in np.argsort(-np.abs(np.cross([0.0, 0.0, 1.0], frame.direction))) if i != along)
+    return bound_xyz_m[:, [along, depth]]
+
+
+def run_one(name: str, data: PassData, registry: PluginRegistry):  # type: ignore[no-untyped-def]
+    outcome = localize_pass_data(data, plugin=name, registry=registry)
+    run = outcome.runs[0]
+    return run.result, run.seconds
+
+
+def bench_preset(preset: str, seeds: Sequence[int], plugins: list[str], registry: PluginRegistry,
+                 overrides: dict) -> dict[str, Score]:
+    planar = preset in PLANAR_PRESETS
+    axes = ("along", "depth") if planar else ("x", "y", "z")
+    scores = {p: Score(axes) for p in plugins}
+    for seed in seeds:
+        sim = simulate(preset, seed, **overrides)
+        data = build_pass_data(sim.pass_id, sim.reads, sim.layout)
+        frame = frame_of(data) if planar else None
+        truth_tags = {k.upper(): v for k, v in sim.truth["tags"].items()}
+        read = [e for e in data.epcs() if e in truth_tags]
+        bound = np.array([tag_crlb_m(sim, e) for e in read]).reshape(-1, 3)
+        if planar:
+            bound = planar_crlb(bound, frame)
+        n_reads = sum(g.n for g in data.groups)
+        reads_per_epc: dict[str, int] = {}
+        for g in data.groups:
+            reads_per_epc[g.epc] = reads_per_epc.get(g.epc, 0) + g.n
+        for name in plugins:
+            progress(f"{preset} seed {seed}: {name} on {len(read)} tags, {n_reads} reads")
+            score = scores[name]
+            try:
+                result, seconds = run_one(name, data, registry)
+            except Exception as exc:  # one plugin's failure is a result, not the end of the benchmark
+                score.failures.append(f"seed {seed}: {type(exc).__name__}: {exc}")
+                progress(f"  failed: {type(exc).__name__}: {exc}")
+                continue
+            estimates = {t.epc: np.asarray(t.position_m, float) for t in result.tags}
+            _, err = tag_errors_m(estimates, truth_tags, frame)
+            score.errors_m.append(err)
+            score.crlb_m.append(bound)
+            score.tags_read += len(read)
+            score.tags_located += err.shape[0]
+            score.seconds += seconds
+            score.reads += n_reads
+            if preset in OBJECT_PRESETS:
+                items = {i.item_id: i for i in result.items}
+                for item in sim.layout["items"]:
+                    iid = item["item_id"]
+                    est = items.get(iid)
+                    score.objects.append(score_object(
+                        iid, target_array(item["tags"], reads_per_epc), truth_tags, sim.truth["items"][iid],
+                        estimates, None if est is None else np.asarray(est.position_m, float),
+                        None if est is None else est.orientation,
+                    ))
+    return scores
+
+
+def bench_adarf(plugins: list[str], registry: PluginRegistry,
+                limit: int | None) -> tuple[dict[str, Score], int] | None:
+    passes = list(adarf_passes())
+    if not passes:
+        progress(f"real data absent at {ADARF_DIR}: AdaRF skipped")
+        return None
+    if limit is not None:
+        passes = passes[:limit]
+    scores = {p: Score(("along", "depth")) for p in plugins}
+    for rp in passes:
+        data = build_pass_data(rp.truth.get("pass_id", rp.name), rp.reads, rp.layout)
+        truth_tags = {k.upper(): v for k, v in rp.truth["tags"].items()}
+        frame = frame_of(data) if rp.truth.get("plane_2d") else None
+        read = [e for e in data.epcs() if e in truth_tags]
+        n_reads = sum(g.n for g in data.groups)
+        for name in plugins:
+            progress(f"adarf {rp.name}: {name} on {len(read)} tags, {n_reads} reads")
+            score = scores[name]
+            try:
+                result, seconds = run_one(name, data, registry)
+            except Exception as exc:
+                score.failures.append(f"{rp.name}: {type(exc).__name__}: {exc}")
+                progress(f"  failed: {type(exc).__name__}: {exc}")
+                continue
+            estimates = {t.epc: np.asarray(t.position_m, float) for t in result.tags}
+            _, err = tag_errors_m(estimates, truth_tags, frame)
+            score.errors_m.append(err)
+            score.tags_read += len(read)
+            score.tags_located += err.shape[0]
+            score.seconds += seconds
+            score.reads += n_reads
+    return scores, len(passes)
+
+
+def cm(values: np.ndarray, digits: int = 1) -> str:
+    return " / ".join("-" if not np.isfinite(v) else f"{100 * v:.{digits}f}" for v in np.atleast_1d(values))
+
+
+def rate(score: Score) -> str:
+    return f"{score.reads / score.seconds:,.0f}" if score.seconds > 0 else "-"
+
+
+def per_tag_table(results: dict[str, dict[str, Score]]) -> str:
+    lines = [
+        "| preset | plugin | tags located | axes | median abs error (cm) | P80 (cm) | P90 (cm) "
+        "| error norm median / P90 (cm) | CRLB median (cm) | paper target | time (s) | reads/s |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for preset, scores in results.items():
+        for name, s in scores.items():
+            if s.failures and not s.errors_m:
+                lines.append(f"| {preset} | {name} | failed: {s.failures[0]} |" + " |" * 9)
+                continue
+            e = np.abs(s.all_errors())
+            p = percentiles(e)
+            norm = percentiles(np.linalg.norm(e, axis=1)) if e.shape[0] else np.full(3, np.nan)
+            crlb = np.median(s.all_crlb(), axis=0) if s.all_crlb().shape[0] else np.full(len(s.axes), np.nan)
+            target = "-"
+            if preset in TAG_TARGETS:
+                limits, share, text = TAG_TARGETS[preset]
+                got = share_within(e, limits)
+                verdict = "met" if got >= share else "not met"
+                target = f"{100 * got:.0f} % within ({text}): {verdict}"
+            fails = f" ({len(s.failures)} runs failed)" if s.failures else ""
+            lines.append(
+                f"| {preset} | {name} | {s.tags_located}/{s.tags_read}{fails} | {'/'.join(s.axes)} | {cm(p[0])} "
+                f"| {cm(p[1])} | {cm(p[2])} | {cm(norm[[0, 2]])} | {cm(crlb, 2)} | {target} | {s.seconds:.1f} "
+                f"| {rate(s)} |"
+            )
+    return "\n".join(lines)
+
+
+def adarf_table(scores: dict[str, Score], n_passes: int) -> str:
+    lines = [
+        "| method | tags located | along-track median / P90 (cm) | depth median / P90 (cm) "
+        "| depth bias, mean signed (cm) | time (s) | reads/s |",
+        "|---|---|---|---|---|---|---|",
+        f"| {ADARF_REFERENCE} |",
+    ]
+    for name, s in scores.items():
+        e = s.all_errors()
+        if e.shape[0] == 0:
+            why = s.failures[0] if s.failures else "no tag located"
+            lines.append(f"| {name} ({n_passes} experiments) | 0/{s.tags_read}: {why} | - | - | - | - | - |")
+            continue
+        a = percentiles(np.abs(e), (50, 90))
+        lines.append(
+            f"| {name} ({n_passes} experiments) | {s.tags_located}/{s.tags_read} | {cm(a[:, 0])} | {cm(a[:, 1])} "
+            f"| {100 * e[:, 1].mean():+.1f} | {s.seconds:.1f} | {rate(s)} |"
+        )
+    return "\n".join(lines)
+
+
+def objects_table(results: dict[str, dict[str, Score]]) -> str:
+    lines = [
+        "| preset | plugin | boxes (item located) | centroid error mean (cm) | target-array centre error mean (cm) "
+        "| up axis correct | yaw error median (deg) | paper |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for preset in OBJECT_PRESETS:
+        for name, s in results.get(preset, {}).items():
+            objs = s.objects
+            if not objs:
+                lines.append(f"| {preset} | {name} | 0 | - | - | - | - | {'; '.join(s.failures[:1]) or '-'} |")
+                continue
+            cen = np.array([o.centroid_error_m for o in objs])
+            arr = np.array([o.array_centre_error_m for o in objs])
+            ups = [o.up_axis_correct for o in objs if o.up_axis_correct is not None]
+            yaw = np.array([o.yaw_error_rad for o in objs if np.isfinite(o.yaw_error_rad)])
+            paper = []
+            if preset in CENTROID_TARGET_M and name == "3dloc":
+                paper.append(f"centroid <= {100 * CENTROID_TARGET_M[preset]:.1f} cm")
+            if name in ARRAY_CENTRE_TARGET_M.get(preset, {}):
+                paper.append(f"array centre {100 * ARRAY_CENTRE_TARGET_M[preset][name]:.1f} cm")
+            located = int(np.isfinite(cen).sum())
+            lines.append(
+                f"| {preset} | {name} | {len(objs)} ({located}) "
+                f"| {cm(np.nanmean(cen)) if located else '-'} "
+                f"| {cm(np.nanmean(arr)) if np.isfinite(arr).any() else '-'} "
+                f"| {f'{100 * np.mean(ups):.0f} %' if ups else 'no orientation'} "
+                f"| {f'{np.degrees(np.median(yaw)):.1f}' if yaw.size else '-'} | {'; '.join(paper) or '-'} |"
+            )
+    return "\n".join(lines)
+
+
+def speed_table(results: dict[str, dict[str, Score]]) -> str | None:
+    rows = []
+    for preset, scores in results.items():
+        m, h = scores.get("mrl"), scores.get("hologram")
+        if m is None or h is None or m.seconds <= 0 or h.seconds <= 0:
+            continue
+        rm, rh = m.reads / m.seconds, h.reads / h.seconds
+        rows.append(f"| {preset} | {rm:,.0f} | {rh:,.0f} | {rm / rh:.1f} |")
+    if not rows:
+        return None
+    head = ["| preset | mrl reads/s | hologram reads/s | mrl / hologram |", "|---|---|---|---|"]
+    return "\n".join(head + rows)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--plugins", help="comma-separated plugin names (default: every installed plugin)")
+    parser.add_argument("--presets", default=",".join(PRESETS), help="comma-separated simulator presets")
+    parser.add_argument("--seeds", type=int, default=3, help="simulated passes per preset (default 3)")
+    parser.add_argument("--boxes", type=int, default=20,
+                        help="3DLoc presets: boxes in random orientations, one pass each (default 20)")
+    parser.add_argument("--quick", action="store_true", help="1 seed, 5 boxes, 2 AdaRF experiments")
+    parser.add_argument("--no-write", action="store_true", help="print the tables, leave the docs alone")
+    args = parser.parse_args(argv)
+    command = "python tests/benchmarks/bench_accuracy.py" + "".join(
+        f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv))
+    seeds = 1 if args.quick else args.seeds
+    boxes = 5 if args.quick else args.boxes
+
+    registry = installed()
+    registry.report_errors()
+    plugins = select_plugins(registry, args.plugins.split(",") if args.plugins else None)
+    if not plugins:
+        progress("no plugin to benchmark")
+        return 1
+    presets = [p for p in args.presets.split(",") if p]
+    started = time.perf_counter()
+    results: dict[str, dict[str, Score]] = {}
+    for preset in presets:
+        n = boxes if preset in OBJECT_PRESETS else seeds
+        results[preset] = bench_preset(preset, range(1, n + 1), plugins, registry, {})
+    adarf = bench_adarf(plugins, registry, 2 if args.quick else None)
+    elapsed = time.perf_counter() - started
+
+    header = f"Command: `.venv/bin/python {command[len('python '):]}` ({elapsed / 60:.1f} min on this machine)\n\n"
+    per_tag = header + (
+        "Absolute error per axis over all located tags; `along/depth` presets lie in one sweep's plane and "
+        "are scored along the track and in distance from it. CRLB: median over read tags of the per-axis "
+        "Cramér-Rao bound (`shelfscan.sim.crlb.tag_crlb_m`, the simulator's own noise). Time: plugin run "
+        "time summed over passes; reads/s = reads handed to the plugin / that time.\n\n" + per_tag_table(results))
+    print(per_tag)
+    blocks = {("accuracy.md", "per-tag"): per_tag}
+    if adarf is not None:
+        adarf_scores, n_passes = adarf
+        text = header + (f"{n_passes} AdaRF test experiments (one antenna, 50 stops 2 cm apart, 8 channels); scored "
+                         "along the track and in depth from it (`plane_2d`).\n\n" + adarf_table(adarf_scores, n_passes))
+        print(text)
+        blocks[("accuracy.md", "adarf")] = text
+    if any(p in results for p in OBJECT_PRESETS):
+        text = header + (
+            "One box a pass in a random orientation. Target array: the box's tag array with the most reads. "
+            "Array centre = mean of the plugin's located tags of that array (the hologram locates tags "
+            "only; it has no orientation, and its item position is the mean of its located tags).\n\n"
+            + objects_table(results))
+        print(text)
+        blocks[("accuracy.md", "objects")] = text
+    speed = speed_table(results)
+    if speed is not None:
+        text = header + "The MRL paper's speed claim: the same passes as the per-tag table.\n\n" + speed
+        print(text)
+        blocks[("benchmarks.md", "localize-speed")] = text
+    if not args.no_write:
+        for (page, name), body in blocks.items():
+            replace_block(page, name, body)
+            progress(f"wrote block {name} of docs/{page}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""The tutorial's example localizer (docs/writing-a-plugin.md)."""

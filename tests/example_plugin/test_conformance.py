@@ -1,0 +1,57 @@
+"""The tutorial's example plugin passes the same conformance suite as the shipped plugins."""
+
+from __future__ import annotations
+
+import sys
+import tomllib
+from importlib import import_module
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+HERE = Path(__file__).resolve().parent
+# The distribution is not installed into the test venv (tests never pick up installed plugins);
+# import it from its folder, as `pip install -e tests/example_plugin` would.
+sys.path.insert(0, str(HERE))
+
+from shelfscan.localize.conformance import check_localizer  # noqa: E402
+from shelfscan.localize.prepare import build_pass_data  # noqa: E402
+from shelfscan.localize.scenes import make_scene  # noqa: E402
+from shelfscan_phasediff.plugin import PhaseDiffLocalizer  # noqa: E402
+
+
+def test_passes_the_conformance_suite():
+    passed = check_localizer(PhaseDiffLocalizer, scene="stacked", tolerance_m=0.03)
+    assert passed == ["contract", "noiseless recovery", "translation invariance", "read order invariance",
+                      "input untouched", "degenerate input"]
+
+
+def test_entry_point_names_the_class():
+    project = tomllib.loads((HERE / "pyproject.toml").read_text())
+    target = project["project"]["entry-points"]["shelfscan.localizers"]["phasediff"]
+    module, attr = target.split(":")
+    assert getattr(import_module(module), attr) is PhaseDiffLocalizer
+    assert PhaseDiffLocalizer.name == "phasediff"
+    assert project["project"]["version"] == PhaseDiffLocalizer.version
+
+
+def test_noiseless_error_is_millimetres():
+    scene = make_scene("stacked")
+    result = PhaseDiffLocalizer().localize(build_pass_data("t", scene.reads, scene.layout), PhaseDiffLocalizer.Params())
+    errors = [np.linalg.norm(t.position_m - scene.tags_m[t.epc]) for t in result.tags]
+    assert len(errors) == len(scene.tags_m) and max(errors) < 0.005
+
+
+def test_single_straight_line_is_not_located():
+    """One antenna on a straight track cannot tell height from depth: no 3D answer is better than a guess."""
+    scene = make_scene("single")
+    result = PhaseDiffLocalizer().localize(build_pass_data("t", scene.reads, scene.layout), PhaseDiffLocalizer.Params())
+    assert result.tags == []
+    assert {n.key for n in result.not_located} == set(scene.tags_m)
+    assert all("undetermined" in n.reason for n in result.not_located)
+
+
+def test_bad_params_are_refused():
+    with pytest.raises(ValueError):
+        PhaseDiffLocalizer.Params(min_steps=1)

@@ -1,0 +1,129 @@
+"""Every kind of bad pass file, through the real CLI: one line naming the file and the place,
+a non-zero exit, and a database left exactly as it was (row counts of every table ingest writes)."""
+
+from __future__ import annotations
+
+import gzip
+
+import pytest
+from sqlalchemy import text
+
+from shelfscan.formats.mcap_pass import PassMcapWriter
+from tests.ingest.passes import csv_lines, read_fields, robot_transforms, write_csv, write_pass
+
+#: Small chunks, so a bad line late in a file comes after chunks were already written.
+SMALL_CHUNKS = {"SHELFSCAN_INGEST_CHUNK_READS": "100"}
+
+
+def row_counts(engine) -> dict[str, int]:
+    with engine.connect() as conn:
+        return {t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one() for t in ("passes", "reads", "epcs")}
+
+
+@pytest.fixture
+def seeded(shelfscan, engine, tmp_path):
+    """A database holding one good pass, so "unchanged" is not just "empty"."""
+    shelfscan("ingest", str(write_pass(tmp_path / "good.mcap", n_reads=5)))
+    return row_counts(engine)
+
+
+def assert_refused(shelfscan, engine, before, path, expected, env=None):
+    proc = shelfscan("ingest", str(path), check=False, env=env)
+    assert proc.returncode != 0, proc.stdout
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert expected in lines[0], lines[0]
+    assert proc.stdout == ""
+    assert row_counts(engine) == before
+
+
+def _csv(tmp_path, n=1100, line=None, replace=None, name="pass.csv", header=None):
+    lines = csv_lines(n)
+    if header is not None:
+        lines[0] = header
+    if line is not None:
+        fields = lines[line - 1].split(",")
+        column = lines[0].split(",").index(replace[0])
+        fields[column] = replace[1]
+        lines[line - 1] = ",".join(fields)
+    return write_csv(tmp_path / name, lines)
+
+
+CSV_CASES = {
+    "phase outside [0, 2pi)": (dict(line=1042, replace=("phase_rad", "7.9")), "pass.csv line 1042: phase_rad 7.9 is outside [0, 2*pi)"),
+    "negative phase": (dict(line=3, replace=("phase_rad", "-0.1")), "pass.csv line 3: phase_rad -0.1 is outside [0, 2*pi)"),
+    "non-numeric": (dict(line=1042, replace=("rssi_dbm", "loud")), "pass.csv line 1042: rssi_dbm 'loud' is not a number"),
+    "NaN": (dict(line=17, replace=("phase_rad", "nan")), "pass.csv line 17: phase_rad nan is not a finite number"),
+    "infinite": (dict(line=1099, replace=("antenna_x_m", "inf")), "pass.csv line 1099: antenna_x_m inf is not a finite number"),
+    "zero frequency": (dict(line=250, replace=("frequency_hz", "0")), "pass.csv line 250: frequency_hz 0 is not positive"),
+    "negative frequency": (dict(line=2, replace=("frequency_hz", "-9e8")), "pass.csv line 2: frequency_hz -900000000 is not positive"),
+    "empty required value": (dict(line=600, replace=("epc", "")), "pass.csv line 600: epc '' is not a hex EPC"),
+    "missing column": (dict(header="timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz_x,antenna_x_m,antenna_y_m,antenna_z_m"),
+                       "pass.csv line 1: missing column(s) frequency_hz"),
+}
+
+
+@pytest.mark.parametrize("case", list(CSV_CASES))
+def test_bad_csv(shelfscan, engine, seeded, tmp_path, case):
+    kwargs, expected = CSV_CASES[case]
+    assert_refused(shelfscan, engine, seeded, _csv(tmp_path, **kwargs), expected, env=SMALL_CHUNKS)
+
+
+def test_short_csv_line(shelfscan, engine, seeded, tmp_path):
+    lines = csv_lines(300)
+    lines[200] = lines[200].rsplit(",", 1)[0]
+    assert_refused(shelfscan, engine, seeded, write_csv(tmp_path / "pass.csv", lines),
+                   "pass.csv line 201: expected 9 fields, found 8", env=SMALL_CHUNKS)
+
+
+def test_empty_files(shelfscan, engine, seeded, tmp_path):
+    (tmp_path / "empty.csv").write_bytes(b"")
+    assert_refused(shelfscan, engine, seeded, tmp_path / "empty.csv", "empty.csv: file is empty")
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    assert_refused(shelfscan, engine, seeded, tmp_path / "empty.mcap", "empty.mcap: file is empty")
+    write_csv(tmp_path / "header.csv", csv_lines(0))
+    assert_refused(shelfscan, engine, seeded, tmp_path / "header.csv", "header.csv: no reads after the header")
+
+
+def test_truncated_gzip_csv(shelfscan, engine, seeded, tmp_path):
+    data = gzip.compress(("\n".join(csv_lines(3000)) + "\n").encode())
+    (tmp_path / "pass.csv.gz").write_bytes(data[: len(data) // 2])
+    assert_refused(shelfscan, engine, seeded, tmp_path / "pass.csv.gz", "pass.csv.gz: corrupt or truncated gzip data")
+
+
+def test_truncated_mcap(shelfscan, engine, seeded, tmp_path):
+    data = write_pass(tmp_path / "full.mcap", n_reads=400).read_bytes()
+    (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * 0.6)])
+    assert_refused(shelfscan, engine, seeded, tmp_path / "cut.mcap", "cut.mcap: truncated")
+
+
+def test_corrupt_mcap(shelfscan, engine, seeded, tmp_path):
+    data = bytearray(write_pass(tmp_path / "full.mcap", n_reads=400).read_bytes())
+    middle = len(data) // 2
+    data[middle:middle + 64] = bytes(64)
+    (tmp_path / "bad.mcap").write_bytes(bytes(data))
+    assert_refused(shelfscan, engine, seeded, tmp_path / "bad.mcap", "bad.mcap: corrupt")
+    (tmp_path / "text.mcap").write_text("hello")
+    assert_refused(shelfscan, engine, seeded, tmp_path / "text.mcap", "text.mcap: not an MCAP file")
+
+
+def test_mcap_without_reads(shelfscan, engine, seeded, tmp_path):
+    path = tmp_path / "noreads.mcap"
+    with PassMcapWriter(path) as w:
+        robot_transforms(w)
+    assert_refused(shelfscan, engine, seeded, path, "noreads.mcap: no messages on /rfid/reads")
+
+
+def test_mcap_without_transforms(shelfscan, engine, seeded, tmp_path):
+    path = write_pass(tmp_path / "notf.mcap", n_reads=5, transforms=False)
+    assert_refused(shelfscan, engine, seeded, path, "notf.mcap: no transforms on /tf, /tf_static or /robot/pose")
+
+
+def test_mcap_bad_read_value_names_the_message(shelfscan, engine, seeded, tmp_path):
+    extra = [dict(read_fields(k)) for k in range(300)] + [dict(read_fields(0), phase_rad=7.9)]
+    path = write_pass(tmp_path / "bad.mcap", n_reads=0, extra_reads=extra)
+    assert_refused(shelfscan, engine, seeded, path, "bad.mcap: /rfid/reads message 301: phase_rad 7.9 is outside [0, 2*pi)",
+                   env=SMALL_CHUNKS)
+    extra[7]["frequency_hz"] = float("inf")  # json.dumps writes Infinity: not JSON
+    path = write_pass(tmp_path / "inf.mcap", n_reads=0, extra_reads=extra[:10])
+    assert_refused(shelfscan, engine, seeded, path, "inf.mcap: /rfid/reads message 8: not valid JSON")

@@ -1,0 +1,9 @@
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+# The probe job kinds are imported by name, both here and in worker subprocesses (via PYTHONPATH).
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))

@@ -1,0 +1,55 @@
+"""Same seed, same pass; another seed, another pass; overrides are checked by name."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from shelfscan.errors import InputError
+from shelfscan.sim import PRESETS, simulate
+
+
+def _same(a, b) -> bool:  # type: ignore[no-untyped-def]
+    for name in a.reads:
+        x, y = a.reads[name], b.reads[name]
+        if x.dtype == object:
+            if not np.array_equal(x, y):
+                return False
+        elif not np.array_equal(x, y, equal_nan=True):
+            return False
+    return json.dumps(a.truth, sort_keys=True) == json.dumps(b.truth, sort_keys=True) and a.layout == b.layout
+
+
+@pytest.mark.parametrize("preset", ["mrl-3d", "3dloc-multipath", "aisle"])
+def test_same_seed_same_pass(preset: str) -> None:
+    assert _same(simulate(preset, 11), simulate(preset, 11))
+
+
+def test_other_seed_other_pass() -> None:
+    a, b = simulate("aisle", 1, n_bays=3), simulate("aisle", 2, n_bays=3)
+    assert a.pass_id == "SIM-aisle-1" and b.pass_id == "SIM-aisle-2"
+    assert not _same(a, b)
+
+
+def test_switching_one_part_off_leaves_the_random_draws_alone() -> None:
+    # turning multipath off must not reshuffle the scene, the route or the offsets
+    a, b = simulate("3dloc-multipath", 5), simulate("3dloc-multipath", 5, multipath=False)
+    assert a.truth["tags"] == b.truth["tags"]
+    np.testing.assert_array_equal(a.offsets.reader_phase_rad, b.offsets.reader_phase_rad)
+    np.testing.assert_array_equal(a.trajectory.reported, b.trajectory.reported)
+
+
+def test_unknown_override_is_an_input_error_naming_it() -> None:
+    with pytest.raises(InputError, match="n_boxs"):
+        simulate("3dloc-free", 1, n_boxs=3)
+    with pytest.raises(InputError, match="noise_rad"):
+        simulate("3dloc-free", 1, noise_rad=-1)
+
+
+def test_unknown_preset_lists_the_presets() -> None:
+    with pytest.raises(InputError) as info:
+        simulate("nowhere", 1)
+    for name in PRESETS:
+        assert name in str(info.value)
