@@ -91,3 +91,55 @@ def test_post_without_a_token_fails_before_collecting(tmp_path: Path, monkeypatc
         assert result.code != 0
         assert "SHELFSCAN_TOKEN" in result.stderr
         assert reader.connections == 0
+
+
+def test_post_to_the_real_api(tmp_path: Path) -> None:
+    """Contract check against the core's own ``shelfscan serve`` (docs/http-api.md)."""
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    import httpx
+
+    from llrp_helpers import invoke
+
+    db_url = f"sqlite:///{tmp_path / 'api.db'}"
+    made = invoke("--db", db_url, "token", "create", "--scope", "ingest", "--name", "llrp-test")
+    assert made.code == 0, made.stderr
+    token = json.loads(made.stdout)["token"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    log = (tmp_path / "serve.log").open("w")
+    server = subprocess.Popen(
+        [sys.executable, "-m", "shelfscan.cli.main", "--db", db_url, "serve", "--host", "127.0.0.1", "--port", str(port)],
+        stdout=log, stderr=subprocess.STDOUT,
+    )
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 60
+        while True:  # bounded wait for the server to come up, not a timing assertion
+            assert server.poll() is None, (tmp_path / "serve.log").read_text()
+            try:
+                if httpx.get(f"{base}/healthz", timeout=2).status_code == 200:
+                    break
+            except httpx.HTTPError:
+                pass
+            assert time.monotonic() < deadline, "shelfscan serve did not come up"
+            time.sleep(0.2)
+        out = tmp_path / "aisle-7.mcap"
+        with FakeReader(speedup=4) as reader:
+            result = collect(reader.address, out, "--antennas", "1,2", "--duration", "0.5", "--pass-id", "P-POST-1",
+                             "--post", base, env={"SHELFSCAN_TOKEN": token})
+        # Today's API authenticates the upload and parses the MCAP, then refuses it: a live pass
+        # holds reads only (the robot records /tf separately) and POST /v1/passes takes no poses
+        # file. Reported as a contract gap; when the API accepts it, this must become exit 0.
+        assert result.code == 6, result.stderr
+        line = result.stderr.strip().splitlines()[-1]
+        assert f"{base}/v1/passes answered 422: aisle-7.mcap: no transforms" in line
+        assert out.exists()
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+        log.close()

@@ -9,7 +9,7 @@ import pytest
 from shelfscan.errors import InputError
 
 from llrp_helpers import salvage_reads
-from shelfscan_llrp.config import ReaderSettings, parse_antennas, parse_reader, rospec_patch
+from shelfscan_llrp.config import ReaderSettings, parse_antennas, parse_reader, rospec_patch, sllurp_config
 from shelfscan_llrp.errors import ReaderRefusedError
 from shelfscan_llrp.hoptable import hop_table_from_capabilities
 from shelfscan_llrp.mcap_sink import McapSink
@@ -55,9 +55,13 @@ def test_single_target_in_a_persistent_session_is_refused_up_front() -> None:
 
 
 def test_rospec_patch_sets_n_and_keeps_the_aispec_running() -> None:
+    settings = ReaderSettings(host="r", report_every_n_tags=7)
     rospec = {"ROReportSpec": {"ROReportTrigger": "Upon_N_Tags_Or_End_Of_AISpec", "N": 0}}
-    patched = rospec_patch(ReaderSettings(host="r", report_every_n_tags=7))(rospec)
-    assert patched["ROReportSpec"]["N"] == 7
+    assert rospec_patch(settings)(rospec)["ROReportSpec"]["N"] == 7
+    # sllurp's own option would turn the AISpec stop into "after N tags"; it must stay unset.
+    config = sllurp_config(settings)
+    assert config.report_every_n_tags is None
+    assert (config.session, config.impinj_search_mode, config.reconnect) == (0, 2, False)
 
 
 def test_hop_table_lookup_is_one_based_and_in_hz() -> None:

@@ -1,0 +1,1 @@
+"""A fake Impinj reader speaking LLRP over TCP, for the collector tests (see server.py)."""

@@ -12,6 +12,7 @@ running while the client is disconnected, as the robot keeps driving.
 
 from __future__ import annotations
 
+import select
 import socket
 import struct
 import threading
@@ -130,7 +131,9 @@ class FakeReader:
 
     def _session(self, conn: socket.socket, number: int) -> None:
         conn.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-        conn.settimeout(0.005)
+        # Blocking sends: a client that reads slowly holds the reader back (a real reader buffers
+        # its reports); a send timeout here would look like a dropped connection.
+        conn.settimeout(None)
         self._note(f"connected {number}")
         conn.sendall(
             codec.message(codec.READER_EVENT_NOTIFICATION, 0, codec.reader_event_connected(self._utc_us()))
@@ -138,13 +141,12 @@ class FakeReader:
         state = _Connection(number)
         buffer = bytearray()
         while not self._stop.is_set():
-            try:
+            readable, _, _ = select.select([conn], [], [], 0.005)
+            if readable:
                 chunk = conn.recv(65536)
                 if not chunk:
                     return  # the client hung up
                 buffer.extend(chunk)
-            except TimeoutError:
-                pass
             for msg in codec.split_messages(buffer):
                 with self._cond:
                     self.received.append(Received(number, msg))
