@@ -37,7 +37,7 @@ x-worker: &worker
 
 services:
   db:
-    image: ${POSTGRES_IMAGE:-postgres:16-bookworm}
+    image: ${POSTGRES_IMAGE:-postgres:15-bookworm}
     restart: unless-stopped
     environment:
       POSTGRES_DB: shelfscan

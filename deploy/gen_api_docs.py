@@ -96,7 +96,7 @@ def render(spec: dict[str, Any], scopes: dict[tuple[str, str], str]) -> str:
     out = [INTRO, "## Endpoints", "", "| method | path | token scope | what |", "|---|---|---|---|"]
     ops = [(path, method, op) for path, item in spec["paths"].items() for method, op in item.items()]
     for path, method, op in ops:
-        anchor = f"{method}-{path}".lower().replace("/", "").replace("{", "").replace("}", "").replace("_", "-")
+        anchor = f"{method}-{path}".lower().replace("/", "").replace("{", "").replace("}", "")
         out.append(f"| {method.upper()} | [`{path}`](#{anchor}) | {scopes.get((method.upper(), path), 'none')} "
                    f"| {cell(op.get('summary'))} |")
     for path, method, op in ops:

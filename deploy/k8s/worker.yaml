@@ -1,5 +1,8 @@
 # Job workers: scale with "kubectl scale deployment/shelfscan-worker --replicas=N"; they share the
 # queue in PostgreSQL. A worker that is stopped hands its job back when its lease runs out.
+# Each pod runs the worker inside `shelfscan serve --worker`, so that it answers /readyz and
+# /healthz for its probes and /metrics with its job durations and failures. The Service selects
+# only the API pods, so no client traffic reaches these.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
@@ -18,6 +21,10 @@ spec:
       labels:
         app.kubernetes.io/name: shelfscan
         app.kubernetes.io/component: worker
+      annotations:
+        prometheus.io/scrape: "true"
+        prometheus.io/port: "8000"
+        prometheus.io/path: /metrics
     spec:
       terminationGracePeriodSeconds: 90
       securityContext:
@@ -30,30 +37,25 @@ spec:
       containers:
         - name: worker
           image: shelfscan:0.1.0
-          args: ["worker"]
+          args: ["serve", "--worker", "--host", "0.0.0.0", "--port", "8000"]
           envFrom:
             - configMapRef:
                 name: shelfscan
             - secretRef:
                 name: shelfscan-db
-          # Workers serve no HTTP (no /readyz or /healthz of their own): readiness runs the same
-          # check as the API's /readyz, database reachable and schema at head, in the container.
-          # No liveness probe: a worker whose database is away waits and carries on by itself,
-          # and one whose process dies is restarted by Kubernetes anyway.
+          ports:
+            - {name: http, containerPort: 8000}
           readinessProbe:
-            exec:
-              command:
-                - python
-                - -c
-                - |
-                  from shelfscan.config import get_settings
-                  from shelfscan.db.engine import create
-                  from shelfscan.db.migrate import current_revision, head_revision
-                  engine = create(get_settings().database_url)
-                  raise SystemExit(0 if current_revision(engine) == head_revision() else 1)
-            periodSeconds: 30
-            timeoutSeconds: 20
+            httpGet: {path: /readyz, port: http}
+            periodSeconds: 10
+            timeoutSeconds: 3
             failureThreshold: 3
+          livenessProbe:
+            httpGet: {path: /healthz, port: http}
+            initialDelaySeconds: 10
+            periodSeconds: 15
+            timeoutSeconds: 5
+            failureThreshold: 4
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

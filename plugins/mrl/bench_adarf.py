@@ -16,7 +16,6 @@ import sys
 from pathlib import Path
 
 import numpy as np
-
 from shelfscan.localize.api import PassData, ReadGroup, Sweep, as_groups
 from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
 
@@ -60,6 +59,12 @@ def load_pass(path: Path) -> PassData:
     return PassData(path.parent.name, as_groups(groups), tuple(sweeps), {}, {})
 
 
+def _depth_m(sweep: Sweep, point_m: np.ndarray) -> float:
+    """Distance of a point from the sweep line: the depth that a single straight sweep can tell."""
+    offset_m = point_m - sweep.start_m
+    return float(np.linalg.norm(offset_m - (offset_m @ sweep.direction) * sweep.direction))
+
+
 def main(argv: list[str]) -> int:
     data_dir = Path(argv[0]) if argv and "=" not in argv[0] else DATA
     overrides = dict(a.split("=", 1) for a in argv if "=" in a)
@@ -78,10 +83,7 @@ def main(argv: list[str]) -> int:
             true_m = np.array(truth["tags"][est.epc])
             sweep = data.sweeps[0]
             along_err.append(abs(sweep.along_m(est.position_m) - sweep.along_m(true_m)))
-            def depth(p):
-                off = p - sweep.start_m
-                return np.linalg.norm(off - (off @ sweep.direction) * sweep.direction)
-            depth_bias.append(depth(est.position_m) - depth(true_m))
+            depth_bias.append(_depth_m(sweep, est.position_m) - _depth_m(sweep, true_m))
             depth_err.append(abs(depth_bias[-1]))
             print(f"{pass_csv.parent.name} {est.epc[-2:]} along {along_err[-1]*100:5.1f} cm "
                   f"depth {depth_bias[-1]*100:+6.1f} cm sigma {np.round(est.sigma_m*100, 1)} {est.quality}")

@@ -16,24 +16,25 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
-import numpy as np  # noqa: E402
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "tests"))
-from mrl_synth import make_pass  # noqa: E402
-
-from shelfscan_mrl.plugin import MrlLocalizer, MrlParams  # noqa: E402
+from mrl_synth import make_pass
+from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
 
 
 def main(n_tags: int = 200, reads_per_tag: int = 4000, **params: object) -> None:
     rng = np.random.default_rng(0)
-    tags = {f"T{k:04d}": np.array([rng.uniform(0.3, 1.7), rng.uniform(0.5, 1.2), rng.uniform(0.1, 0.6)])
+    tags = {f"T{k:04d}": np.array([rng.uniform(0.3, 1.7), rng.uniform(0.5, 1.2), rng.uniform(0.6, 1.1)])
             for k in range(n_tags)}
     # reads_per_tag over two antennas: each antenna reads each tag reads_per_tag / 2 times
     duration_s = 20.0
-    data = make_pass(tags, [np.zeros(3), np.array([0.0, 0.0, 0.7])], noise_rad=0.1,
+    # two antennas 0.5 and 1.2 m above the floor (z = 0), as in the paper's 3D rig
+    data = make_pass(tags, [np.array([0.0, 0.0, 0.5]), np.array([0.0, 0.0, 1.2])], noise_rad=0.1,
                      duration_s=duration_s, rate_hz=reads_per_tag / 2 / duration_s)
     n_reads = sum(g.n for g in data.groups)
-    plugin, params = MrlLocalizer(), MrlParams(**params)
+    plugin, params = MrlLocalizer(), MrlParams.model_validate(
+        {k: (None if v in ("None", "null") else v) for k, v in params.items()})
     # CPU time of this process: a fair "one core" figure even on a machine shared with other jobs.
     best_cpu_s = best_wall_s = float("inf")
     for _ in range(3):

@@ -13,7 +13,7 @@ from sqlalchemy import func, select
 from shelfscan.db.engine import create, session_scope
 
 
-from conftest import make_tokens, start_server, stop_server
+from api_server import make_tokens, start_server, stop_server
 
 
 @pytest.fixture(params=["mrl-3d", "aisle"])

@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-
 from shelfscan.ingest.csv import iter_batches
 from shelfscan.passes.table import ReadTable, concat, make_table
 

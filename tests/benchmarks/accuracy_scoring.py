@@ -127,5 +127,5 @@ def score_object(
     truth_orientation = truth_item.get("orientation")
     if item_orientation is not None and truth_orientation is not None:
         up_ok = getattr(item_orientation, "up_axis", None) == truth_orientation["up_axis"]
-        yaw_err = float(abs(wrap_rad(float(getattr(item_orientation, "yaw_rad")) - float(truth_orientation["yaw_rad"]))))
+        yaw_err = float(abs(wrap_rad(float(item_orientation.yaw_rad) - float(truth_orientation["yaw_rad"]))))
     return ObjectScore(item_id, centroid_err, array_err, up_ok, yaw_err)

@@ -19,6 +19,7 @@ import argparse
 import shlex
 import sys
 import time
+from collections import Counter
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,9 +28,9 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from _report import replace_block  # noqa: E402
-from accuracy_data import ADARF_DIR, adarf_passes  # noqa: E402
-from accuracy_scoring import (  # noqa: E402
+from _report import replace_block
+from accuracy_data import ADARF_DIR, adarf_passes
+from accuracy_scoring import (
     ObjectScore,
     TrackFrame,
     percentiles,
@@ -39,18 +40,19 @@ from accuracy_scoring import (  # noqa: E402
     target_array,
     track_frame,
 )
-
-from shelfscan.localize.api import PassData  # noqa: E402
-from shelfscan.localize.prepare import build_pass_data  # noqa: E402
-from shelfscan.localize.registry import PluginRegistry, installed  # noqa: E402
-from shelfscan.localize.runner import localize_pass_data  # noqa: E402
-from shelfscan.sim import simulate  # noqa: E402
-from shelfscan.sim.crlb import tag_crlb_m  # noqa: E402
+from shelfscan.localize.api import PassData
+from shelfscan.localize.prepare import build_pass_data
+from shelfscan.localize.registry import PluginRegistry, installed
+from shelfscan.localize.runner import localize_pass_data
+from shelfscan.sim import simulate
+from shelfscan.sim.crlb import tag_crlb_m
 
 PRESETS = ("mrl-2d", "mrl-3d", "3dloc-free", "3dloc-multipath", "aisle")
 #: presets whose tags lie in the plane of one straight sweep: scored along track and in depth
 PLANAR_PRESETS = {"mrl-2d"}
 OBJECT_PRESETS = ("3dloc-free", "3dloc-multipath")
+#: passes per preset by default: enough tags for a P90 (the aisle has ~180 tags a pass)
+DEFAULT_SEEDS = {"mrl-2d": 3, "mrl-3d": 3, "aisle": 1}
 #: the papers' claims, as (limits per scored axis in m, share of tags that must be within them)
 TAG_TARGETS = {
     "mrl-2d": ((0.05, 0.05), 0.90, "MRL: < 5 cm per axis for >= 90 % of tags"),
@@ -80,6 +82,15 @@ class Score:
     reads: int = 0
     objects: list[ObjectScore] = field(default_factory=list)
     failures: list[str] = field(default_factory=list)
+    #: the plugin's "not located" reasons for tags, counted
+    reasons: Counter[str] = field(default_factory=Counter)
+
+    def main_reason(self) -> str:
+        """The commonest not-located reason, shortened for a table cell."""
+        if not self.reasons:
+            return ""
+        text = self.reasons.most_common(1)[0][0].replace("|", "/")
+        return f"; mostly: {text[:90]}{'...' if len(text) > 90 else ''}"
 
     def all_errors(self) -> np.ndarray:
         return np.concatenate(self.errors_m) if self.errors_m else np.zeros((0, len(self.axes)))
@@ -146,12 +157,13 @@ def bench_preset(preset: str, seeds: Sequence[int], plugins: list[str], registry
             score = scores[name]
             try:
                 result, seconds = run_one(name, data, registry)
-            except Exception as exc:  # one plugin's failure is a result, not the end of the benchmark
+            except Exception as exc:  # noqa: BLE001 - one plugin's failure is a result, not the end of the run
                 score.failures.append(f"seed {seed}: {type(exc).__name__}: {exc}")
                 progress(f"  failed: {type(exc).__name__}: {exc}")
                 continue
             estimates = {t.epc: np.asarray(t.position_m, float) for t in result.tags}
             _, err = tag_errors_m(estimates, truth_tags, frame)
+            score.reasons.update(n.reason for n in result.not_located if n.kind == "tag")
             score.errors_m.append(err)
             score.crlb_m.append(bound)
             score.tags_read += len(read)
@@ -191,12 +203,13 @@ def bench_adarf(plugins: list[str], registry: PluginRegistry,
             score = scores[name]
             try:
                 result, seconds = run_one(name, data, registry)
-            except Exception as exc:
+            except Exception as exc:  # noqa: BLE001 - as above
                 score.failures.append(f"{rp.name}: {type(exc).__name__}: {exc}")
                 progress(f"  failed: {type(exc).__name__}: {exc}")
                 continue
             estimates = {t.epc: np.asarray(t.position_m, float) for t in result.tags}
             _, err = tag_errors_m(estimates, truth_tags, frame)
+            score.reasons.update(n.reason for n in result.not_located if n.kind == "tag")
             score.errors_m.append(err)
             score.tags_read += len(read)
             score.tags_located += err.shape[0]
@@ -215,8 +228,8 @@ def rate(score: Score) -> str:
 
 def per_tag_table(results: dict[str, dict[str, Score]]) -> str:
     lines = [
-        "| preset | plugin | tags located | axes | median abs error (cm) | P80 (cm) | P90 (cm) "
-        "| error norm median / P90 (cm) | CRLB median (cm) | paper target | time (s) | reads/s |",
+        ("| preset | plugin | tags located | axes | median abs error (cm) | P80 (cm) | P90 (cm) "
+         "| error norm median / P90 (cm) | CRLB median (cm) | paper target | time (s) | reads/s |"),
         "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for preset, scores in results.items():
@@ -229,12 +242,15 @@ def per_tag_table(results: dict[str, dict[str, Score]]) -> str:
             norm = percentiles(np.linalg.norm(e, axis=1)) if e.shape[0] else np.full(3, np.nan)
             crlb = np.median(s.all_crlb(), axis=0) if s.all_crlb().shape[0] else np.full(len(s.axes), np.nan)
             target = "-"
-            if preset in TAG_TARGETS:
+            if preset in TAG_TARGETS and s.tags_read:
                 limits, share, text = TAG_TARGETS[preset]
-                got = share_within(e, limits)
+                # tags not located count as outside the limits
+                got = (share_within(e, limits) * e.shape[0] if e.shape[0] else 0.0) / s.tags_read
                 verdict = "met" if got >= share else "not met"
-                target = f"{100 * got:.0f} % within ({text}): {verdict}"
+                target = f"{100 * got:.0f} % of read tags within ({text}): {verdict}"
             fails = f" ({len(s.failures)} runs failed)" if s.failures else ""
+            if s.tags_located < s.tags_read:
+                fails += s.main_reason()
             lines.append(
                 f"| {preset} | {name} | {s.tags_located}/{s.tags_read}{fails} | {'/'.join(s.axes)} | {cm(p[0])} "
                 f"| {cm(p[1])} | {cm(p[2])} | {cm(norm[[0, 2]])} | {cm(crlb, 2)} | {target} | {s.seconds:.1f} "
@@ -245,15 +261,15 @@ def per_tag_table(results: dict[str, dict[str, Score]]) -> str:
 
 def adarf_table(scores: dict[str, Score], n_passes: int) -> str:
     lines = [
-        "| method | tags located | along-track median / P90 (cm) | depth median / P90 (cm) "
-        "| depth bias, mean signed (cm) | time (s) | reads/s |",
+        ("| method | tags located | along-track median / P90 (cm) | depth median / P90 (cm) "
+         "| depth bias, mean signed (cm) | time (s) | reads/s |"),
         "|---|---|---|---|---|---|---|",
         f"| {ADARF_REFERENCE} |",
     ]
     for name, s in scores.items():
         e = s.all_errors()
         if e.shape[0] == 0:
-            why = s.failures[0] if s.failures else "no tag located"
+            why = s.failures[0] if s.failures else "no tag located" + s.main_reason()
             lines.append(f"| {name} ({n_passes} experiments) | 0/{s.tags_read}: {why} | - | - | - | - | - |")
             continue
         a = percentiles(np.abs(e), (50, 90))
@@ -266,8 +282,8 @@ def adarf_table(scores: dict[str, Score], n_passes: int) -> str:
 
 def objects_table(results: dict[str, dict[str, Score]]) -> str:
     lines = [
-        "| preset | plugin | boxes (item located) | centroid error mean (cm) | target-array centre error mean (cm) "
-        "| up axis correct | yaw error median (deg) | paper |",
+        ("| preset | plugin | boxes (item located) | centroid error mean (cm) | target-array centre error mean (cm) "
+         "| up axis correct | yaw error median (deg) | paper |"),
         "|---|---|---|---|---|---|---|---|",
     ]
     for preset in OBJECT_PRESETS:
@@ -314,7 +330,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--plugins", help="comma-separated plugin names (default: every installed plugin)")
     parser.add_argument("--presets", default=",".join(PRESETS), help="comma-separated simulator presets")
-    parser.add_argument("--seeds", type=int, default=3, help="simulated passes per preset (default 3)")
+    parser.add_argument("--seeds", type=int, default=None,
+                        help="simulated passes per preset other than the 3DLoc ones (default: mrl-2d 3, "
+                        "mrl-3d 3, aisle 1, others 2)")
     parser.add_argument("--boxes", type=int, default=20,
                         help="3DLoc presets: boxes in random orientations, one pass each (default 20)")
     parser.add_argument("--quick", action="store_true", help="1 seed, 5 boxes, 2 AdaRF experiments")
@@ -335,7 +353,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     started = time.perf_counter()
     results: dict[str, dict[str, Score]] = {}
     for preset in presets:
-        n = boxes if preset in OBJECT_PRESETS else seeds
+        n = boxes if preset in OBJECT_PRESETS else seeds if seeds is not None else DEFAULT_SEEDS.get(preset, 2)
         results[preset] = bench_preset(preset, range(1, n + 1), plugins, registry, {})
     adarf = bench_adarf(plugins, registry, 2 if args.quick else None)
     elapsed = time.perf_counter() - started

@@ -175,6 +175,36 @@ request = function()
 end
 """
 
+#: Think time between a client's requests: wrk waits this long before each request and starts the
+#: latency clock when the request is written, so the latency excludes it.
+LUA_DELAY = """
+delay = function()
+  return %(delay_ms)d
+end
+"""
+
+
+def process_tree_cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process and its children (Linux /proc)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
+            total += (int(fields[11]) + int(fields[12])) / tick
+            todo.extend(int(c) for c in Path(f"/proc/{p}/task/{p}/children").read_text().split())
+        except (FileNotFoundError, ProcessLookupError, IndexError):
+            continue
+    return total
+
+
+def load_average() -> str:
+    try:
+        return Path("/proc/loadavg").read_text().split()[0]
+    except OSError:
+        return "?"
+
 
 def parse_wrk(out: str) -> dict[str, float]:
     def ms(value: str, unit: str) -> float:
@@ -204,6 +234,8 @@ def main() -> int:
     parser.add_argument("--connections", type=int, default=50)
     parser.add_argument("--duration", type=int, default=30, help="seconds of measured load")
     parser.add_argument("--processes", type=int, default=2, help="shelfscan serve --processes")
+    parser.add_argument("--think-ms", type=int, default=40,
+                        help="paced run: wait before each request (50 clients x 1/(40 ms + latency) ~ 1,000/s)")
     parser.add_argument("--no-docs", action="store_true", help="do not write docs/benchmarks.md")
     args = parser.parse_args()
 
@@ -236,37 +268,61 @@ def main() -> int:
         if probe.status_code != 200:
             log(f"probe request failed: {probe.status_code} {probe.text}")
             return 1
-        with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
-            script.write(LUA % {"seed": 42, "items": args.items, "token": token})
-        common = [wrk, "-t2", f"-c{args.connections}", "--latency", "-s", script.name, base]
-        log("warm-up: 5 s")
-        subprocess.run([*common[:1], "-t2", f"-c{args.connections}", "-d5s", "-s", script.name, base],
-                       check=True, capture_output=True)
-        log(f"measuring: {args.duration} s at {args.connections} connections")
-        out = subprocess.run([wrk, "-t2", f"-c{args.connections}", f"-d{args.duration}s", "--latency", "-s", script.name, base],
-                             check=True, capture_output=True, text=True).stdout
+        runs = {}
+        for name, delay_ms in (("paced", args.think_ms), ("saturated", 0)):
+            with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
+                script.write(LUA % {"seed": 42, "items": args.items, "token": token})
+                if delay_ms:
+                    script.write(LUA_DELAY % {"delay_ms": delay_ms})
+            log(f"{name}: warm-up 5 s")
+            subprocess.run([wrk, "-t2", f"-c{args.connections}", "-d5s", "-s", script.name, base], check=True,
+                           capture_output=True)
+            log(f"{name}: measuring {args.duration} s at {args.connections} connections, think time {delay_ms} ms")
+            cpu_before, load_before = process_tree_cpu_s(server.pid), load_average()
+            out = subprocess.run([wrk, "-t2", f"-c{args.connections}", f"-d{args.duration}s", "--latency", "-s",
+                                  script.name, base], check=True, capture_output=True, text=True).stdout
+            print(out)
+            r = parse_wrk(out)
+            r["cpu_ms"] = 1000.0 * (process_tree_cpu_s(server.pid) - cpu_before) / r["requests"] if r["requests"] else float("nan")
+            r["load"] = f"{load_before} / {load_average()}"
+            r["think_ms"] = delay_ms
+            runs[name] = r
     finally:
         server.terminate()
         try:
             server.wait(timeout=30)
         except subprocess.TimeoutExpired:
             server.kill()
-    print(out)
-    r = parse_wrk(out)
-    ok = r["non_2xx"] == 0 and r["socket_errors"] == 0
-    verdict = ("met" if r.get("p99_ms", 1e9) < 20 and r["rps"] >= 1000 else "NOT met")
-    table = f"""Command: `.venv/bin/python tests/benchmarks/bench_fetch.py --items {args.items} --connections {args.connections} --duration {args.duration} --processes {args.processes}`
+    paced = runs["paced"]
+    ok = all(r["non_2xx"] == 0 and r["socket_errors"] == 0 for r in runs.values())
+    verdict = "met" if paced.get("p99_ms", 1e9) < 20 and paced["rps"] >= 1000 else "NOT met"
 
-`GET /v1/locations/{{item_id}}` for uniformly random items (with a `read` token), {args.items:,} items positioned
-in PostgreSQL (bulk-loaded with COPY), `shelfscan serve --processes {args.processes}` on 127.0.0.1, load from
-wrk with 2 threads and {args.connections} connections for {args.duration} s after a 5 s warm-up, all on the same
-{os.cpu_count()}-core machine ({platform.processor() or platform.machine()}); measured {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.
+    def row(name: str, r: dict) -> str:  # type: ignore[type-arg]
+        return (f"| {name} | {r['think_ms']} | {r.get('p50_ms', float('nan')):.2f} | {r.get('p90_ms', float('nan')):.2f} | "
+                f"{r.get('p99_ms', float('nan')):.2f} | {r['rps']:.0f} | {r['requests']:.0f} | "
+                f"{r['non_2xx'] + r['socket_errors']:.0f} | {r['cpu_ms']:.2f} | {r['load']} |")
 
-| items | clients | p50 (ms) | p75 (ms) | p90 (ms) | p99 (ms) | requests/s | requests | errors |
-|---:|---:|---:|---:|---:|---:|---:|---:|---:|
-| {args.items:,} | {args.connections} | {r.get('p50_ms', float('nan')):.2f} | {r.get('p75_ms', float('nan')):.2f} | {r.get('p90_ms', float('nan')):.2f} | {r.get('p99_ms', float('nan')):.2f} | {r['rps']:.0f} | {r['requests']:.0f} | {r['non_2xx'] + r['socket_errors']:.0f} |
+    table = f"""Command: `.venv/bin/python tests/benchmarks/bench_fetch.py --items {args.items} --connections {args.connections} --duration {args.duration} --processes {args.processes} --think-ms {args.think_ms}`
 
-Target (p99 under 20 ms and at least 1,000 requests/s): **{verdict}**.
+`GET /v1/locations/{{item_id}}` for uniformly random items (with a `read` token); {args.items:,} items positioned in
+PostgreSQL (bulk-loaded with COPY); `shelfscan serve --processes {args.processes}` on 127.0.0.1; load from wrk
+(2 threads, {args.connections} connections = clients, {args.duration} s after a 5 s warm-up), all on the same
+{os.cpu_count()}-core machine; measured {datetime.now(UTC):%Y-%m-%d %H:%M} UTC.
+
+- **paced**: each client waits {args.think_ms} ms before each request (think time, not counted in the latency), so 50
+  clients ask for about 1,000 requests/s: the latency a picking robot sees at that load.
+- **saturated**: no think time; each client sends its next request as soon as the answer arrives, so requests/s is
+  the most the server delivers and the latency is mostly queueing (Little's law: clients / throughput).
+
+| run | think time (ms) | p50 (ms) | p90 (ms) | p99 (ms) | requests/s | requests | errors | server CPU per request (ms) | load avg before / after |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|---|
+{row("paced", runs["paced"])}
+{row("saturated", runs["saturated"])}
+
+Target (paced run: p99 under 20 ms at 1,000 requests/s or more): **{verdict}**.
+Server CPU counts both server processes (user + system), not PostgreSQL or wrk. The load average is the 1-minute
+one of the whole machine: above {os.cpu_count()} it means other work competed for the cores during the run, and
+the latencies include that wait.
 """
     if not ok:
         table += "\nSome requests failed (non-2xx or socket errors): the numbers above are not valid.\n"

@@ -21,7 +21,6 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import replace_block  # noqa: E402
-
 from shelfscan.sim import simulate  # noqa: E402
 from shelfscan.sim.writer import write_csv, write_json, write_mcap  # noqa: E402
 
@@ -30,6 +29,11 @@ def _timed(fn, *args, **kw):  # type: ignore[no-untyped-def]
     wall, cpu = time.perf_counter(), time.process_time()
     value = fn(*args, **kw)
     return value, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _write_json_files(sim, out: Path) -> None:  # type: ignore[no-untyped-def]
+    write_json(sim.layout, out / "layout.json")
+    write_json(sim.truth, out / "truth.json")
 
 
 def main() -> None:
@@ -44,21 +48,32 @@ def main() -> None:
     for preset in args.presets:
         print(f"{preset}: generating ...", file=sys.stderr, flush=True)
         sim, gen_wall, gen_cpu = _timed(simulate, preset, args.seed)
-        row = {"preset": preset, "reads": sim.n_reads, "tags": len(sim.truth["tags"]),
-               "items": len(sim.layout["items"]), "gen_wall": gen_wall, "gen_cpu": gen_cpu}
+        row = {
+            "preset": preset,
+            "reads": sim.n_reads,
+            "tags": len(sim.truth["tags"]),
+            "items": len(sim.layout["items"]),
+            "gen_wall": gen_wall,
+            "gen_cpu": gen_cpu,
+        }
         print(f"{preset}: {sim.n_reads} reads in {gen_wall:.1f} s wall, {gen_cpu:.1f} s CPU", file=sys.stderr)
         if not args.no_write:
             with tempfile.TemporaryDirectory() as tmp:
                 out = Path(tmp)
-                _, json_wall, _ = _timed(lambda: (write_json(sim.layout, out / "layout.json"),
-                                                  write_json(sim.truth, out / "truth.json")))
+                _, json_wall, _ = _timed(_write_json_files, sim, out)
                 _, csv_wall, csv_cpu = _timed(write_csv, sim, out / "pass.csv")
                 print(f"{preset}: pass.csv in {csv_wall:.1f} s", file=sys.stderr, flush=True)
                 _, mcap_wall, mcap_cpu = _timed(write_mcap, sim, out / "pass.mcap")
                 print(f"{preset}: pass.mcap in {mcap_wall:.1f} s", file=sys.stderr, flush=True)
-                row.update(json_wall=json_wall, csv_wall=csv_wall, csv_cpu=csv_cpu, mcap_wall=mcap_wall,
-                           mcap_cpu=mcap_cpu, csv_mb=(out / "pass.csv").stat().st_size / 1e6,
-                           mcap_mb=(out / "pass.mcap").stat().st_size / 1e6)
+                row.update(
+                    json_wall=json_wall,
+                    csv_wall=csv_wall,
+                    csv_cpu=csv_cpu,
+                    mcap_wall=mcap_wall,
+                    mcap_cpu=mcap_cpu,
+                    csv_mb=(out / "pass.csv").stat().st_size / 1e6,
+                    mcap_mb=(out / "pass.mcap").stat().st_size / 1e6,
+                )
         rows.append(row)
         del sim
 
@@ -66,13 +81,16 @@ def main() -> None:
         return format(row[key], fmt) if key in row else "-"
 
     lines = [
-        f"Command: `.venv/bin/python tests/benchmarks/bench_simulator.py --presets {' '.join(args.presets)}"
+        "Command: `.venv/bin/python tests/benchmarks/bench_simulator.py "
+        f"--presets {' '.join(args.presets)}"
         f"{' --no-write' if args.no_write else ''}` (seed {args.seed}; {platform.python_implementation()} "
-        f"{platform.python_version()}, {os.cpu_count()} cores, run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}).",
-        "Wall-clock and CPU seconds; the machine was shared with other work, so wall time can exceed CPU time.",
+        f"{platform.python_version()}, {os.cpu_count()} cores, "
+        f"run {time.strftime('%Y-%m-%d %H:%M UTC', time.gmtime())}).",
+        "Wall-clock and CPU seconds; the machine was shared with other work, "
+        "so wall time can exceed CPU time.",
         "",
-        "| preset | reads | tags | items | generate wall s | generate CPU s | reads/s (CPU) | pass.csv s (CPU) | "
-        "pass.mcap s (CPU) | csv MB | mcap MB |",
+        "| preset | reads | tags | items | generate wall s | generate CPU s | reads/s (CPU) "
+        "| pass.csv s (CPU) | pass.mcap s (CPU) | csv MB | mcap MB |",
         "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:

@@ -7,15 +7,14 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from sqlalchemy import Engine
-
 from shelfscan.db.engine import create
+from sqlalchemy import Engine
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:
     sys.path.insert(0, str(HERE))
 
-from _deploy_pg import drop_pg_database, new_pg_database, pg_url  # noqa: E402
+from _deploy_pg import drop_pg_database, new_pg_database, pg_url
 
 
 @pytest.fixture

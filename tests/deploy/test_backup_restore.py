@@ -6,13 +6,12 @@ import shutil
 import subprocess
 
 import pytest
-from sqlalchemy import select
-from sqlalchemy.engine import make_url
-
+from _deploy_pg import drop_pg_database, new_pg_database, pg_url
+from _deploy_seed import T0, counts, seed, tables
 from shelfscan.db.engine import create
 from shelfscan.db.migrate import current_revision, head_revision
-from _deploy_seed import T0, counts, seed, tables
-from _deploy_pg import drop_pg_database, new_pg_database, pg_url
+from sqlalchemy import select
+from sqlalchemy.engine import make_url
 
 pytestmark = pytest.mark.postgres
 

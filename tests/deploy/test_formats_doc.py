@@ -7,12 +7,13 @@ import re
 from pathlib import Path
 
 import pytest
+from _deploy_cli import run_cli
 
 DOC = (Path(__file__).resolve().parents[2] / "docs" / "formats.md").read_text()
 
 
 def _blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", DOC, flags=re.S)
+    return re.findall(rf"```{lang}\n(.*?)```", DOC, flags=re.DOTALL)
 
 
 def _shown_output(after: str) -> dict:
@@ -21,26 +22,26 @@ def _shown_output(after: str) -> dict:
     return json.loads(next(line[2:] for line in block.splitlines() if line.startswith("# {")))
 
 
-def test_mcap_writer_example_ingests_without_rejects(shelfscan, tmp_path, monkeypatch):
+def test_mcap_writer_example_ingests_without_rejects(db_url, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    exec(compile(next(b for b in _blocks("python") if "Writer(f)" in b), "formats.md", "exec"), {})
-    out = json.loads(shelfscan("ingest", str(tmp_path / "pass.mcap")).stdout)
+    exec(compile(next(b for b in _blocks("python") if "Writer(f)" in b), "formats.md", "exec"), {})  # noqa: S102 - the doc's own example
+    out = run_cli(db_url, "ingest", str(tmp_path / "pass.mcap"))
     assert out == _shown_output("shelfscan ingest pass.mcap")
 
 
-def test_csv_example_ingests(shelfscan, tmp_path):
+def test_csv_example_ingests(db_url, tmp_path):
     path = tmp_path / "pass.csv"
     path.write_text(_blocks("csv")[0])
-    out = json.loads(shelfscan("ingest", str(path), "--pass-id", "P-20261213-A01").stdout)
+    out = run_cli(db_url, "ingest", str(path), "--pass-id", "P-20261213-A01")
     assert out["reads_stored"] == 3 and out["reads_rejected"] == 0
 
 
-def test_layout_example_imports_as_shown(shelfscan, tmp_path):
+def test_layout_example_imports_as_shown(db_url, tmp_path):
     path = tmp_path / "layout.json"
     path.write_text(next(b for b in _blocks("json") if '"slots"' in b))
     shown = _shown_output("shelfscan layout import layout.json")
-    assert json.loads(shelfscan("layout", "import", str(path)).stdout) == shown
-    assert json.loads(shelfscan("layout", "import", str(path)).stdout) == shown  # twice changes nothing
+    assert run_cli(db_url, "layout", "import", str(path)) == shown
+    assert run_cli(db_url, "layout", "import", str(path)) == shown  # twice changes nothing
 
 
 @pytest.mark.parametrize("needle", ['"item_id": "BOX-000007", "position_m"', '"epc": "E28011606000020912345678", "position_m"',

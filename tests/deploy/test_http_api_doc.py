@@ -7,7 +7,6 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
-
 from shelfscan.api.app import create_app
 from shelfscan.auth.service import create_token
 from shelfscan.config import Settings

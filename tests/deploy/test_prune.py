@@ -2,16 +2,15 @@
 
 from __future__ import annotations
 
-import json
 from datetime import timedelta
 
 import pytest
-from sqlalchemy import select, update
-
+from _deploy_cli import run_cli
+from _deploy_seed import READS_PER_PASS, T0, counts, reads_of, seed, tables
 from shelfscan.errors import InputError
 from shelfscan.retention.duration import parse_age
 from shelfscan.retention.service import prune_configured, prune_reads
-from _deploy_seed import READS_PER_PASS, T0, counts, reads_of, seed, tables
+from sqlalchemy import select, update
 
 NOW = T0 + timedelta(days=45)
 
@@ -92,13 +91,13 @@ def test_setting_drives_the_nightly_step(engine):
         prune_configured(engine, "thirty days", now=NOW)
 
 
-def test_cli_prune(engine, shelfscan):
+def test_cli_prune(engine, db_url):
     keys = _two_passes(engine)
-    # The seeded passes are in 2026-10; "older than 1 day" from the real clock covers both.
-    dry = json.loads(shelfscan("prune", "--older-than", "1d", "--dry-run").stdout)
+    # The seeded passes are in 2026-10/11; "older than 1 day" from the real clock covers both.
+    dry = run_cli(db_url, "prune", "--older-than", "1d", "--dry-run")
     assert dry["dry_run"] is True and dry["passes_pruned"] == 2
     assert reads_of(engine, keys["P-OLD"]) == READS_PER_PASS
-    out = json.loads(shelfscan("prune", "--older-than", "1d").stdout)
+    out = run_cli(db_url, "prune", "--older-than", "1d")
     assert out["passes_pruned"] == 2 and out["reads_deleted"] == 2 * READS_PER_PASS
     assert counts(engine)["reads"] == 0 and counts(engine)["item_estimates"] == 4
 
@@ -109,3 +108,18 @@ def test_cli_prune_bad_age_changes_nothing(engine, shelfscan):
     assert proc.returncode != 0
     assert proc.stderr.strip().count("\n") == 0 and "--older-than 'thirty' is not an age" in proc.stderr
     assert reads_of(engine, keys["P-OLD"]) == READS_PER_PASS
+
+
+def test_nightly_job_prunes_by_the_setting(engine):
+    from shelfscan.config import Settings
+    from shelfscan.reports.nightly import run_nightly
+
+    keys = _two_passes(engine)
+    url = engine.url.render_as_string(hide_password=False)
+    kept = run_nightly(engine, Settings(database_url=url, reads_retention=None), schedule="manual")
+    assert kept["pruned"] is None and reads_of(engine, keys["P-OLD"]) == READS_PER_PASS
+    # The nightly job prunes against the real clock: both seeded passes (2026-10/11) are over a day old.
+    out = run_nightly(engine, Settings(database_url=url, reads_retention="1d"), schedule="manual",
+                      period="retention-test")
+    assert out["pruned"]["passes_pruned"] == 2
+    assert counts(engine)["reads"] == 0 and counts(engine)["item_estimates"] == 4

@@ -18,13 +18,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from sqlalchemy import create_engine, text
-
 from _deploy_pg import drop_pg_database, new_pg_database, pg_url
+from sqlalchemy import create_engine, text
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "benchmarks"))
-from _report import replace_block  # noqa: E402
+from _report import replace_block
 
 pytestmark = [pytest.mark.slow, pytest.mark.postgres]
 
@@ -94,7 +93,7 @@ def vacuum(url: str) -> None:
 
 def shelfscan(url: str, *args: str) -> dict:
     proc = subprocess.run([sys.executable, "-m", "shelfscan.cli.main", "--db", url, *args],
-                          capture_output=True, text=True, timeout=1800)
+                          capture_output=True, text=True, timeout=1800, check=False)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
@@ -109,7 +108,7 @@ def measure(url: str, sizes, csv_path: Path) -> dict:
     pruned = sizes(url)
     vacuum(url)
     vacuumed = sizes(url)
-    per_m = lambda key, a: (a[key] - before[key]) * 1e6 / N_READS / 2**20  # noqa: E731
+    per_m = lambda key, a: (a[key] - before[key]) * 1e6 / N_READS / 2**20
     return {
         "table": per_m("reads_table", after), "indexes": per_m("reads_indexes", after),
         "database": per_m("database", after), "bytes_per_read": (after["database"] - before["database"]) / N_READS,
@@ -130,21 +129,21 @@ def test_storage_per_million_reads(tmp_path):
 
     lines = [
         f"`{COMMAND}`", "",
-        f"One pass of {N_READS:,} reads of {N_TAGS:,} tags through two antennas, with boresight and channel index "
-        f"(the simulator's CSV columns; the CSV itself is {csv_mib:.0f} MiB), ingested with `shelfscan ingest`. "
-        "MiB per million reads:", "",
-        "| database | `reads` table | its indexes | whole database growth | bytes per read "
-        "| growth left after `shelfscan prune` | after prune + `VACUUM` |",
+        (f"One pass of {N_READS:,} reads of {N_TAGS:,} tags through two antennas, with boresight and channel index "
+         f"(the simulator's CSV columns; the CSV itself is {csv_mib:.0f} MiB), ingested with `shelfscan ingest`. "
+         "MiB per million reads:"), "",
+        ("| database | `reads` table | its indexes | whole database growth | bytes per read "
+         "| growth left after `shelfscan prune` | after prune + `VACUUM` |"),
         "|---|---|---|---|---|---|---|",
     ]
     for db, r in results.items():
         lines.append(f"| {db} | {r['table']:.1f} | {r['indexes']:.1f} | {r['database']:.1f} | {r['bytes_per_read']:.0f} "
                      f"| {r['after_prune']:.1f} | {r['after_vacuum']:.1f} |")
-    lines += ["", "SQLite: `dbstat` page sizes after a WAL checkpoint (the `reads` table is `WITHOUT ROWID`, so its "
+    lines += ["", ("SQLite: `dbstat` page sizes after a WAL checkpoint (the `reads` table is `WITHOUT ROWID`, so its "
               "primary key is the table itself). PostgreSQL 15: `pg_table_size` / `pg_indexes_size` / "
               "`pg_database_size` after `ANALYZE`. A prune frees the space for new reads without returning it to "
-              "the file system; `VACUUM` (SQLite) or `VACUUM reads` (PostgreSQL, which truncates the empty end of the "
-              "table) hands it back. See docs/operations.md, retention."]
+              "the file system; `VACUUM` (SQLite) or `VACUUM reads` (PostgreSQL: it truncates the emptied table; the index "
+              "pages stay allocated for reuse) hands it back. See docs/operations.md, retention.")]
     replace_block("benchmarks.md", "storage", "\n".join(lines))
     print("\n".join(lines))
     for r in results.values():

@@ -6,11 +6,10 @@ import ast
 from pathlib import Path
 
 import pytest
-from alembic.script import ScriptDirectory
-from sqlalchemy import select
-
-from shelfscan.db.migrate import alembic_config, current_revision, head_revision, migrations_dir, upgrade
 from _deploy_seed import T0, counts, reads_of, seed, tables
+from alembic.script import ScriptDirectory
+from shelfscan.db.migrate import alembic_config, current_revision, head_revision, migrations_dir, upgrade
+from sqlalchemy import select
 
 FIRST = "0001"
 

@@ -15,10 +15,10 @@ HERE = Path(__file__).resolve().parent
 # import it from its folder, as `pip install -e tests/example_plugin` would.
 sys.path.insert(0, str(HERE))
 
-from shelfscan.localize.conformance import check_localizer  # noqa: E402
-from shelfscan.localize.prepare import build_pass_data  # noqa: E402
-from shelfscan.localize.scenes import make_scene  # noqa: E402
-from shelfscan_phasediff.plugin import PhaseDiffLocalizer  # noqa: E402
+from shelfscan.localize.conformance import check_localizer
+from shelfscan.localize.prepare import build_pass_data
+from shelfscan.localize.scenes import make_scene
+from shelfscan_phasediff.plugin import PhaseDiffLocalizer
 
 
 def test_passes_the_conformance_suite():

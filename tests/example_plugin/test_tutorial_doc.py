@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import re
 import sys
 from pathlib import Path
@@ -10,13 +11,13 @@ HERE = Path(__file__).resolve().parent
 DOC = (HERE.parents[1] / "docs" / "writing-a-plugin.md").read_text()
 sys.path.insert(0, str(HERE))
 
-from shelfscan.localize import api  # noqa: E402
-from shelfscan.localize.conformance import check_localizer  # noqa: E402
-from shelfscan_phasediff.plugin import PhaseDiffLocalizer  # noqa: E402
+from shelfscan.localize import api
+from shelfscan.localize.conformance import check_localizer
+from shelfscan_phasediff.plugin import PhaseDiffLocalizer
 
 
 def _code_blocks(lang: str) -> list[str]:
-    return re.findall(rf"```{lang}\n(.*?)```", DOC, flags=re.S)
+    return re.findall(rf"```{lang}\n(.*?)```", DOC, flags=re.DOTALL)
 
 
 def test_every_parameter_is_documented():
@@ -53,7 +54,9 @@ def test_contract_names_in_the_doc_exist():
 
 
 def test_every_conformance_check_is_explained():
-    passed = check_localizer(PhaseDiffLocalizer, scene="stacked", tolerance_m=0.03)
+    # The names check_localizer reports, read from its source rather than by running the suite again.
+    passed = re.findall(r'passed\.append\("([^"]+)"\)', inspect.getsource(check_localizer))
+    assert len(passed) >= 6
     table = DOC[DOC.index("| check | what it asks |"):]
     for name in passed:
         assert f"| {name} |" in table, f"conformance check {name!r} is not in the tutorial's table"

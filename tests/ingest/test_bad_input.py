@@ -1,12 +1,22 @@
 """Every kind of bad pass file, through the real CLI: one line naming the file and the place,
-a non-zero exit, and a database left exactly as it was (row counts of every table ingest writes)."""
+a non-zero exit, and a database left exactly as it was (row counts of every table ingest writes).
+
+The full matrix runs the CLI's real entry point (``shelfscan.cli.main.main``) in this process,
+because a subprocess per case costs seconds of imports; one case of each kind also runs through
+the ``shelfscan`` subprocess fixture.
+"""
 
 from __future__ import annotations
 
 import gzip
+import sys
+from types import SimpleNamespace
 
 import pytest
 from sqlalchemy import text
+
+from shelfscan.cli.main import main
+from shelfscan.config import get_settings
 
 from shelfscan.formats.mcap_pass import PassMcapWriter
 from tests.ingest.passes import csv_lines, read_fields, robot_transforms, write_csv, write_pass
@@ -21,14 +31,41 @@ def row_counts(engine) -> dict[str, int]:
 
 
 @pytest.fixture
-def seeded(shelfscan, engine, tmp_path):
+def cli(db_url, monkeypatch, capsys):
+    """``cli(*args, env=None)``: the real ``shelfscan`` entry point in-process -> returncode, stdout, stderr."""
+
+    def run(*args: str, check: bool = True, env: dict | None = None) -> SimpleNamespace:
+        monkeypatch.setenv("SHELFSCAN_DATABASE_URL", db_url)
+        for key, value in (env or {}).items():
+            monkeypatch.setenv(key, value)
+        monkeypatch.setattr(sys, "argv", ["shelfscan", *args])
+        get_settings.cache_clear()
+        capsys.readouterr()
+        code = 0
+        try:
+            main()
+        except SystemExit as exc:
+            code = exc.code if isinstance(exc.code, int) else 1
+        finally:
+            for key in env or {}:
+                monkeypatch.delenv(key)
+            get_settings.cache_clear()
+        out = capsys.readouterr()
+        return SimpleNamespace(returncode=code, stdout=out.out, stderr=out.err)
+
+    yield run
+    get_settings.cache_clear()
+
+
+@pytest.fixture
+def seeded(cli, engine, tmp_path):
     """A database holding one good pass, so "unchanged" is not just "empty"."""
-    shelfscan("ingest", str(write_pass(tmp_path / "good.mcap", n_reads=5)))
+    assert cli("ingest", str(write_pass(tmp_path / "good.mcap", n_reads=5))).returncode == 0
     return row_counts(engine)
 
 
-def assert_refused(shelfscan, engine, before, path, expected, env=None):
-    proc = shelfscan("ingest", str(path), check=False, env=env)
+def assert_refused(run, engine, before, path, expected, env=None):
+    proc = run("ingest", str(path), check=False, env=env)
     assert proc.returncode != 0, proc.stdout
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
@@ -64,66 +101,77 @@ CSV_CASES = {
 
 
 @pytest.mark.parametrize("case", list(CSV_CASES))
-def test_bad_csv(shelfscan, engine, seeded, tmp_path, case):
+def test_bad_csv(cli, engine, seeded, tmp_path, case):
     kwargs, expected = CSV_CASES[case]
-    assert_refused(shelfscan, engine, seeded, _csv(tmp_path, **kwargs), expected, env=SMALL_CHUNKS)
+    assert_refused(cli, engine, seeded, _csv(tmp_path, **kwargs), expected, env=SMALL_CHUNKS)
 
 
-def test_short_csv_line(shelfscan, engine, seeded, tmp_path):
+def test_short_csv_line(cli, engine, seeded, tmp_path):
     lines = csv_lines(300)
     lines[200] = lines[200].rsplit(",", 1)[0]
-    assert_refused(shelfscan, engine, seeded, write_csv(tmp_path / "pass.csv", lines),
+    assert_refused(cli, engine, seeded, write_csv(tmp_path / "pass.csv", lines),
                    "pass.csv line 201: expected 9 fields, found 8", env=SMALL_CHUNKS)
 
 
-def test_empty_files(shelfscan, engine, seeded, tmp_path):
+def test_empty_files(cli, engine, seeded, tmp_path):
     (tmp_path / "empty.csv").write_bytes(b"")
-    assert_refused(shelfscan, engine, seeded, tmp_path / "empty.csv", "empty.csv: file is empty")
+    assert_refused(cli, engine, seeded, tmp_path / "empty.csv", "empty.csv: file is empty")
     (tmp_path / "empty.mcap").write_bytes(b"")
-    assert_refused(shelfscan, engine, seeded, tmp_path / "empty.mcap", "empty.mcap: file is empty")
+    assert_refused(cli, engine, seeded, tmp_path / "empty.mcap", "empty.mcap: file is empty")
     write_csv(tmp_path / "header.csv", csv_lines(0))
-    assert_refused(shelfscan, engine, seeded, tmp_path / "header.csv", "header.csv: no reads after the header")
+    assert_refused(cli, engine, seeded, tmp_path / "header.csv", "header.csv: no reads after the header")
 
 
-def test_truncated_gzip_csv(shelfscan, engine, seeded, tmp_path):
+def test_truncated_gzip_csv(cli, engine, seeded, tmp_path):
     data = gzip.compress(("\n".join(csv_lines(3000)) + "\n").encode())
     (tmp_path / "pass.csv.gz").write_bytes(data[: len(data) // 2])
-    assert_refused(shelfscan, engine, seeded, tmp_path / "pass.csv.gz", "pass.csv.gz: corrupt or truncated gzip data")
+    assert_refused(cli, engine, seeded, tmp_path / "pass.csv.gz", "pass.csv.gz: corrupt or truncated gzip data")
 
 
-def test_truncated_mcap(shelfscan, engine, seeded, tmp_path):
+def test_truncated_mcap(cli, engine, seeded, tmp_path):
     data = write_pass(tmp_path / "full.mcap", n_reads=400).read_bytes()
     (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * 0.6)])
-    assert_refused(shelfscan, engine, seeded, tmp_path / "cut.mcap", "cut.mcap: truncated")
+    assert_refused(cli, engine, seeded, tmp_path / "cut.mcap", "cut.mcap: truncated")
 
 
-def test_corrupt_mcap(shelfscan, engine, seeded, tmp_path):
+def test_corrupt_mcap(cli, engine, seeded, tmp_path):
     data = bytearray(write_pass(tmp_path / "full.mcap", n_reads=400).read_bytes())
     middle = len(data) // 2
     data[middle:middle + 64] = bytes(64)
     (tmp_path / "bad.mcap").write_bytes(bytes(data))
-    assert_refused(shelfscan, engine, seeded, tmp_path / "bad.mcap", "bad.mcap: corrupt")
+    assert_refused(cli, engine, seeded, tmp_path / "bad.mcap", "bad.mcap: corrupt")
     (tmp_path / "text.mcap").write_text("hello")
-    assert_refused(shelfscan, engine, seeded, tmp_path / "text.mcap", "text.mcap: not an MCAP file")
+    assert_refused(cli, engine, seeded, tmp_path / "text.mcap", "text.mcap: not an MCAP file")
 
 
-def test_mcap_without_reads(shelfscan, engine, seeded, tmp_path):
+def test_mcap_without_reads(cli, engine, seeded, tmp_path):
     path = tmp_path / "noreads.mcap"
     with PassMcapWriter(path) as w:
         robot_transforms(w)
-    assert_refused(shelfscan, engine, seeded, path, "noreads.mcap: no messages on /rfid/reads")
+    assert_refused(cli, engine, seeded, path, "noreads.mcap: no messages on /rfid/reads")
 
 
-def test_mcap_without_transforms(shelfscan, engine, seeded, tmp_path):
+def test_mcap_without_transforms(cli, engine, seeded, tmp_path):
     path = write_pass(tmp_path / "notf.mcap", n_reads=5, transforms=False)
-    assert_refused(shelfscan, engine, seeded, path, "notf.mcap: no transforms on /tf, /tf_static or /robot/pose")
+    assert_refused(cli, engine, seeded, path, "notf.mcap: no transforms on /tf, /tf_static or /robot/pose")
 
 
-def test_mcap_bad_read_value_names_the_message(shelfscan, engine, seeded, tmp_path):
+def test_mcap_bad_read_value_names_the_message(cli, engine, seeded, tmp_path):
     extra = [dict(read_fields(k)) for k in range(300)] + [dict(read_fields(0), phase_rad=7.9)]
     path = write_pass(tmp_path / "bad.mcap", n_reads=0, extra_reads=extra)
-    assert_refused(shelfscan, engine, seeded, path, "bad.mcap: /rfid/reads message 301: phase_rad 7.9 is outside [0, 2*pi)",
+    assert_refused(cli, engine, seeded, path, "bad.mcap: /rfid/reads message 301: phase_rad 7.9 is outside [0, 2*pi)",
                    env=SMALL_CHUNKS)
     extra[7]["frequency_hz"] = float("inf")  # json.dumps writes Infinity: not JSON
     path = write_pass(tmp_path / "inf.mcap", n_reads=0, extra_reads=extra[:10])
-    assert_refused(shelfscan, engine, seeded, path, "inf.mcap: /rfid/reads message 8: not valid JSON")
+    assert_refused(cli, engine, seeded, path, "inf.mcap: /rfid/reads message 8: not valid JSON")
+
+
+@pytest.mark.parametrize("kind", ["csv", "mcap"])
+def test_refusals_through_the_subprocess_cli(shelfscan, engine, seeded, tmp_path, kind):
+    if kind == "csv":
+        path, expected = _csv(tmp_path, line=1042, replace=("phase_rad", "7.9")), CSV_CASES["phase outside [0, 2pi)"][1]
+    else:
+        data = write_pass(tmp_path / "full.mcap", n_reads=400).read_bytes()
+        (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * 0.6)])
+        path, expected = tmp_path / "cut.mcap", "cut.mcap: truncated"
+    assert_refused(shelfscan, engine, seeded, path, expected, env=SMALL_CHUNKS)

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from sqlalchemy.orm import Session
 
-from shelfscan.errors import ConflictError
+from shelfscan.errors import ConflictError, InputError
 from shelfscan.formats.mcap_pass import PassMcapWriter, Transform
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.passes.reads import load_reads
@@ -101,13 +101,13 @@ def test_reads_only_mcap_with_poses_file(engine, shelfscan, tmp_path):
         table = load_reads(session, get_pass(session, "LIVE-1").id)
     np.testing.assert_allclose(table["antenna_x_m"], [expected_antenna_1(t)[0] for t in table["t_s"]], atol=1e-4)
     # Without the poses file the same reads cannot be placed: an error, not a silent empty pass.
-    proc = shelfscan("ingest", str(reads), check=False)
-    assert proc.returncode != 0 and "reads.mcap: no transforms" in proc.stderr and "--poses" in proc.stderr
+    with pytest.raises(InputError, match=r"reads.mcap: no transforms .* needs --poses"):
+        ingest_file(engine, reads)
 
 
 def test_same_file_twice_is_a_duplicate_and_a_taken_pass_id_a_conflict(engine, shelfscan, tmp_path):
     path = write_pass(tmp_path / "p.mcap", n_reads=8)
-    first = json.loads(shelfscan("ingest", str(path)).stdout)
+    first = ingest_file(engine, path).as_output()
     assert first["duplicate"] is False and first["reads_stored"] == 8
     assert first["pass_id"].startswith("p-")  # derived from the file name and hash
     again = json.loads(shelfscan("ingest", str(path), "--pass-id", "OTHER").stdout)
@@ -134,3 +134,14 @@ def test_chunks_are_stored_in_order_and_loaded_by_epc(engine, tmp_path, monkeypa
     one = load_reads(engine, result.pass_pk, epcs=[EPCS[1].lower()])
     assert set(one["epc"]) == {EPCS[1]} and len(one["t_s"]) == sum(1 for k in range(38) if k % 3 == 1)
     assert len(load_reads(engine, result.pass_pk, epcs=["E2999"])["t_s"]) == 0
+
+
+def test_optional_read_fields_round_trip(engine, tmp_path):
+    extra = [dict(read_fields(k), reader_id="r-left", channel_index=k + 1, doppler_hz=-2.5 * k) for k in range(3)]
+    path = write_pass(tmp_path / "opt.mcap", n_reads=2, extra_reads=extra)
+    table = load_reads(engine, ingest_file(engine, path).pass_pk)
+    assert set(table["reader_id"]) == {None, "r-left"}
+    with_reader = table["reader_id"] == "r-left"
+    assert sorted(table["channel_index"][with_reader].tolist()) == [1, 2, 3]
+    assert sorted(table["doppler_hz"][with_reader].tolist()) == [-5.0, -2.5, 0.0]
+    assert (table["channel_index"][~with_reader] == -1).all() and np.isnan(table["doppler_hz"][~with_reader]).all()

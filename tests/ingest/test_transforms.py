@@ -27,7 +27,7 @@ def test_slerp_endpoints_midpoint_and_shorter_arc():
 
 def test_interpolate_is_linear_in_translation_and_flags_times_outside():
     t = np.array([10.0, 12.0])
-    xyz, q, inside = interpolate(t, np.array([[0.0, 0, 0], [2.0, 4.0, 0]]), np.array([yaw(0), yaw(0)]),
+    xyz, _q, inside = interpolate(t, np.array([[0.0, 0, 0], [2.0, 4.0, 0]]), np.array([yaw(0), yaw(0)]),
                                  np.array([9.0, 10.0, 11.5, 12.0, 12.5]))
     np.testing.assert_allclose(xyz[1:4], [[0, 0, 0], [1.5, 3.0, 0], [2.0, 4.0, 0]])
     assert inside.tolist() == [False, True, True, True, False]

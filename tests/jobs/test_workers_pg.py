@@ -26,10 +26,10 @@ def pg_only(backend: str) -> None:
         pytest.skip("worker concurrency needs PostgreSQL (run with --backend postgresql)")
 
 
-def _start_worker(db_url: str, *args: str, lease_s: float = 30.0) -> subprocess.Popen[str]:
+def _start_worker(db_url: str, *args: str, lease_s: float = 30.0, env: dict[str, str] | None = None) -> subprocess.Popen[str]:
     env = {**os.environ, "SHELFSCAN_DATABASE_URL": db_url, "SHELFSCAN_JOB_KIND_MODULES": '["probe_kinds"]',
            "SHELFSCAN_JOB_LEASE_S": str(lease_s), "SHELFSCAN_JOB_POLL_S": "0.2",
-           "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")])}
+           "PYTHONPATH": os.pathsep.join([str(HERE), os.environ.get("PYTHONPATH", "")]), **(env or {})}
     return subprocess.Popen([sys.executable, "-m", "shelfscan.cli.main", "worker", *args], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
@@ -47,7 +47,8 @@ def test_four_workers_fifty_jobs_each_runs_exactly_once(pg_only, engine, db_url,
     log = tmp_path / "executions.log"
     with session_scope(engine) as session:
         ids = [queue.enqueue(session, "probe", params={"log_path": str(log), "sleep_s": 0.1}).id for _ in range(50)]
-    workers = [_start_worker(db_url, "--burst") for _ in range(4)]
+    # Every worker also sees the nightly cron come due (each minute): it must be queued once per period.
+    workers = [_start_worker(db_url, "--burst", env={"SHELFSCAN_NIGHTLY_CRON": "* * * * *"}) for _ in range(4)]
     try:
         for w in workers:
             w.wait(timeout=120)
@@ -68,6 +69,16 @@ def test_four_workers_fifty_jobs_each_runs_exactly_once(pg_only, engine, db_url,
     assert {(j.state, j.attempts) for j in jobs} == {("succeeded", 1)}
     pids = {r[3] for r in records if r[0] == "start"}
     assert len(pids) >= 2, "the work was not shared between workers"
+
+    from shelfscan.db.models import Report
+
+    with session_scope(engine) as session:
+        nightly = session.scalars(select(Job).where(Job.kind == "nightly")).all()
+        reports = session.scalars(select(Report).where(Report.schedule == "nightly")).all()
+    periods = [r.period for r in reports]
+    assert 1 <= len(nightly) == len(periods) == len(set(periods))  # one job per period, however many workers
+    assert {(j.state, j.attempts) for j in nightly} == {("succeeded", 1)}
+    assert {r.status for r in reports} == {"done"}
 
 
 def test_worker_killed_mid_job_is_taken_over_after_its_lease_and_the_job_completes_once(pg_only, engine, db_url, tmp_path):

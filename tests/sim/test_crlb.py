@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import numpy as np
-
 from shelfscan.sim import simulate
 from shelfscan.sim.crlb import position_crlb_m, tag_crlb_m
 
@@ -20,8 +19,10 @@ def test_bound_shrinks_as_reads_are_added() -> None:
     order = np.random.default_rng(0).permutation(antennas.shape[0])
     antennas = antennas[order]
     groups = (antennas[:, 2] > 0.1).astype(int)
-    bounds = [position_crlb_m(tag, antennas[:n], np.full(n, F_HZ), groups[:n], 0.1) for n in (20, 50, 100, 400)]
-    for earlier, later in zip(bounds, bounds[1:]):
+    bounds = [
+        position_crlb_m(tag, antennas[:n], np.full(n, F_HZ), groups[:n], 0.1) for n in (20, 50, 100, 400)
+    ]
+    for earlier, later in zip(bounds, bounds[1:], strict=False):
         assert np.all(np.isfinite(later))
         assert np.all(later < earlier)
     # with independent reads the bound falls like 1/sqrt(n): 20 -> 400 reads is about a factor 4.5
@@ -42,14 +43,17 @@ def test_one_straight_sweep_cannot_resolve_the_rotation_around_it() -> None:
     sigma = position_crlb_m(np.array([0.3, 1.0, 0.0]), _sweep(300), np.full(300, F_HZ), np.zeros(300), 0.1)
     assert np.isfinite(sigma[0]) and np.isfinite(sigma[1]) and np.isinf(sigma[2])
     # an offset per read (every read its own group) leaves nothing to learn
-    assert np.all(np.isinf(position_crlb_m(np.array([0.3, 1.0, 0.0]), _sweep(30), np.full(30, F_HZ),
-                                           np.arange(30), 0.1)))
+    assert np.all(
+        np.isinf(
+            position_crlb_m(np.array([0.3, 1.0, 0.0]), _sweep(30), np.full(30, F_HZ), np.arange(30), 0.1)
+        )
+    )
 
 
 def test_tag_bound_on_simulated_passes() -> None:
     two_d = simulate("mrl-2d", 1)
     epc = sorted(two_d.truth["tags"])[0]
-    assert np.isinf(tag_crlb_m(two_d, epc)[2])         # one antenna: no height
+    assert np.isinf(tag_crlb_m(two_d, epc)[2])  # one antenna: no height
     three_d = simulate("mrl-3d", 1)
     epc = sorted(three_d.truth["tags"])[0]
     sigma = tag_crlb_m(three_d, epc)

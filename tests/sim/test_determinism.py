@@ -6,7 +6,6 @@ import json
 
 import numpy as np
 import pytest
-
 from shelfscan.errors import InputError
 from shelfscan.sim import PRESETS, simulate
 

@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 from mcap.reader import make_reader
-
 from shelfscan.sim import simulate, write_pass
 
 HEADER = "timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz,antenna_x_m,antenna_y_m,antenna_z_m"
@@ -59,8 +58,11 @@ def _resolve_from_mcap(path: Path) -> tuple[dict, list[dict], dict]:
 def _pose_at(frames: dict, child: str, t_s: float) -> tuple[str, np.ndarray, np.ndarray]:
     if child in frames["static"]:
         tf = frames["static"][child]
-        return tf["parent_frame_id"], np.array([tf["translation"][k] for k in "xyz"]), \
-            np.array([tf["rotation"][k] for k in "xyzw"])
+        return (
+            tf["parent_frame_id"],
+            np.array([tf["translation"][k] for k in "xyz"]),
+            np.array([tf["rotation"][k] for k in "xyzw"]),
+        )
     samples = frames["dynamic"][child]
     times = np.array([s[0] for s in samples])
     i = int(np.clip(np.searchsorted(times, t_s) - 1, 0, len(times) - 2))
@@ -100,13 +102,15 @@ def test_csv_header_and_rows(written) -> None:  # type: ignore[no-untyped-def]
         rows = list(csv.reader(f))
     assert ",".join(rows[0]).startswith(HEADER)
     assert len(rows) - 1 == sim.n_reads
-    first = dict(zip(rows[0], rows[1]))
+    first = dict(zip(rows[0], rows[1], strict=True))
     assert first["epc"] == sim.reads["epc"][0]
     assert 0 <= float(first["phase_rad"]) < 2 * math.pi
 
 
 @pytest.mark.parametrize("fixture", ["written", "written_lift"])
-def test_csv_antenna_positions_equal_the_mcap_transforms(fixture: str, request: pytest.FixtureRequest) -> None:
+def test_csv_antenna_positions_equal_the_mcap_transforms(
+    fixture: str, request: pytest.FixtureRequest
+) -> None:
     sim, paths = request.getfixturevalue(fixture)
     frames, reads, metadata = _resolve_from_mcap(paths["pass.mcap"])
     assert metadata["shelfscan.pass"]["pass_id"] == sim.pass_id
@@ -131,7 +135,9 @@ def test_layout_and_truth_follow_formats_md(written) -> None:  # type: ignore[no
     truth = json.loads(Path(paths["truth.json"]).read_text())
     assert layout == sim.layout and truth["pass_id"] == sim.pass_id
     slots = {s["slot_id"]: s for s in layout["slots"]}
-    epcs = [t["epc"] for item in layout["items"] for t in item["tags"]] + [r["epc"] for r in layout["reference_tags"]]
+    epcs = [t["epc"] for item in layout["items"] for t in item["tags"]] + [
+        r["epc"] for r in layout["reference_tags"]
+    ]
     assert len(epcs) == len(set(epcs)) == len(truth["tags"])
     assert set(epcs) == set(truth["tags"])
     assert len(truth["misplaced"]) == 3

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from shelfscan.sim import simulate
 from shelfscan.sim.patterns import polarization_angle_rad
 from shelfscan.sim.reader import C_M_S
@@ -20,8 +19,11 @@ def _expected_free_space(sim) -> np.ndarray:  # type: ignore[no-untyped-def]
     d = np.linalg.norm(tag - sim.true_antenna_xyz_m, axis=1)
     channel = r["channel_index"] - 1
     port_row = np.searchsorted(sim.offsets.ports, r["antenna_port"])
-    return (4.0 * np.pi * d * r["frequency_hz"] / C_M_S
-            + sim.offsets.reader_phase_rad[port_row, channel] + sim.offsets.tag_phase_rad[sim.tag_index, channel])
+    return (
+        4.0 * np.pi * d * r["frequency_hz"] / C_M_S
+        + sim.offsets.reader_phase_rad[port_row, channel]
+        + sim.offsets.tag_phase_rad[sim.tag_index, channel]
+    )
 
 
 @pytest.mark.parametrize("preset", ["mrl-2d", "3dloc-free", "aisle"])
@@ -49,8 +51,15 @@ def test_hopping_uses_each_reads_own_wavelength() -> None:
 
 
 def test_noise_is_about_a_tenth_of_a_radian_and_grows_as_signal_weakens() -> None:
-    sim = simulate("mrl-2d", 5, multipath=False, polarization=False, quantization=False, odometry_error=False,
-                   motion_error=False)
+    sim = simulate(
+        "mrl-2d",
+        5,
+        multipath=False,
+        polarization=False,
+        quantization=False,
+        odometry_error=False,
+        motion_error=False,
+    )
     residual = _circular_residual(sim.reads["phase_rad"], _expected_free_space(sim))
     strong = sim.reads["rssi_dbm"] > -60
     weak = sim.reads["rssi_dbm"] < -75
@@ -75,7 +84,7 @@ def test_pi_ambiguity_adds_zero_or_pi() -> None:
 
 
 def test_polarisation_angle_follows_the_dipole_around_the_line_of_sight() -> None:
-    u = np.array([[0.0, 1.0, 0.0]])          # looking along +y
+    u = np.array([[0.0, 1.0, 0.0]])  # looking along +y
     up = np.array([[0.0, 0.0, 1.0]])
     for beta in (0.0, 0.3, 1.2, -0.7):
         dipole = np.array([[np.sin(beta), 0.0, np.cos(beta)]])
@@ -83,7 +92,7 @@ def test_polarisation_angle_follows_the_dipole_around_the_line_of_sight() -> Non
         psi = polarization_angle_rad(up, dipole, u)[0]
         assert abs(abs(psi) - abs(beta)) < 1e-12
         flipped = polarization_angle_rad(up, -dipole, u)[0]
-        assert abs(np.angle(np.exp(2j * (psi - flipped)))) < 1e-12   # 2*psi ignores the dipole's sign
+        assert abs(np.angle(np.exp(2j * (psi - flipped)))) < 1e-12  # 2*psi ignores the dipole's sign
 
 
 def test_polarisation_adds_two_psi_to_the_phase() -> None:
@@ -94,9 +103,15 @@ def test_polarisation_adds_two_psi_to_the_phase() -> None:
     tag = on.scene.tag_xyz_m[on.tag_index]
     los = tag - on.true_antenna_xyz_m
     los /= np.linalg.norm(los, axis=1, keepdims=True)
-    _, _, up = on.rig.antenna_pose(on.reads["antenna_port"],
-                                   np.column_stack([np.interp(on.reads["t_s"] - on.t0_s, on.trajectory.t_s,
-                                                              on.trajectory.true[:, k]) for k in range(5)]))
+    _, _, up = on.rig.antenna_pose(
+        on.reads["antenna_port"],
+        np.column_stack(
+            [
+                np.interp(on.reads["t_s"] - on.t0_s, on.trajectory.t_s, on.trajectory.true[:, k])
+                for k in range(5)
+            ]
+        ),
+    )
     psi = polarization_angle_rad(up, on.scene.dipole[on.tag_index], los)
     residual = _circular_residual(on.reads["phase_rad"] - off.reads["phase_rad"], 2 * psi)
     assert np.max(np.abs(residual)) < 1e-9

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from shelfscan.sim import simulate
 
 
@@ -49,8 +48,10 @@ def test_3dloc_box_arrays_and_sweeps(preset: str) -> None:
             np.testing.assert_allclose(np.linalg.norm(step, axis=1), 0.09, atol=1e-9)
             directions.append(np.abs(step[0]) / 0.09)
             axes = np.array([t["axis"] for t in tags])
-            np.testing.assert_array_equal(axes[1:], -axes[:-1])      # adjacent tags opposite
-        np.testing.assert_allclose(np.abs(np.array(directions) @ np.array(directions).T), np.eye(3), atol=1e-9)
+            np.testing.assert_array_equal(axes[1:], -axes[:-1])  # adjacent tags opposite
+        np.testing.assert_allclose(
+            np.abs(np.array(directions) @ np.array(directions).T), np.eye(3), atol=1e-9
+        )
         orientation = sim.truth["items"][item["item_id"]]["orientation"]
         assert orientation["up_axis"] in {"+x", "-x", "+y", "-y", "+z", "-z"}
     kinds = [s["kind"] for s in sim.truth["sweeps"]]
@@ -69,7 +70,7 @@ def test_aisle_site_items_misplaced_and_reference_tags() -> None:
     assert any(t.get("array") for item in sim.layout["items"] for t in item["tags"])
     assert len(sim.layout["reference_tags"]) >= 6
     assert set(np.unique(sim.reads["antenna_port"])) == {1, 2}
-    assert np.unique(sim.reads["frequency_hz"]).size > 30          # FCC hopping
+    assert np.unique(sim.reads["frequency_hz"]).size > 30  # FCC hopping
     read = set(sim.reads["epc"])
     assert len(read) / len(sim.truth["tags"]) > 0.9
 

@@ -7,7 +7,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
 from shelfscan.localize.api import NotLocated, Quality, ReadGroup, Sweep, TagEstimate
 
 from .likelihood import aggregate_reads, hologram_likelihood
@@ -145,6 +144,9 @@ def locate_tag(
         max_range_m=params.max_range_m, along_margin_m=params.along_margin_m, cross_margin_m=params.cross_margin_m,
     )
     coarse_step_m = params.coarse_step_3d_m if dims == 3 else params.coarse_step_m
+    # the peak is narrowest along the track, far wider across it (depth resolution is poor)
+    grid_step_m = np.full(dims, coarse_step_m * params.cross_step_factor)
+    grid_step_m[0] = coarse_step_m
     starts, xyz, k, phasor, count = aggregate_reads(
         usable.group_key, usable.antenna_xyz_m, usable.frequency_hz, usable.phase_rad
     )
@@ -179,7 +181,7 @@ def locate_tag(
 
     result = coarse_to_fine(
         objective, region.lower_m, region.upper_m,
-        coarse_step_m=coarse_step_m, fine_step_m=params.fine_step_m, refine_factor=params.refine_factor,
+        coarse_step_m=grid_step_m, fine_step_m=params.fine_step_m, refine_factor=params.refine_factor,
         n_peaks=params.peaks_refined, deadline_s=started + params.tag_time_budget_s, keep_ratio=params.rival_ratio,
         clock=clock, coarse_objective=coarse_objective,
     )
@@ -192,13 +194,13 @@ def locate_tag(
         # no usable curvature: all we know is the box
         cov_local = np.diag(((region.upper_m - region.lower_m) ** 2) / 12.0)
     # the grid's own resolution, uniform over one cell
-    cov_local = cov_local + np.eye(region.dims) * result.step_m**2 / 12.0
+    cov_local = cov_local + np.diag(result.step_m**2 / 12.0)
     cov_map = region.axes.T @ cov_local @ region.axes
     if region.unresolved_axis is not None:
         cov_map = cov_map + params.unresolved_sigma_m**2 * np.outer(region.unresolved_axis, region.unresolved_axis)
     sigma_m = np.sqrt(np.clip(np.diag(cov_map), 0.0, None))
     quality = _quality(region, result.peaks_m, result.values, best, peak_value, cov_local, proper_peak,
-                       result.budget_hit, coarse_step_m)
+                       result.budget_hit, grid_step_m)
     return TagEstimate(epc=epc, position_m=region.to_map(best)[0], sigma_m=sigma_m, quality=quality,
                        reads_used=n_reads)
 
@@ -212,12 +214,12 @@ def _quality(
     cov_local: np.ndarray,
     proper_peak: bool,
     budget_hit: bool,
-    coarse_step_m: float,
+    coarse_step_m: np.ndarray,
 ) -> Quality:
     """good / fair / poor from the peak's coherence, sharpness, place in the box, and rivals."""
     on_edge = bool(np.any((best - region.lower_m < coarse_step_m) | (region.upper_m - best < coarse_step_m)))
     # a rival peak: another refined maximum well outside the best one's lobe
-    far = np.linalg.norm(peaks - best, axis=1) > 3 * coarse_step_m
+    far = np.linalg.norm(peaks - best, axis=1) > 3 * coarse_step_m.max()
     rival = float(values[far].max() / peak_value) if far.any() and peak_value > 0 else 0.0
     worst_sigma_m = float(np.sqrt(np.max(np.diag(cov_local))))
     if not proper_peak or on_edge or peak_value < 0.3 or rival >= 0.95:

@@ -20,6 +20,11 @@ class HologramParams(BaseModel):
         description="the same for a 3D search, where a grid has (size/step)^3 points; the main lobe of a 3D "
         "synthetic aperture is wider across its shorter extent",
     )
+    cross_step_factor: float = Field(
+        2.0, ge=1.0, le=5.0,
+        description="coarse grid step across the track (depth, height) = this x the along-track step: the "
+        "likelihood's peak is several times wider across the track than along it",
+    )
     fine_step_m: float = Field(0.002, gt=0, description="refinement stops once the grid step is below this")
     refine_factor: int = Field(2, ge=2, le=10, description="each level divides the grid step by this")
     peaks_refined: int = Field(3, ge=1, le=50, description="local maxima of the coarse level refined in parallel")
@@ -54,7 +59,9 @@ class HologramParams(BaseModel):
         512, ge=16, description="the coarse level uses at most this many (merged) reads, evenly spread"
     )
     tag_time_budget_s: float = Field(
-        2.0, ge=0, description="per tag: no refinement level starts after this much time (the coarse level always runs)"
+        10.0, ge=0,
+        description="per tag: no refinement level starts after this much time (the coarse level always runs); a "
+        "safety net against huge regions, far above what a tag normally takes (well under a second)",
     )
     max_chunk_elements: int = Field(
         1_000_000, ge=10_000, description="candidates x reads evaluated at once; bounds memory (about 30 bytes each)"

@@ -22,6 +22,9 @@ class HologramLocalizer:
     name: ClassVar[str] = "hologram"
     version: ClassVar[str] = __version__
     Params: ClassVar[type[HologramParams]] = HologramParams
+    #: the conformance scene it is checked on by default; on ``raster-arrays`` it locates every tag
+    #: but, having no orientation, cannot put a box's centroid within tolerance from its faces' tags
+    conformance_scene: ClassVar[str] = "stacked"
 
     def localize(
         self, data: PassData, params: HologramParams | None = None, progress: Progress | None = None

@@ -26,23 +26,24 @@ class SearchResult:
     peaks_m: np.ndarray
     #: objective value at each peak, ``(k,)``
     values: np.ndarray
-    #: grid step of the last level that ran
-    step_m: float
+    #: grid step per axis of the last level that ran, ``(d,)``
+    step_m: np.ndarray
     levels_done: int
     budget_hit: bool
     #: objective evaluations, all levels
     evaluations: int
 
 
-def box_grid(lower_m: np.ndarray, upper_m: np.ndarray, step_m: float) -> tuple[np.ndarray, tuple[int, ...]]:
-    """All points of a regular grid covering ``[lower, upper]`` (both ends included).
+def box_grid(lower_m: np.ndarray, upper_m: np.ndarray, step_m: float | np.ndarray) -> tuple[np.ndarray, tuple[int, ...]]:
+    """All points of a regular grid covering ``[lower, upper]`` (both ends included); a step per axis or one for all.
 
     Returns the points ``(m, d)`` in C order and the grid shape.
     """
     lower = np.asarray(lower_m, dtype=np.float64)
     upper = np.asarray(upper_m, dtype=np.float64)
-    counts = np.maximum(1, np.ceil((upper - lower) / step_m - 1e-9).astype(int) + 1)
-    axes = [np.linspace(lo, lo + (c - 1) * step_m, c) for lo, c in zip(lower, counts)]
+    step = np.broadcast_to(np.asarray(step_m, dtype=np.float64), lower.shape)
+    counts = np.maximum(1, np.ceil((upper - lower) / step - 1e-9).astype(int) + 1)
+    axes = [np.linspace(lo, lo + (c - 1) * h, c) for lo, h, c in zip(lower, step, counts)]
     mesh = np.meshgrid(*axes, indexing="ij")
     return np.stack([m.ravel() for m in mesh], axis=1), tuple(int(c) for c in counts)
 
@@ -61,7 +62,7 @@ def coarse_to_fine(
     lower_m: np.ndarray,
     upper_m: np.ndarray,
     *,
-    coarse_step_m: float,
+    coarse_step_m: float | np.ndarray,
     fine_step_m: float,
     refine_factor: int,
     n_peaks: int,
@@ -76,6 +77,10 @@ def coarse_to_fine(
     ----------
     objective : callable
         Values at points ``(m, d)``; used on every refinement level.
+    coarse_step_m : float or (d,) float
+        Level-0 grid step, per axis if the peak is wider along some axes than others.
+    fine_step_m : float
+        Refinement ends once every axis's step is at most this.
     coarse_objective : callable, optional
         A cheaper stand-in for level 0 (for example the same likelihood on a subset of the reads);
         defaults to ``objective``.
@@ -95,19 +100,19 @@ def coarse_to_fine(
     if coarse_objective is not None:
         peak_values = objective(peaks)
         evaluations += peaks.shape[0]
-    step = coarse_step_m
+    d = lower.shape[0]
+    step = np.broadcast_to(np.asarray(coarse_step_m, dtype=np.float64), (d,)).copy()
     levels = 1
     budget_hit = False
-    d = lower.shape[0]
-    while step > fine_step_m:
+    while step.max() > fine_step_m:
         keep = peak_values >= keep_ratio * peak_values.max()
         peaks, peak_values = peaks[keep], peak_values[keep]
         if clock() >= deadline_s:
             budget_hit = True
             break
         new_step = step / refine_factor
-        offsets = np.arange(-refine_factor, refine_factor + 1) * new_step
-        stencil = np.stack([m.ravel() for m in np.meshgrid(*([offsets] * d), indexing="ij")], axis=1)
+        ticks = np.arange(-refine_factor, refine_factor + 1)
+        stencil = np.stack([m.ravel() for m in np.meshgrid(*([ticks] * d), indexing="ij")], axis=1) * new_step
         trial = np.clip(peaks[:, None, :] + stencil[None, :, :], lower, upper)
         trial_values = objective(trial.reshape(-1, d)).reshape(peaks.shape[0], -1)
         evaluations += trial_values.size

@@ -21,7 +21,6 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-
 from shelfscan.localize.api import Sweep
 
 from .region import SearchRegion
@@ -120,17 +119,20 @@ def tabulated_objective(
         points = region.to_map(coords)
         total = np.zeros(points.shape[0])
         for seg, share, (s0, shape, table) in zip(segments, shares, tables):
-            s, rho = segment_coordinates(points, seg.origin_m, seg.direction)
+            rel = points - seg.origin_m
+            s = rel @ seg.direction
+            # rho^2 = |rel|^2 - s^2 (Pythagoras), cheaper than forming rel - s*u
+            rho = np.sqrt(np.maximum(np.einsum("ij,ij->i", rel, rel) - s * s, 0.0))
             fs = np.clip((s - s0) / step_m, 0.0, shape[0] - 1.000001)
             fr = np.clip(rho / step_m, 0.0, shape[1] - 1.000001)
-            i, j = fs.astype(int), fr.astype(int)
+            i, j = fs.astype(np.int64), fr.astype(np.int64)
             a, b = fs - i, fr - j
             flat = table.ravel()
             at = i * shape[1] + j
             # bilinear interpolation of the segment's table, then (S1)
-            value = ((1 - a) * (1 - b) * flat[at] + (1 - a) * b * flat[at + 1]
-                     + a * (1 - b) * flat[at + shape[1]] + a * b * flat[at + shape[1] + 1])
-            total += share * value
+            low = flat[at] + b * (flat[at + 1] - flat[at])
+            high = flat[at + shape[1]] + b * (flat[at + shape[1] + 1] - flat[at + shape[1]])
+            total += share * (low + a * (high - low))
         return total
 
     return objective

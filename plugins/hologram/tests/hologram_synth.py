@@ -7,7 +7,6 @@ Phases follow formats.md section 1: ``(4*pi*d*f/c + offset) mod 2*pi`` with one 
 from __future__ import annotations
 
 import numpy as np
-
 from shelfscan.localize.api import ItemLayout, PassData, ReadGroup, TagLayout, as_groups
 
 C_M_S = 299_792_458.0

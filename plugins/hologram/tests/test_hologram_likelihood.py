@@ -1,7 +1,6 @@
 """The likelihood kernel (H1-H3) and the exact read merging."""
 
 import numpy as np
-
 from shelfscan_hologram.likelihood import aggregate_reads, hologram_likelihood, round_trip_wavenumber_rad_m
 
 from plugins.hologram.tests.hologram_synth import read_group, straight_track

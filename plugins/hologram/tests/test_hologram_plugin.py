@@ -1,9 +1,10 @@
 """The hologram plugin end to end on small free-space passes from our own generator."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
-
 from shelfscan.localize.api import NotLocated, TagEstimate
 from shelfscan_hologram.locate import locate_tag
 from shelfscan_hologram.params import HologramParams
@@ -12,7 +13,7 @@ from shelfscan_hologram.plugin import HologramLocalizer
 from plugins.hologram.tests.hologram_synth import pass_of, read_group, straight_track
 
 # a small search box keeps the suite fast; tag_time_budget_s is generous so no result depends on timing
-FAST = dict(max_range_m=1.5, along_margin_m=0.3, cross_margin_m=0.3, tag_time_budget_s=1e6)
+FAST = {"max_range_m": 1.5, "along_margin_m": 0.3, "cross_margin_m": 0.3, "tag_time_budget_s": 1e6}
 
 
 def _track(z=0.9, n=240, y=0.0):
@@ -98,6 +99,10 @@ def test_degenerate_inputs_are_not_located_with_a_reason():
     lone = locate_tag("H", [read_group("H", tag, _track(n=50), channels_hz=hop)], params)
     assert isinstance(lone, NotLocated) and "share an antenna and channel" in lone.reason
     assert isinstance(locate_tag("H", [], params), NotLocated)
+    broken = read_group("H", tag, _track(n=50))
+    broken = dataclasses.replace(broken, phase_rad=np.full(50, np.nan))
+    nan = locate_tag("H", [broken], params)
+    assert isinstance(nan, NotLocated) and "50 had non-finite values" in nan.reason
 
 
 def test_plugin_locates_tags_and_single_and_multi_tag_items():

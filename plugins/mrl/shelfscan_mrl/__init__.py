@@ -10,6 +10,11 @@ Mobile RFID-Augmented Robots*, IEEE TMC 20(4), 2021 ("the paper"). Modules, one 
 - :mod:`.frames`   - sweep-line geometry: which side, separation of two lines
 - :mod:`.line_fix` - one tag seen along one sweep -> along-track coordinate and distance from the line
 - :mod:`.plugin`   - the thin :class:`~shelfscan_mrl.plugin.MrlLocalizer` shell and its ``Params``
+
+Beyond the paper (each documented where it lives): :mod:`.noise` (per-read phase noise from the
+profile), :mod:`.stitch` (dwells of a hopping reader joined into one range profile),
+:mod:`.refine` (least-squares polish of each line fix from all reads), :mod:`.odometry`
+(odometry distance-scale self-calibration; off by default).
 """
 
 __version__ = "0.1.0"

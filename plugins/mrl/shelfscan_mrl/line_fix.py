@@ -16,11 +16,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from shelfscan.localize.api import ReadGroup, Sweep
 
 from .noise import local_phase_noise
 from .refine import refine_line
+from .stitch import stitch_dwells
 from .triads import (
     TriadSolution,
     curvature_snr,
@@ -45,9 +45,12 @@ class LineSettings:
     min_segment_reads: int = 6
     min_sweep_length_m: float = 0.05
     min_curvature_snr: float = 3.0
+    min_triads: int = 10
     min_view_angle_rad: float = 0.17
     noise_window: int = 15
     refine: bool = True
+    hopping: str = "auto"  # "per_channel" | "stitch" | "auto"
+    min_channel_coverage: float = 0.3
     combine: CombineMethod = "trimmed"
     trim_k: float = 3.0
     odometry_scale_sigma: float = 0.0
@@ -71,6 +74,8 @@ class LineProfile:
     read_noise_rad: np.ndarray
     read_wavelength_m: np.ndarray
     read_segment: np.ndarray
+    read_xyz_m: np.ndarray  # antenna positions as reported
+    stitched: bool  # read phases are a stitched pseudo-phase on one reference wavelength
 
 
 @dataclass(frozen=True)
@@ -85,6 +90,16 @@ class LineFix:
     reads_used: int
     candidates: int
     chi2: float  # robust misfit of the candidates around the estimate, see solve_line
+
+
+def _channel_coverage(s_m: np.ndarray, segment_start: np.ndarray, settings: LineSettings) -> float:
+    """Longest travel of one usable per-channel segment, as a fraction of the whole travel."""
+    first, length = segment_bounds(segment_start)
+    usable = length >= settings.min_segment_reads
+    if not usable.any():
+        return 0.0
+    travel = np.maximum.reduceat(s_m, first) - np.minimum.reduceat(s_m, first)
+    return float(travel[usable].max() / max(float(np.ptp(s_m)), 1e-12))
 
 
 def prepare_line(group: ReadGroup, sweep: Sweep, settings: LineSettings) -> LineProfile | str:
@@ -104,14 +119,30 @@ def prepare_line(group: ReadGroup, sweep: Sweep, settings: LineSettings) -> Line
         return (f"antenna {group.antenna_port} moved only {travel_m:.3f} m along sweep {sweep.sweep_id} "
                 f"while reading the tag (stationary antenna; need {settings.min_sweep_length_m} m)")
 
-    order, segment_start = segment_profiles(
-        inside.t_s, inside.antenna_xyz_m, inside.frequency_hz,
-        gap_factor=settings.gap_factor,
-        gap_min_move_fraction=settings.gap_min_move_fraction,
-        max_step_fraction=settings.max_step_fraction,
+    gaps = {"gap_factor": settings.gap_factor, "gap_min_move_fraction": settings.gap_min_move_fraction,
+            "max_step_fraction": settings.max_step_fraction}
+    order, segment_start = segment_profiles(inside.t_s, inside.antenna_xyz_m, inside.frequency_hz, **gaps)
+    stitch = settings.hopping == "stitch" or (
+        settings.hopping == "auto" and _channel_coverage(along_m[order], segment_start, settings) < settings.min_channel_coverage
     )
-    theta_rad = unwrap_segments(inside.phase_rad[order], segment_start)
-    sigma_rad = local_phase_noise(theta_rad, segment_start, settings.noise_rad, settings.noise_window)
+    if stitch:
+        order, segment_start, range_m, dwell_start = stitch_dwells(
+            inside.t_s, inside.antenna_xyz_m, along_m, inside.phase_rad, inside.frequency_hz, **gaps
+        )
+        dwell_length = np.diff(np.append(np.flatnonzero(dwell_start), dwell_start.size))
+        if np.median(dwell_length) < 3:
+            return (f"antenna {group.antenna_port}: reads spread too thin over channels (median "
+                    f"{np.median(dwell_length):.0f} read(s) per channel dwell): neither a per-channel profile "
+                    f"nor stitched dwells can be unwrapped")
+        # A pseudo-phase on one reference wavelength, so the triads see range differences directly.
+        reference_m = float(np.mean(SPEED_OF_LIGHT_M_S / inside.frequency_hz))
+        theta_rad = 4.0 * np.pi * range_m / reference_m
+        sigma_rad = local_phase_noise(theta_rad, dwell_start, settings.noise_rad, settings.noise_window)
+        read_wavelength_m = np.full(theta_rad.size, reference_m)
+    else:
+        theta_rad = unwrap_segments(inside.phase_rad[order], segment_start)
+        sigma_rad = local_phase_noise(theta_rad, segment_start, settings.noise_rad, settings.noise_window)
+        read_wavelength_m = SPEED_OF_LIGHT_M_S / inside.frequency_hz[order]
     s_m = along_m[order]
     frequency_hz = inside.frequency_hz[order]
 
@@ -124,7 +155,7 @@ def prepare_line(group: ReadGroup, sweep: Sweep, settings: LineSettings) -> Line
     triad_s_m = np.stack([s_m[i], s_m[j], s_m[k]])
     triad_theta_rad = np.stack([theta_rad[i], theta_rad[j], theta_rad[k]])
     triad_sigma_rad = np.stack([sigma_rad[i], sigma_rad[j], sigma_rad[k]])
-    wavelength_m = SPEED_OF_LIGHT_M_S / frequency_hz[k]
+    wavelength_m = read_wavelength_m[k]
     usable = (
         triad_candidates(*triad_s_m, *triad_theta_rad, wavelength_m).valid
         & (curvature_snr(*triad_s_m, *triad_theta_rad, triad_sigma_rad) >= settings.min_curvature_snr)
@@ -138,7 +169,7 @@ def prepare_line(group: ReadGroup, sweep: Sweep, settings: LineSettings) -> Line
     return LineProfile(group, sweep, triad_s_m[:, usable], triad_theta_rad[:, usable],
                        triad_sigma_rad[:, usable], wavelength_m[usable], channel_keys(frequency_hz[k][usable]),
                        inside.n, s_m[in_segment], theta_rad[in_segment], sigma_rad[in_segment],
-                       SPEED_OF_LIGHT_M_S / frequency_hz[in_segment], segment)
+                       read_wavelength_m[in_segment], segment, inside.antenna_xyz_m[order][in_segment], stitch)
 
 
 def solve_line(profile: LineProfile, settings: LineSettings, scale: float = 1.0) -> LineFix | str:
@@ -159,9 +190,9 @@ def solve_line(profile: LineProfile, settings: LineSettings, scale: float = 1.0)
     ok = solution.valid & (
         triad_view_angle_rad(s_m[0], s_m[2], solution.along_m, solution.distance_m) >= settings.min_view_angle_rad
     )
-    if not ok.any():
-        return (f"antenna {profile.group.antenna_port}: no triad sees the tag from directions at least "
-                f"{np.rad2deg(settings.min_view_angle_rad):.0f} degrees apart")
+    if ok.sum() < settings.min_triads:
+        return (f"antenna {profile.group.antenna_port}: only {int(ok.sum())} triad(s) see the tag from directions "
+                f"at least {np.rad2deg(settings.min_view_angle_rad):.0f} degrees apart, need {settings.min_triads}")
     kept = TriadSolution(*(np.asarray(field)[ok] for field in solution))
     covariance_m2 = candidate_covariance(
         triad_jacobian(*s_m[:, ok], *theta_rad[:, ok], wavelength_m[ok], solution=kept), profile.noise_rad[:, ok]
@@ -180,7 +211,10 @@ def solve_line(profile: LineProfile, settings: LineSettings, scale: float = 1.0)
                               profile.read_wavelength_m * scale, profile.read_segment, along.value, distance.value)
         if refined.converged and np.all(np.isfinite(refined.covariance_m2)):
             along_value_m, distance_value_m = refined.along_m, refined.distance_m
-            along_var_m2, distance_var_m2 = float(refined.covariance_m2[0, 0]), float(refined.covariance_m2[1, 1])
+            # The fit's covariance knows the noise; the candidates' spread across channels also sees
+            # errors the noise model does not (multipath differs per channel): keep the larger.
+            along_var_m2 = max(float(refined.covariance_m2[0, 0]), along.variance)
+            distance_var_m2 = max(float(refined.covariance_m2[1, 1]), distance.variance)
     if settings.odometry_scale_sigma > 0:
         # Beyond the paper: an odometry scale error moves every candidate the same way, so it adds
         # to the combined variance once, as sigma_e^2 (d c / d e)^2, with the derivative of the

@@ -13,7 +13,6 @@ from typing import Literal
 
 import numpy as np
 from pydantic import BaseModel, Field
-
 from shelfscan.localize.api import (
     ItemEstimate,
     LocalizationResult,
@@ -26,10 +25,15 @@ from shelfscan.localize.api import (
 )
 
 from . import __version__
+from .floor import fit_two_ray
 from .frames import line_pair, mean_boresight, side_unit
 from .line_fix import LineFix, LineProfile, LineSettings, prepare_line, solve_line
 from .odometry import calibrate_scale
 from .stacked import stack_jacobian, stack_two_lines
+
+
+#: Reads per antenna line given to the two-ray fit (see _floor_refined).
+_FLOOR_FIT_READS = 400
 
 
 class MrlParams(BaseModel):
@@ -56,9 +60,20 @@ class MrlParams(BaseModel):
     min_curvature_snr: float = Field(
         3.0, ge=0, description="Beyond the paper: triads whose second phase difference is below this many "
         "noise sigmas are dropped (Eq. 4 is ill-posed there).")
+    min_triads: int = Field(
+        10, ge=1, description="Fewest usable triads along one sweep for an estimate; fewer is 'not located' "
+        "rather than a guess from a handful of short-baseline candidates.")
     min_view_angle_deg: float = Field(
         10.0, ge=0, lt=180, description="Beyond the paper: triads that see the tag from directions less than "
         "this far apart (a short baseline far from the tag) are dropped; they cannot tell range.")
+    hopping: Literal["auto", "per_channel", "stitch"] = Field(
+        "auto", description="Beyond the paper, for frequency-hopping readers: per_channel unwraps each "
+        "channel on its own (paper Sec. 2.2, one profile per channel); stitch joins successive dwells on "
+        "different channels into one range profile by continuity; auto stitches when no per-channel "
+        "segment covers min_channel_coverage of the antenna's travel.")
+    min_channel_coverage: float = Field(
+        0.3, ge=0, le=1, description="auto hopping: per-channel profiles are used when one of their "
+        "segments covers at least this fraction of the travel.")
     refine: bool = Field(
         True, description="Beyond the paper: refine each line's triad estimate by a least-squares fit of "
         "the phase model to all its reads (one offset per unwrapped segment, Huber weights).")
@@ -89,6 +104,10 @@ class MrlParams(BaseModel):
         "scale is not calibrated.")
     max_odometry_scale_error: float = Field(
         0.05, gt=0, lt=0.5, description="Largest relative odometry scale error searched for.")
+    floor_z_m: float | None = Field(
+        0.0, description="Beyond the paper, 3D only: map z of the floor (sites put the floor at z = 0). The "
+        "stacked estimate is refined by a joint fit of both antennas' phases with the floor's reflection "
+        "in the model (two-ray, one fitted reflection amplitude per antenna); null turns it off.")
     good_sigma_m: float = Field(0.05, gt=0, description="Quality 'good' when every located axis has sigma below this.")
     fair_sigma_m: float = Field(0.15, gt=0, description="Quality 'fair' below this, else 'poor'.")
 
@@ -102,9 +121,12 @@ class MrlParams(BaseModel):
             min_segment_reads=self.min_segment_reads,
             min_sweep_length_m=self.min_sweep_length_m,
             min_curvature_snr=self.min_curvature_snr,
+            min_triads=self.min_triads,
             min_view_angle_rad=float(np.deg2rad(self.min_view_angle_deg)),
             noise_window=self.noise_window,
             refine=self.refine,
+            hopping=self.hopping,
+            min_channel_coverage=self.min_channel_coverage,
             combine=self.combine,
             trim_k=self.trim_k,
             odometry_scale_sigma=0.0 if self.calibrate_odometry_scale else self.odometry_scale_sigma,
@@ -152,7 +174,36 @@ def _best_pair(fixes: list[tuple[LineFix, ReadGroup]], params: MrlParams):
     return best
 
 
-def _estimate_3d(best, epc: str, params: MrlParams) -> TagEstimate:
+def _floor_refined(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.ndarray):
+    """Joint two-ray fit of both lines' reads (see .floor), or None when it does not apply.
+
+    Only for per-channel profiles (a stitched pseudo-phase has lost the per-channel wavelength the
+    ripple depends on) with the antennas and the tag at least 0.1 m above the floor. At most
+    ``_FLOOR_FIT_READS`` reads per line (an even thinning) keep the numerical Jacobian cheap.
+    """
+    if params.floor_z_m is None or any(p.stitched for p in profiles):
+        return None
+    if position_m[2] < params.floor_z_m + 0.1 or any(
+        float(p.read_xyz_m[:, 2].min()) < params.floor_z_m + 0.1 for p in profiles
+    ):
+        return None
+    keep = [slice(None, None, max(1, -(-p.read_s_m.size // _FLOOR_FIT_READS))) for p in profiles]
+    segment = np.concatenate([p.read_segment[k] + 1_000_000 * i for i, (p, k) in enumerate(zip(profiles, keep))])
+    _, segment = np.unique(segment, return_inverse=True)
+    fit = fit_two_ray(
+        np.vstack([p.read_xyz_m[k] for p, k in zip(profiles, keep)]),
+        np.concatenate([p.read_theta_rad[k] for p, k in zip(profiles, keep)]),
+        np.concatenate([p.read_noise_rad[k] for p, k in zip(profiles, keep)]),
+        np.concatenate([p.read_wavelength_m[k] for p, k in zip(profiles, keep)]),
+        segment, np.concatenate([np.full(p.read_s_m[k].size, i) for i, (p, k) in enumerate(zip(profiles, keep))]),
+        position_m, params.floor_z_m, scan_direction=e_h,
+    )
+    if not fit.converged or not np.all(np.isfinite(fit.covariance_m2)):
+        return None
+    return fit
+
+
+def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> TagEstimate:
     (fa, ga), (fb, gb), pair, separation_m = best
     sa = fa.sweep
     e_h = pair.separation_m / separation_m
@@ -180,6 +231,12 @@ def _estimate_3d(best, epc: str, params: MrlParams) -> TagEstimate:
     local_cov_m2 += np.eye(3) * params.sigma_floor_m**2
     sigma_m = np.sqrt(np.clip(np.diag(axes @ local_cov_m2 @ axes.T), 0.0, None))
     quality = _quality(np.sqrt(np.diag(local_cov_m2)), params)
+    fit = _floor_refined(profiles or [], position_m, params, e_h)
+    if fit is not None:
+        position_m = fit.position_m
+        fit_sigma_m = np.sqrt(np.clip(np.diag(fit.covariance_m2), 0.0, None) + params.sigma_floor_m**2)
+        quality = _quality(fit_sigma_m, params)
+        sigma_m = fit_sigma_m
     if bool(stacked.clipped):
         quality = "poor"  # the two distances disagree by more than the lines' separation allows
     return TagEstimate(epc, position_m, sigma_m, quality, fa.reads_used + fb.reads_used)
@@ -206,6 +263,7 @@ def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params
     """Locate one tag from its prepared profiles, with the pass's odometry scale."""
     settings = params.line_settings()
     fixes: list[tuple[LineFix, ReadGroup]] = []
+    profile_of: dict[int, LineProfile] = {}
     reasons = list(reasons)
     for profile in profiles:
         outcome = solve_line(profile, settings, scale)
@@ -213,12 +271,13 @@ def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params
             reasons.append(outcome)
         else:
             fixes.append((outcome, profile.group))
+            profile_of[id(outcome)] = profile
     if not fixes:
         return NotLocated(epc, "; ".join(dict.fromkeys(reasons)) or "no reads")
     if params.mode != "2d":
         best = _best_pair(fixes, params)
         if best is not None:
-            return _estimate_3d(best, epc, params)
+            return _estimate_3d(best, epc, params, [profile_of[id(best[0][0])], profile_of[id(best[1][0])]])
         if params.mode == "3d":
             return NotLocated(epc, f"3D asked but the tag was located along only one antenna line "
                                    f"(need two parallel sweeps at least {params.min_separation_m} m apart)")

@@ -37,7 +37,7 @@ def _segment_means(values: np.ndarray, weight: np.ndarray, first: np.ndarray, le
 
 
 def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, wavelength_m: np.ndarray,
-                segment: np.ndarray, along_m: float, distance_m: float, iterations: int = 8) -> Refined:
+                segment: np.ndarray, along_m: float, distance_m: float, iterations: int = 6) -> Refined:
     """Gauss-Newton fit of ``(x, rho)`` to the reads of one tag along one sweep.
 
     Parameters
@@ -78,7 +78,7 @@ def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, w
         # A bounded step keeps a poor start from jumping to another branch of the fit.
         step = step * min(1.0, 0.25 / max(float(np.abs(step).max()), 1e-12))
         x, rho = x + float(step[0]), abs(rho + float(step[1]))
-        if float(np.abs(step).max()) < 1e-5:
+        if float(np.abs(step).max()) < 1e-4:  # 0.1 mm
             converged = True
             break
     if normal is None:

@@ -8,7 +8,6 @@ the reader hops over the given channels in fixed dwells.
 from __future__ import annotations
 
 import numpy as np
-
 from shelfscan.localize.api import PassData, ReadGroup, Sweep
 
 C_M_S = 299_792_458.0

@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from shelfscan_mrl.stacked import stack_jacobian, stack_two_lines
 from shelfscan_mrl.variance import combine_candidates, weighted_median
 

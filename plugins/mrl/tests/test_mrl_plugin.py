@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from mrl_synth import antenna_track, make_group, make_pass, make_sweep
 from shelfscan.localize.api import ItemLayout, PassData, TagLayout
 from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
@@ -88,11 +87,24 @@ def test_rotating_the_scene_rotates_the_estimate():
 @given(shift=st.tuples(*[st.floats(-50, 50, allow_nan=False)] * 3))
 def test_shifting_antennas_and_tags_together_shifts_the_estimate(shift):
     shift = np.array(shift)
-    base = _positions(_run(make_pass(TAGS_3D, STACK, noise_rad=0.1, seed=5)))
+    # The floor does not move with the scene, so its model is off here (see the next test).
+    base = _positions(_run(make_pass(TAGS_3D, STACK, noise_rad=0.1, seed=5), floor_z_m=None))
     moved_tags = {k: v + shift for k, v in TAGS_3D.items()}
-    moved = _positions(_run(make_pass(moved_tags, [s + shift for s in STACK], noise_rad=0.1, seed=5)))
+    moved = _positions(_run(make_pass(moved_tags, [s + shift for s in STACK], noise_rad=0.1, seed=5),
+                            floor_z_m=None))
     for epc in base:
         np.testing.assert_allclose(moved[epc], base[epc] + shift, atol=1e-6)
+
+
+def test_shifting_the_scene_and_its_floor_shifts_the_estimate():
+    shift = np.array([3.0, -2.0, 1.5])
+    lifted = [s + np.array([0, 0, 0.6]) for s in STACK]  # antennas 0.6 and 1.3 m above the floor
+    tags = {k: v + np.array([0, 0, 0.6]) for k, v in TAGS_3D.items()}
+    base = _positions(_run(make_pass(tags, lifted, noise_rad=0.1, seed=5), floor_z_m=0.0))
+    moved = _positions(_run(make_pass({k: v + shift for k, v in tags.items()}, [s + shift for s in lifted],
+                                      noise_rad=0.1, seed=5), floor_z_m=1.5))
+    for epc in base:
+        np.testing.assert_allclose(moved[epc], base[epc] + shift, atol=1e-5)
 
 
 def test_reordering_the_reads_changes_nothing():
@@ -150,7 +162,7 @@ def test_too_few_reads():
 
 
 def test_stationary_antenna_without_a_sweep():
-    t_s, xyz, group = _single()
+    _, _, group = _single()
     assert "stationary" in _reason(_run(PassData("P", (group,), (), {}, {})))
 
 

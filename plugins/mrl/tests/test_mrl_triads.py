@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from shelfscan_mrl.triads import curvature_snr, triad_candidates, triad_indices, triad_jacobian
 from shelfscan_mrl.variance import candidate_covariance
 

@@ -1,7 +1,6 @@
 """Per-channel profiles, gap splitting (Sec. 3.3) and unwrapping (Sec. 2.2)."""
 
 import numpy as np
-
 from shelfscan_mrl.unwrap import segment_bounds, segment_profiles, unwrap_segments
 
 F_HZ = 915e6
@@ -31,6 +30,7 @@ def test_time_gap_with_motion_splits_the_profile():
     order, start = segment_profiles(t_s, _line(s_m), np.full(t_s.size, F_HZ))
     first, length = segment_bounds(start)
     np.testing.assert_array_equal(first, [0, 200])
+    np.testing.assert_array_equal(length, [200, 200])
     np.testing.assert_array_equal(order, np.arange(t_s.size))
 
 

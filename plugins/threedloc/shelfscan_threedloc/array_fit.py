@@ -7,7 +7,6 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
-
 HALF_PI = 0.5 * np.pi
 
 
@@ -128,6 +127,8 @@ def fit_array(
     n_starts: int = 3,
     weight: np.ndarray | None = None,
     cos_residuals: bool = False,
+    loss: str = "linear",
+    f_scale: float = 1.0,
 ) -> ArrayFit:
     """Solve Eq. 8 for the target array's centre ``(x_c, y_c)`` and rotation angle ``alpha``.
 
@@ -152,11 +153,15 @@ def fit_array(
     start_m, direction : (3,) arrays
         The horizontal sweep's line.
     first, last : int
-        Indices of the array's first and last tag (by layout ``index``) for the case analysis.
+        Indices of the array's first and last tag (by layout ``index``) for the case analysis; equal
+        indices skip it (a set of tags that is not one straight array), searching all of ``alpha``.
     weight : (m,) array, optional
         Point weights (as in :func:`cotline.fit_cot_line`); ``None`` is Eq. 8's plain sum.
     cos_residuals : bool
-        Compare in ``cos theta`` rather than ``cot theta`` (see :func:`eq8_residuals`).
+        Compare in ``cos theta`` rather than ``cot theta`` (see :func:`profile_residuals`).
+    loss, f_scale
+        ``scipy.optimize.least_squares`` loss; ``"linear"`` is Eq. 8's sum of squares, a robust loss
+        (``"soft_l1"``, ``"huber"``) limits points that multipath moved far off every profile.
 
     Returns
     -------
@@ -165,7 +170,7 @@ def fit_array(
     rel_xyz_m = np.asarray(rel_xyz_m, dtype=float)
     ok = np.all(np.isfinite(per_tag_xy_m), axis=1)
     alpha0 = kabsch_alpha(per_tag_xy_m[ok], rel_xyz_m[ok, :2])
-    if ok[first] and ok[last]:
+    if first != last and ok[first] and ok[last]:
         case = rotation_case(per_tag_xy_m[first], per_tag_xy_m[last])
         d_rel = rel_xyz_m[last, :2] - rel_xyz_m[first, :2]
         layout_angle = np.arctan2(d_rel[1], d_rel[0])
@@ -187,7 +192,8 @@ def fit_array(
     best = None
     for a0 in starts:
         x0 = np.array([center0[0], center0[1], np.clip(a0, lo, hi)])
-        sol = least_squares(eq8_residuals, x0, bounds=(lower, upper), args=args, x_scale=[0.1, 0.1, 0.3])
+        sol = least_squares(eq8_residuals, x0, bounds=(lower, upper), args=args, x_scale=[0.1, 0.1, 0.3],
+                            loss=loss, f_scale=f_scale)
         if best is None or sol.cost < best.cost:
             best = sol
     m = x_m.shape[0]
@@ -209,37 +215,3 @@ def fit_array(
         n_points=int(m),
     )
 
-
-def refit_pose(
-    start: ArrayFit,
-    x_m: np.ndarray,
-    y: np.ndarray,
-    tag: np.ndarray,
-    rel_xyz_m: np.ndarray,
-    start_m: np.ndarray,
-    direction: np.ndarray,
-    weight: np.ndarray | None = None,
-    cos_residuals: bool = False,
-    search_radius_m: float = 0.25,
-    margin_rad: float = 0.35,
-) -> ArrayFit:
-    """Eq. 8 again from a previous solution, over another set of tags placed by the same pose.
-
-    ``rel_xyz_m`` holds every tag's flipped offset from the *target* array's centre, so the unknowns
-    stay ``(x_c, y_c, alpha)``; the search is bounded around ``start`` as in :func:`fit_array`.
-    """
-    x_c, y_c, z_c = start.center_xyz_m
-    lower = np.array([x_c - search_radius_m, y_c - search_radius_m, start.alpha_rad - margin_rad])
-    upper = np.array([x_c + search_radius_m, y_c + search_radius_m, start.alpha_rad + margin_rad])
-    sqrt_w = 1.0 if weight is None else np.sqrt(np.asarray(weight, dtype=float))
-    args = (z_c, rel_xyz_m, x_m, y, tag, start_m, direction, sqrt_w, cos_residuals)
-    sol = least_squares(eq8_residuals, np.array([x_c, y_c, start.alpha_rad]), bounds=(lower, upper), args=args,
-                        x_scale=[0.1, 0.1, 0.3])
-    m = x_m.shape[0]
-    s2 = 2.0 * sol.cost / max(m - 3, 1)
-    try:
-        sig = np.sqrt(np.clip(np.diag(np.linalg.inv(sol.jac.T @ sol.jac) * s2), 0.0, None))
-    except np.linalg.LinAlgError:
-        sig = np.full(3, np.nan)
-    return ArrayFit(np.array([sol.x[0], sol.x[1], z_c]), float(sol.x[2] % (2.0 * np.pi)), start.case,
-                    float(sol.cost), sig[:2], float(sig[2]), int(m))

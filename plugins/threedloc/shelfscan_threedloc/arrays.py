@@ -152,8 +152,8 @@ def choose_target_array(roles: Mapping[str, Role], usable_tags: Mapping[str, int
 
     Falls back, in order, to a ``top``/``bottom`` array (the paper notes either level array fixes the
     rotation angle) and to a free-layout array with horizontal extent; ``vertical`` arrays are never
-    chosen. Only arrays with at least two usable tags (read on both sweeps) qualify; among equals the
-    one with more usable tags wins, then the name.
+    chosen. Only arrays with at least two usable tags (read on the horizontal sweep) qualify; among
+    equals the one with more usable tags wins, then the name.
     """
     ranked = sorted(
         (a for a, r in roles.items() if r != "vertical" and usable_tags.get(a, 0) >= 2),

@@ -6,10 +6,19 @@ sweep gives the target array's centre and rotation angle (``array_fit``, Eq. 5, 
 the centroid and full orientation (``centroid``, Eq. 9). Tags outside such items are located one by
 one, height from the vertical sweep and X-Y from the horizontal one.
 
+Extensions beyond the paper, each behind a parameter so its effect can be measured:
+``weighted_fit`` (AoA points weighted by their inverse variance), ``refine_cos`` (Theorem 1 and
+Eq. 8 fitted on ``cos theta`` residuals, where phase noise is additive; the paper's ``cot`` fit
+shrinks ``d0`` under noise), ``verify_flip_on_horizontal`` (every flip state the heights allow is
+carried through Eq. 8 and the one whose pose best explains all array tags' horizontal point sets
+wins), and the significance guards of Algorithm 1 (``min_relative_slope_deviation``,
+``min_slope_sigmas``). Setting them to ``False``/0 gives the paper's method as written.
+
 Documented fallbacks: a pass without a vertical or a horizontal sweep, an item without arrays, a flip
-state the heights cannot decide, or no array with two tags on the horizontal sweep give
+state neither sweep decides, or no level array with two tags on the horizontal sweep give
 ``NotLocated(kind="item")`` with the reason (``--plugin auto`` routes items without arrays and passes
-without a vertical sweep to ``mrl``). An unread target array falls back to another level array.
+without a vertical sweep to ``mrl``). An unread target array falls back to another level array (the
+top/bottom one, which the paper notes fixes the rotation angle as well).
 """
 
 from __future__ import annotations
@@ -32,12 +41,19 @@ from shelfscan.localize.api import (
 )
 
 from . import __version__
-from .array_fit import fit_array, profile_residuals, refit_pose
-from .arrays import UP_AXES, array_center_height, array_roles, choose_target_array, fit_flip_state, flip_matrix
+from .array_fit import fit_array, profile_residuals
+from .arrays import (
+    UP_AXES,
+    array_center_height,
+    array_roles,
+    choose_target_array,
+    fit_flip_state,
+    flip_matrix,
+)
 from .centroid import item_rotation, object_centroid, quaternion_xyzw, up_axis_of, yaw_of
 from .sweeps import SweepSettings, TagLine, best_lines
 
-#: One-sigma height of a tag from the vertical sweep is never reported below this.
+#: No reported one-sigma uncertainty is smaller than this (the fits' own covariances ignore model error).
 MIN_SIGMA_M = 0.005
 
 
@@ -71,13 +87,8 @@ class ThreeDLocParams(BaseModel):
         True, description="weight AoA points by their inverse variance in Eq. 6/8 (False: the paper's plain LS)"
     )
     height_outlier_m: float = Field(0.1, gt=0, description="height residual treated as an outlier in the flip fit")
-    flip_min_cost_ratio: float = Field(1.25, ge=1, description="runner-up flip state must cost this many times more")
-    xy_fit_tags: Literal["target", "facing"] = Field(
-        "target", description="tags in the X-Y fit (Eq. 8): the target array's (the paper), or, after that fit, "
-        "every array tag whose face looks at the antenna track under the fitted pose"
-    )
-    facing_min_cos: float = Field(0.25, ge=-1, le=1, description="'facing': least cosine between a tag's face "
-                                  "normal and the direction to the antenna track")
+    flip_min_cost_ratio: float = Field(1.25, ge=1, description="without verification: the runner-up flip state's "
+                                       "height cost must be this many times the best's")
     verify_flip_on_horizontal: bool = Field(
         True, description="try every flip state the heights allow and keep the one that best explains all "
         "tags' horizontal point sets (False: the heights alone decide, Sec. IV-C-1)"
@@ -86,6 +97,10 @@ class ThreeDLocParams(BaseModel):
                                   "this factor of the best horizontal cost makes the flip state undecided")
     flip_candidate_ratio: float = Field(3.0, ge=1, description="flip states within this factor of the best "
                                         "height cost are tried on the horizontal sweep")
+    loss: Literal["linear", "soft_l1", "huber", "cauchy"] = Field(
+        "linear", description="least-squares loss of Eq. 8 (linear: the paper's sum of squares)"
+    )
+    loss_scale: float = Field(0.1, gt=0, description="residual (cos or cot) at which a robust loss starts to bend")
     case_margin_rad: float = Field(0.35, ge=0, le=np.pi / 2, description="widening of Fig. 6's case range")
     search_radius_m: float = Field(0.25, gt=0, description="X-Y search radius around the per-tag estimate")
 
@@ -103,17 +118,6 @@ class ThreeDLocParams(BaseModel):
             weighted_fit=self.weighted_fit,
             refine_cos=self.refine_cos,
         )
-
-
-def face_normal(offset_m: np.ndarray, dims_m: np.ndarray | None) -> np.ndarray:
-    """Outward normal of the box face a tag sits on: the item axis along which its offset reaches
-    furthest towards the box's half-size (``dims_m``; without dimensions, its largest component)."""
-    o = np.asarray(offset_m, dtype=float)
-    half = 0.5 * np.asarray(dims_m, dtype=float) if dims_m is not None else np.ones(3)
-    k = int(np.argmax(np.abs(o) / half))
-    n = np.zeros(3)
-    n[k] = 1.0 if o[k] >= 0 else -1.0
-    return n
 
 
 def boresight_side(sweep: Sweep, fallback: list[Sweep]) -> np.ndarray | None:
@@ -248,8 +252,8 @@ class ThreeDLocLocalizer:
         by_array: dict[str, list] = defaultdict(list)
         for t in tags:
             by_array[t.array].append(t)
-        for a in by_array:
-            by_array[a].sort(key=lambda t: (t.index if t.index is not None else 0, t.epc))
+        for members in by_array.values():
+            members.sort(key=lambda t: (t.index if t.index is not None else 0, t.epc))
 
         poses = []
         reasons = []
@@ -338,19 +342,11 @@ class ThreeDLocLocalizer:
             x, y, tag_index, rel_all[used], z_c, per_tag_xy, sweep.start_m, sweep.direction,
             first=0, last=len(used) - 1, case_margin_rad=p.case_margin_rad, search_radius_m=p.search_radius_m,
             weight=weight if p.weighted_fit else None, cos_residuals=p.refine_cos,
+            loss=p.loss, f_scale=p.loss_scale,
         )
         rotation = item_rotation(up, fit.alpha_rad)
         all_tags = [t for t in item.tags if t.array is not None and t.epc in h_lines
                     and h_lines[t.epc].sweep is sweep]
-        if p.xy_fit_tags == "facing":
-            facing = [t for t in all_tags
-                      if (rotation @ face_normal(t.offset_m, item.dims_m)) @ -side >= p.facing_min_cos]
-            if len(facing) >= 2:
-                xf, yf, wf, itf = self._stack_points([h_lines[t.epc] for t in facing], p)
-                rel_f = (np.array([t.offset_m for t in facing]) - array_offset) @ f.T
-                fit = refit_pose(fit, xf, yf, itf, rel_f, sweep.start_m, sweep.direction,
-                                 wf if p.weighted_fit else None, p.refine_cos, p.search_radius_m, p.case_margin_rad)
-                rotation = item_rotation(up, fit.alpha_rad)
         centroid = object_centroid(fit.center_xyz_m, array_offset, rotation)
         # Every array tag heard on this sweep, placed by the pose: the evidence for this flip state.
         xa, ya, wa, ia = self._stack_points([h_lines[t.epc] for t in all_tags], p)

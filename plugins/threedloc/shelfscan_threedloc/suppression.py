@@ -66,11 +66,14 @@ def svm_outlier_windows(
 
     The slopes are centred on their median and scaled by their robust spread (1.4826 MAD, at least
     5 % of the median), so ``gamma`` means the same for near and far tags and for quiet and noisy
-    profiles, before ``OneClassSVM(kernel="rbf", nu, gamma)`` is fitted on them. A one-class SVM always rejects about a fraction ``nu`` of its training points, even when
-    all of them are clean; so a rejected window is removed only if its slope also differs from the
-    median by more than ``min_relative_deviation`` of it and, where ``stderr_per_m`` is given, by more
-    than ``min_sigmas`` of its own standard error (a short, noisy window is not an outlier just for
-    being noisy). Set both to 0 for the bare SVM.
+    profiles, before ``OneClassSVM(kernel="rbf", nu, gamma)`` is fitted on them. A one-class SVM
+    always rejects about a fraction ``nu`` of its training points, even when all of them are clean,
+    and with the handful of windows one sweep gives, a small ``nu`` lets it reject at most one; so
+    the plugin uses ``nu = 0.5`` and a rejected window is removed only if its slope also differs from
+    the median by more than ``min_relative_deviation`` of it and, where ``stderr_per_m`` is given, by
+    more than ``min_sigmas`` of its own standard error (a short, noisy window is not an outlier just
+    for being noisy). Set both to 0 for the bare SVM. These guards are an addition to the paper,
+    which does not give its SVM's parameters.
 
     Parameters
     ----------
@@ -79,9 +82,11 @@ def svm_outlier_windows(
     nu, gamma : float
         ``OneClassSVM`` parameters.
     min_relative_deviation : float
+        Least ``|a_i - median| / |median|`` for removal.
     stderr_per_m : (k,) array, optional
         Standard error of each window's slope.
     min_sigmas : float
+        Least ``|a_i - median| / stderr_i`` for removal.
 
     Returns
     -------

@@ -4,9 +4,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
 from shelfscan_threedloc.aoa import aoa_from_pairs, cot_of_cos, pair_indices, wavelength_m
-from shelfscan_threedloc.cotline import fit_cot_line
+from shelfscan_threedloc.cotline import fit_cot_line, refine_in_cos
 
 F_HZ = np.array([920.625e6, 921.125e6, 922.375e6])
 
@@ -39,7 +38,7 @@ def test_min_spacing_drops_close_pairs():
 
 def test_every_pair_on_its_own_channel_gives_nothing():
     along = np.linspace(0, 1, 50)
-    i, j = pair_indices(along, np.arange(50), 0.08, 0.0)
+    i, _j = pair_indices(along, np.arange(50), 0.08, 0.0)
     assert i.size == 0
 
 
@@ -75,3 +74,29 @@ def test_rising_line_is_not_a_tag():
     x = np.linspace(0, 1, 30)
     line = fit_cot_line(x, 0.5 * x)
     assert not line.ok
+
+
+def _noisy_distance_errors(seed, x0_m=0.9, d0_m=1.4, noise_rad=0.2):
+    rng = np.random.default_rng(seed)
+    channels_hz = 920.625e6 + 0.25e6 * np.arange(16)
+    along = np.sort(rng.uniform(0.0, 1.8, 900))
+    channel = (np.floor(along / 0.06).astype(int) * 7) % 16  # hop every 6 cm of travel
+    lam = wavelength_m(channels_hz[channel])
+    d = np.hypot(along - x0_m, d0_m)
+    offset = rng.uniform(0, 2 * np.pi, 16)
+    phase = (4 * np.pi * d / lam + offset[channel] + rng.normal(0, noise_rad, along.size)) % (2 * np.pi)
+    i, j = pair_indices(along, channel, lam / 4, 0.01)
+    x, cos, w = aoa_from_pairs(along, phase, lam, i, j)
+    cot = cot_of_cos(cos)
+    ok = np.isfinite(cot)
+    plain = fit_cot_line(x[ok], cot[ok])
+    refined = refine_in_cos(x, cos, w, fit_cot_line(x[ok], cot[ok], w[ok]))
+    return plain.distance_m - d0_m, refined.distance_m - d0_m
+
+
+def test_cos_refinement_removes_most_of_the_cot_fits_noise_bias():
+    # Phase noise inflates |cot| at the sweep's ends, so Eq. 6's plain fit comes out too close.
+    errors = np.array([_noisy_distance_errors(seed) for seed in range(6)])
+    plain_bias, refined_bias = errors.mean(axis=0)
+    assert plain_bias < -0.12
+    assert abs(refined_bias) < 0.5 * abs(plain_bias)

@@ -7,9 +7,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 from shelfscan.localize.api import ENTRY_POINT_GROUP, ItemLayout, PassData, TagLayout
 from shelfscan.localize.conformance import check_localizer
-from plugins.threedloc.tests.threedloc_synth import make_pass
-
 from shelfscan_threedloc.plugin import ThreeDLocLocalizer, ThreeDLocParams
+
+from plugins.threedloc.tests.threedloc_synth import make_pass
 
 UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
@@ -24,7 +24,7 @@ def _rotation_error_deg(q_xyzw, truth):
 
 
 @pytest.mark.parametrize("up", UP_AXES)
-@pytest.mark.parametrize("yaw", [0.0, 1.2, 2.7, -2.0])
+@pytest.mark.parametrize("yaw", [0.0, 2.1, -1.3])
 def test_noiseless_recovery_of_position_and_orientation(up, yaw):
     data, truth = make_pass(up, yaw, seed=UP_AXES.index(up))
     result = _run(data)

@@ -1,7 +1,6 @@
 """Algorithm 1: bursts of outliers go, clean profiles stay."""
 
 import numpy as np
-
 from shelfscan_threedloc.cotline import fit_cot_line
 from shelfscan_threedloc.suppression import continuity_rule, split_windows, suppress_multipath
 

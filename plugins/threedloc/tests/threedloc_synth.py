@@ -73,7 +73,7 @@ def make_pass(
     with_vertical: bool = True,
     horizontal_z_m: float | None = None,
     unread_arrays: tuple[str, ...] = (),
-    read_rate_hz: float = 40.0,
+    read_rate_hz: float = 20.0,
     dwell_s: float = 0.4,
     speed_m_s: float = 0.15,
     boresight_known: bool = True,

@@ -30,6 +30,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.engine = engine
         app.state.sessions = session_factory(engine)
         app.state.reader = reader_engine(engine)
+        app.state.locator = None
+        if engine.dialect.name == "postgresql":
+            from shelfscan.inventory.fetch_pg import AsyncLocator, compile_for_postgresql
+            from shelfscan.inventory.service import BY_ITEM_ID
+
+            app.state.locator = AsyncLocator(engine.url, compile_for_postgresql(BY_ITEM_ID))
         worker = thread = None
         run_worker = settings.serve_worker if settings.serve_worker is not None else is_sqlite(engine)
         if run_worker:
@@ -44,6 +50,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if worker is not None and thread is not None:
                 worker.stop.set()
                 thread.join(timeout=settings.job_lease_s)
+            if app.state.locator is not None:
+                await app.state.locator.close()
             app.state.reader.dispose()
             engine.dispose()
 
@@ -81,9 +89,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     from shelfscan.jobs import views as job_views
     from shelfscan.reports import views as report_views
 
+    # Routes are matched in order: fetch-location, the busiest by far, comes first.
+    app.include_router(inventory_views.router, prefix="/v1")
     app.include_router(health.router)
-    for router in (passes.router, job_views.router, inventory_views.router, report_views.router, layout.router,
-                   plugins.router):
+    for router in (passes.router, job_views.router, report_views.router, layout.router, plugins.router):
         app.include_router(router, prefix="/v1")
     app.add_middleware(RequestContext, access_log=settings.access_log)
     return app

@@ -28,14 +28,24 @@ def _parse_override(text: str) -> tuple[str, object]:
 @click.command("simulate")
 @click.argument("preset")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed; same seed, same files.")
-@click.option("--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Directory for the files.")
-@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
-              help="Override a simulator setting (docs/simulator.md), e.g. --set n_boxes=5 --set multipath=false.")
+@click.option(
+    "--out", "out_dir", type=click.Path(file_okay=False), required=True, help="Directory for the files."
+)
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a simulator setting (docs/simulator.md), e.g. --set n_boxes=5 --set multipath=false.",
+)
 @click.option("--no-mcap", is_flag=True, help="Skip pass.mcap (the slowest file for big presets).")
 @click.option("--no-csv", is_flag=True, help="Skip pass.csv.")
-def simulate(preset: str, seed: int, out_dir: str, overrides: tuple[str, ...], no_mcap: bool, no_csv: bool) -> None:
+def simulate(
+    preset: str, seed: int, out_dir: str, overrides: tuple[str, ...], no_mcap: bool, no_csv: bool
+) -> None:
     """Simulate a robot pass of PRESET and write pass.mcap, pass.csv, layout.json and truth.json."""
-    from shelfscan.sim import PRESETS, simulate as run, write_pass
+    from shelfscan.sim import PRESETS, write_pass
+    from shelfscan.sim import simulate as run
 
     if preset not in PRESETS:
         raise InputError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
@@ -52,14 +62,16 @@ def simulate(preset: str, seed: int, out_dir: str, overrides: tuple[str, ...], n
         progress(f"simulate {preset}: {sim.n_reads} reads generated in {time.perf_counter() - started:.1f} s")
     paths = write_pass(sim, out_dir, mcap=not no_mcap, csv=not no_csv, progress=progress if big else None)
     items = sim.layout["items"]
-    emit({
-        "preset": preset,
-        "seed": seed,
-        "pass_id": sim.pass_id,
-        "files": {name: str(path) for name, path in paths.items()},
-        "reads": sim.n_reads,
-        "tags": len(sim.truth["tags"]),
-        "items": len(items),
-        "reference_tags": len(sim.layout.get("reference_tags", [])),
-        "misplaced": len(sim.truth["misplaced"]),
-    })
+    emit(
+        {
+            "preset": preset,
+            "seed": seed,
+            "pass_id": sim.pass_id,
+            "files": {name: str(path) for name, path in paths.items()},
+            "reads": sim.n_reads,
+            "tags": len(sim.truth["tags"]),
+            "items": len(items),
+            "reference_tags": len(sim.layout.get("reference_tags", [])),
+            "misplaced": len(sim.truth["misplaced"]),
+        }
+    )

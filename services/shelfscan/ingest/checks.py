@@ -63,25 +63,23 @@ def epc_problem(epc: object) -> str | None:
 
 def normalize_epcs(epcs: Sequence[object], where: Where) -> tuple[list[str], np.ndarray]:
     """Distinct upper-cased EPCs and each row's index into them; checks each distinct value once."""
-    first_row: dict[object, int] = {}
-    for row, epc in enumerate(epcs):
-        if epc not in first_row:
-            first_row[epc] = row
-    upper: dict[object, str] = {}
-    bad: list[tuple[int, str]] = []
-    for epc, row in first_row.items():
-        problem = epc_problem(epc)
-        if problem is None:
-            upper[epc] = epc.upper()  # type: ignore[union-attr]
-        else:
-            bad.append((row, problem))
+    try:
+        distinct_raw = list(dict.fromkeys(epcs))
+    except TypeError:  # an unhashable value (a JSON list or object)
+        distinct_raw = []
+        for row, epc in enumerate(epcs):
+            if not isinstance(epc, str):
+                raise InputError(f"{where(row)}: {epc_problem(epc)}") from None
+    bad = [epc for epc in distinct_raw if epc_problem(epc) is not None]
     if bad:
-        row, problem = min(bad)
-        raise InputError(f"{where(row)}: {problem}")
-    distinct = list(dict.fromkeys(upper.values()))
+        rows = [list(epcs).index(epc) for epc in bad]
+        row = min(rows)
+        raise InputError(f"{where(row)}: {epc_problem(epcs[row])}")
+    upper = [e.upper() for e in distinct_raw]  # type: ignore[union-attr]
+    distinct = list(dict.fromkeys(upper))
     position = {epc: i for i, epc in enumerate(distinct)}
-    code_of = {raw: position[up] for raw, up in upper.items()}
-    return distinct, np.fromiter((code_of[e] for e in epcs), dtype=np.int64, count=len(epcs))
+    code_of = {raw: position[up] for raw, up in zip(distinct_raw, upper)}
+    return distinct, np.fromiter(map(code_of.__getitem__, epcs), dtype=np.int64, count=len(epcs))
 
 
 def check_reads(columns: Mapping[str, np.ndarray], where: Where, given: Mapping[str, np.ndarray] | None = None) -> None:
@@ -133,12 +131,15 @@ def check_boresight(b: np.ndarray, given: np.ndarray, where: Where) -> np.ndarra
 
 
 def check_reader_ids(reader_ids: Sequence[object], where: Where) -> None:
-    first_row: dict[object, int] = {}
-    for row, value in enumerate(reader_ids):
-        first_row.setdefault(value, row)
-    bad = [row for value, row in first_row.items()
-           if value is not None and (not isinstance(value, str) or len(value) > MAX_READER_ID_CHARS)]
-    if bad:
-        row = min(bad)
-        raise InputError(f"{where(row)}: reader_id {fmt(reader_ids[row])!r} is not a string of at most "
-                         f"{MAX_READER_ID_CHARS} characters")
+    def bad(value: object) -> bool:
+        return value is not None and (not isinstance(value, str) or len(value) > MAX_READER_ID_CHARS)
+
+    try:
+        distinct = set(reader_ids)
+    except TypeError:  # an unhashable value is bad anyway
+        distinct = {None, object()}
+    if not any(bad(v) for v in distinct):
+        return
+    row = next(i for i, v in enumerate(reader_ids) if bad(v))
+    raise InputError(f"{where(row)}: reader_id {fmt(reader_ids[row])!r} is not a string of at most "
+                     f"{MAX_READER_ID_CHARS} characters")

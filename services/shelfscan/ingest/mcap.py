@@ -64,9 +64,9 @@ def _messages(reader: McapRecordReader, name: str) -> Iterator[tuple[str, Messag
         raise InputError(f"{name}: {exc}") from exc
 
 
-def _decode(data: list[bytes], where: Callable[[int], str]) -> list[Any]:
+def _decode(data: list[bytes], where: Callable[[int], str], raw: bytes | None = None) -> list[Any]:
     try:
-        return orjson.loads(b"[" + b",".join(data) + b"]")
+        return orjson.loads(raw if raw is not None else b"[" + b",".join(data) + b"]")
     except orjson.JSONDecodeError:
         for i, raw in enumerate(data):
             try:
@@ -93,7 +93,7 @@ def _collect_transforms(path: Path, name: str, tree: TransformTree, poses: list[
         for topic in topics:
             counts[topic] += 1
             numbers.append(counts[topic])
-        messages = _decode(batch.data, lambda i: f"{name}: {topics[i]} message {numbers[i]}")
+        messages = _decode(batch.data, lambda i, topics=topics, numbers=numbers: f"{name}: {topics[i]} message {numbers[i]}")
         for topic, number, message in zip(topics, numbers, messages):
             try:
                 if topic == POSE_TOPIC:
@@ -141,6 +141,7 @@ def read_transforms(path: Path, name: str, poses_path: Path | None = None, poses
 
 
 _NUMBER = (int, float)
+_OPTIONAL_FIELDS = ("reader_id", "channel_index", "doppler_hz")
 
 
 def _message_problem(m: Any) -> str | None:
@@ -168,8 +169,14 @@ def _typed(values: list[Any], allowed: tuple[type, ...]) -> bool:
     return set(map(type, values)) <= set(allowed)
 
 
-def _columns(messages: list[Any], where: Callable[[int], str]) -> tuple[dict[str, np.ndarray], list[Any], dict[str, np.ndarray]]:
-    """Read-table columns of decoded messages: one list comprehension per field, then numpy."""
+def _columns(messages: list[Any], where: Callable[[int], str], present: set[str]) -> tuple[dict[str, np.ndarray], list[Any], dict[str, np.ndarray]]:
+    """Read-table columns of decoded messages: one list comprehension per field, then numpy.
+
+    ``present`` names the optional fields that occur in the chunk at all (a substring test on the
+    raw JSON), so absent ones cost nothing per message.
+    """
+    n = len(messages)
+    nothing = [None] * n
     try:
         stamps = [m["timestamp"] for m in messages]
         sec = [s["sec"] for s in stamps]
@@ -179,9 +186,9 @@ def _columns(messages: list[Any], where: Callable[[int], str]) -> tuple[dict[str
         phase = [m["phase_rad"] for m in messages]
         rssi = [m["rssi_dbm"] for m in messages]
         freq = [m["frequency_hz"] for m in messages]
-        reader = [m.get("reader_id") for m in messages]
-        channel = [m.get("channel_index") for m in messages]
-        doppler = [m.get("doppler_hz") for m in messages]
+        reader = [m.get("reader_id") for m in messages] if "reader_id" in present else nothing
+        channel = [m.get("channel_index") for m in messages] if "channel_index" in present else nothing
+        doppler = [m.get("doppler_hz") for m in messages] if "doppler_hz" in present else nothing
         ok = (_typed(sec, (int,)) and _typed(nsec, (int,)) and _typed(port, (int,))
               and _typed(phase, _NUMBER) and _typed(rssi, _NUMBER) and _typed(freq, _NUMBER)
               and _typed(channel, (int, type(None))) and _typed(doppler, (*_NUMBER, type(None))))
@@ -197,16 +204,20 @@ def _columns(messages: list[Any], where: Callable[[int], str]) -> tuple[dict[str
             if problem is not None:
                 raise InputError(f"{where(i)}: {problem}")
         raise InputError(f"{where(0)}: malformed shelfscan.RfidRead message")
-    n = len(messages)
-    given_doppler = np.fromiter((d is not None for d in doppler), dtype=bool, count=n)
+    if "doppler_hz" in present:
+        given_doppler = np.fromiter((d is not None for d in doppler), dtype=bool, count=n)
+    else:
+        given_doppler = np.zeros(n, dtype=bool)
     columns = {
         "t_s": sec_a.astype(np.float64) + nsec_a * 1e-9,  # type: ignore[union-attr]
         "antenna_port": np.asarray(port, dtype=np.int64),
         "phase_rad": np.asarray(phase, dtype=np.float64),
         "rssi_dbm": np.asarray(rssi, dtype=np.float64),
         "frequency_hz": np.asarray(freq, dtype=np.float64),
-        "channel_index": np.asarray([-1 if c is None else c for c in channel], dtype=np.int64),
-        "doppler_hz": np.asarray([np.nan if d is None else d for d in doppler], dtype=np.float64),
+        "channel_index": (np.asarray([-1 if c is None else c for c in channel], dtype=np.int64)
+                          if "channel_index" in present else np.full(n, -1, dtype=np.int64)),
+        # numpy turns None (absent) into NaN
+        "doppler_hz": np.asarray(doppler, dtype=np.float64) if "doppler_hz" in present else np.full(n, np.nan),
         "reader_id": np.asarray(reader, dtype=object),
     }
     return columns, epc, {"doppler_hz": given_doppler}
@@ -259,7 +270,9 @@ def _batch(data: list[bytes], first_number: int, name: str, transforms: McapTran
     def where(i: int) -> str:
         return f"{name}: {READS_TOPIC} message {first_number + i}"
 
-    columns, epc, given = _columns(_decode(data, where), where)
+    raw = b"[" + b",".join(data) + b"]"
+    present = {key for key in _OPTIONAL_FIELDS if b'"' + key.encode() + b'"' in raw}
+    columns, epc, given = _columns(_decode(data, where, raw), where, present)
     check_reads(columns, where, given)
     check_reader_ids(columns["reader_id"], where)
     epcs, epc_index = normalize_epcs(epc, where)

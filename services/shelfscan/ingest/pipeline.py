@@ -188,7 +188,7 @@ def _store(engine: Engine, batches: Iterator[Batch], *, name: str, sha256: str, 
         t_all: list[float] = []
         started = last_report = time.monotonic()
         next_report = PROGRESS_READS
-        with BackgroundWriter(store, threaded=store.postgres) as writer:
+        with BackgroundWriter(store, threaded=True) as writer:
             for batch in batches:
                 writer.submit(batch)
                 stored += len(batch)

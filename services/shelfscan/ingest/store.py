@@ -2,12 +2,12 @@
 
 PostgreSQL gets binary ``COPY`` (see :mod:`shelfscan.ingest.pg_copy`); SQLite gets one prepared
 ``executemany`` per chunk on the raw DBAPI connection. Rows of a chunk are written in primary-key
-order ``(epc_pk, seq)``, which keeps index inserts local.
+order ``(epc_pk, seq)``, which keeps index inserts local. A writer thread stores one chunk while
+the caller parses the next (libpq and SQLite release the GIL while they work).
 """
 
 from __future__ import annotations
 
-import itertools
 import queue
 import threading
 from types import TracebackType
@@ -20,7 +20,6 @@ from shelfscan.ingest.pg_copy import COLUMNS, HEADER, TRAILER, encode_rows
 from shelfscan.passes.epcs import intern_epcs
 
 _COPY_SQL = f"COPY reads ({', '.join(COLUMNS)}) FROM STDIN (FORMAT BINARY)"
-_INSERT_SQL = f"INSERT INTO reads ({', '.join(COLUMNS)}) VALUES ({', '.join('?' * len(COLUMNS))})"
 
 
 class ReadStore:
@@ -71,22 +70,31 @@ class ReadStore:
             cursor.close()
 
     def _insert(self, values: dict[str, np.ndarray], reader_ids: np.ndarray) -> None:
-        n = len(values["seq"])
-
-        def column(name: str) -> object:
+        # Columns unknown for the whole chunk are left out (they default to NULL): binding a
+        # parameter costs about as much as storing it.
+        names: list[str] = []
+        columns: list[object] = []
+        for name in COLUMNS[:-1]:
             array = values[name]
             if name == "channel_index":
-                if (array == -1).all():
-                    return itertools.repeat(None, n)
-                return [None if v == -1 else v for v in array.tolist()]
-            # SQLite stores a bound NaN as NULL, which is what NaN (unknown) means here.
-            return array.tolist()
-
-        columns = [column(name) for name in COLUMNS[:-1]]
-        columns.append(reader_ids.tolist())
+                unknown = array == -1
+                if unknown.all():
+                    continue
+                columns.append([None if v == -1 else v for v in array.tolist()] if unknown.any() else array.tolist())
+            elif array.dtype.kind == "f" and np.isnan(array).all():
+                continue
+            else:
+                # SQLite stores a bound NaN as NULL, which is what NaN (unknown) means here.
+                columns.append(array.tolist())
+            names.append(name)
+        readers = reader_ids.tolist()
+        if any(r is not None for r in readers):
+            names.append("reader_id")
+            columns.append(readers)
+        sql = f"INSERT INTO reads ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
         cursor = self.connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
         try:
-            cursor.executemany(_INSERT_SQL, zip(*columns))
+            cursor.executemany(sql, zip(*columns))
         finally:
             cursor.close()
 
@@ -105,6 +113,7 @@ class BackgroundWriter:
         self.threaded = threaded
         self._queue: queue.Queue[object] = queue.Queue(maxsize=depth)
         self._error: BaseException | None = None
+        self._cancelled = False
         self._thread: threading.Thread | None = None
 
     def __enter__(self) -> BackgroundWriter:
@@ -118,7 +127,7 @@ class BackgroundWriter:
             item = self._queue.get()
             if item is self._STOP:
                 return
-            if self._error is None:
+            if self._error is None and not self._cancelled:
                 try:
                     self.store.write(item)  # type: ignore[arg-type]
                 except BaseException as exc:  # re-raised on the caller's thread
@@ -134,6 +143,7 @@ class BackgroundWriter:
 
     def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None, tb: TracebackType | None) -> None:
         if self._thread is not None:
+            self._cancelled = exc is not None  # the transaction is rolled back: skip what is queued
             self._queue.put(self._STOP)
             self._thread.join()
         if exc is None and self._error is not None:

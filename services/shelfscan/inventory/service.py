@@ -35,7 +35,11 @@ def _chunks(values: Sequence[int]) -> Iterable[Sequence[int]]:
 
 
 def _iso(value: datetime | None) -> str | None:
-    return None if value is None else value.strftime("%Y-%m-%dT%H:%M:%SZ")
+    if value is None:
+        return None
+    if value.tzinfo is not None:
+        value = value.astimezone(UTC)
+    return value.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
 def _orientation(qx, qy, qz, qw, yaw_rad, up_axis) -> dict[str, Any] | None:  # type: ignore[no-untyped-def]
@@ -212,7 +216,8 @@ def _location_query() -> Select:  # type: ignore[type-arg]
     )
 
 
-def _location_json(row: Any) -> dict[str, Any]:
+def location_json(row: Any) -> dict[str, Any]:
+    """A row of the location query as formats.md section 4 (plus the fetch extras)."""
     (item_id, x, y, z, sx, sy, sz, qx, qy, qz, qw, yaw, up, slot_id, plugin, pass_id, observed_at,
      assigned, ax, ay, az, fused, misplaced, distance_m, confidence) = row
     out: dict[str, Any] = {"item_id": item_id, "position_m": [x, y, z], "sigma_m": [sx, sy, sz]}
@@ -229,7 +234,7 @@ def _location_json(row: Any) -> dict[str, Any]:
 
 #: The fetch-location statement, built and compiled once per dialect: at hundreds of requests per
 #: second, building and compiling the select each time cost more CPU than the database did.
-_BY_ITEM_ID = _location_query().where(Item.item_id == bindparam("key"))
+BY_ITEM_ID = _location_query().where(Item.item_id == bindparam("key"))
 _compiled_by_dialect: dict[str, tuple[str, tuple[str, ...] | None]] = {}
 
 
@@ -237,7 +242,7 @@ def _fetch_one(connection: Connection, key: str) -> Any:
     name = connection.dialect.name
     cached = _compiled_by_dialect.get(name)
     if cached is None:
-        compiled = _BY_ITEM_ID.compile(dialect=connection.dialect)
+        compiled = BY_ITEM_ID.compile(dialect=connection.dialect)
         cached = (str(compiled), tuple(compiled.positiontup) if compiled.positional else None)  # type: ignore[arg-type]
         _compiled_by_dialect[name] = cached
     sql, positions = cached
@@ -276,7 +281,7 @@ def locate_fast(connection: Connection, key: str) -> dict[str, Any]:
     anything else (an EPC, an unknown id) takes the general path."""
     row = _fetch_one(connection, key)
     if row is not None:
-        return _location_json(row)
+        return location_json(row)
     return locate(connection, key)
 
 
@@ -286,14 +291,14 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
     if not keys:
         return {"locations": [], "not_found": []}
     by_item = {row[0]: row for row in session.execute(_location_query().where(Item.item_id.in_(set(keys))))}
-    results: dict[str, dict[str, Any]] = {k: _location_json(by_item[k]) for k in keys if k in by_item}
+    results: dict[str, dict[str, Any]] = {k: location_json(by_item[k]) for k in keys if k in by_item}
     rest = [k for k in keys if k not in results]
     if rest:
         epcs = {k.upper(): k for k in rest}
         tag_query = _location_query().add_columns(Tag.epc).join(Tag, Tag.item_pk == Item.id).where(Tag.epc.in_(list(epcs)))
         for row in session.execute(tag_query):
             key = epcs[row[-1]]
-            results[key] = {**_location_json(row[:-1]), "epc": row[-1]}
+            results[key] = {**location_json(row[:-1]), "epc": row[-1]}
         rest = [k for k in rest if k not in results]
     not_found = [{"id": k, "reason": _why_not_found(session, k)} for k in rest]
     bare = [nf for nf in not_found if nf["reason"] is None]
@@ -354,7 +359,7 @@ def item_positions(session: Session, *, pass_id: str | None = None, plugin: str 
     """Every located item's position: the current fused one, or with ``pass_id``/``plugin`` the
     newest estimate from that pass and/or plugin (the least uncertain where a pass has several)."""
     if pass_id is None and plugin is None:
-        return [_location_json(r) for r in session.execute(_location_query().order_by(Item.item_id))]
+        return [location_json(r) for r in session.execute(_location_query().order_by(Item.item_id))]
     query = (
         select(ItemEstimate, Item.item_id, Pass.pass_id, func.coalesce(ItemEstimate.observed_at, Pass.started_at, Pass.created_at))
         .join(Item, Item.id == ItemEstimate.item_pk).join(Pass, Pass.id == ItemEstimate.pass_pk)
@@ -428,7 +433,7 @@ def items_in_slot(session: Session, slot_id: str) -> dict[str, Any]:
     if slot_pk is None:
         raise NotFoundError(f"slot {slot_id!r} does not exist")
     assigned = sorted(session.scalars(select(Item.item_id).where(Item.slot_pk == slot_pk)))
-    observed = [_location_json(r) for r in session.execute(
+    observed = [location_json(r) for r in session.execute(
         _location_query().where(ItemPosition.slot_pk == slot_pk).order_by(Item.item_id))]
     seen = {o["item_id"] for o in observed}
     located = {r[0] for r in session.execute(_location_query().where(Item.item_id.in_(assigned)))} if assigned else set()

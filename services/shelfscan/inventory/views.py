@@ -60,6 +60,11 @@ class BatchResponse(BaseModel):
             responses={404: {"description": "unknown id, or known but never located; detail says which"}})
 async def fetch_location(key: str, request: Request) -> JSONResponse:
     """The newest position of an item, by item id or by the EPC of one of its tags."""
+    locator = request.app.state.locator
+    if locator is not None:
+        row = await locator.fetch(key)
+        if row is not None:
+            return JSONResponse(service.location_json(row))
     return JSONResponse(await run_in_threadpool(read_only, request, lambda conn: service.locate_fast(conn, key)))
 
 

@@ -45,12 +45,17 @@ def run_nightly(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str
 
 
 def _plain(result: Any) -> dict[str, Any]:
-    """A JSON-storable copy of a runner's result."""
+    """A JSON-storable copy of a runner's result (numpy scalars become Python numbers)."""
     import json
 
-    from shelfscan.cli.common import _default
+    def default(value: Any) -> Any:
+        if hasattr(value, "item"):
+            return value.item()
+        if hasattr(value, "isoformat"):
+            return value.isoformat()
+        return str(value)
 
-    return json.loads(json.dumps(dict(result), default=_default))
+    return json.loads(json.dumps(dict(result), default=default))
 
 
 BUILTIN: dict[str, Handler] = {"localize": run_localize, "nightly": run_nightly}

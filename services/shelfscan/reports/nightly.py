@@ -87,15 +87,25 @@ def run_nightly(engine: Engine, settings: Settings, *, date: str | date | None =
 
     with session_scope(engine) as session:
         report = misplacement_report(session)
-        rows = report["rows"]
-        summary = {**report["summary"], "date": day.isoformat(), "passes": [p for _, p in passes],
-                   "localized": localized, "localization_failures": failures}
+    rows = report["rows"]
+    summary = {**report["summary"], "date": day.isoformat(), "passes": [p for _, p in passes],
+               "localized": localized, "localization_failures": failures}
+    # Post first: a failed post fails the run before anything is stored, so a retry starts clean.
+    # Retention (docs/operations.md) after the report is stored, so a night is reported before its reads go.
+    from shelfscan.retention.service import prune_configured
+
+    pruned = prune_configured(engine, settings.reads_retention)
+    webhook = None
+    if settings.report_webhook_url:
+        webhook = _post(settings, {"date": day.isoformat(), "schedule": schedule, "period": period,
+                                   "summary": summary, "rows": rows})
+    with session_scope(engine) as session:
         stored = session.scalar(select(Report).where(Report.schedule == schedule, Report.period == period))
         if stored is None:
             stored = Report(schedule=schedule, period=period)
             session.add(stored)
         stored.kind, stored.rows, stored.summary, stored.job_pk = "misplaced", rows, summary, job_pk
-        stored.status, stored.finished_at = "done", utcnow()
+        stored.status, stored.finished_at, stored.webhook_status = "done", utcnow(), webhook
         session.flush()
         report_id = stored.id
         files = []
@@ -107,13 +117,9 @@ def run_nightly(engine: Engine, settings: Settings, *, date: str | date | None =
                 path = folder / f"misplaced-{day.isoformat()}.{fmt}"
                 path.write_text(text)
                 files.append(str(path))
-    webhook = None
-    if settings.report_webhook_url:
-        webhook = _post(settings, {"date": day.isoformat(), "report_id": report_id, "summary": summary, "rows": rows})
-        with session_scope(engine) as session:
-            session.get(Report, report_id).webhook_status = webhook
     return {"report_id": report_id, "date": day.isoformat(), "passes": len(passes), "localized": len(localized),
-            "localization_failures": len(failures), "misplaced": len(rows), "files": files, "webhook": webhook}
+            "localization_failures": len(failures), "misplaced": len(rows), "files": files, "webhook": webhook,
+            "pruned": pruned.as_json() if pruned is not None else None}
 
 
 def _post(settings: Settings, body: dict[str, Any]) -> str:

@@ -20,61 +20,61 @@ class SimConfig:
     """Switches and magnitudes of the simulated physics (see docs/simulator.md for sources)."""
 
     # --- physics switches: each part of the model can be turned off on its own ---
-    phase_noise: bool = True          #: Gaussian phase noise growing as the signal weakens
-    quantization: bool = True         #: 12-bit phase, 0.5 dB RSSI steps
-    pi_ambiguity: bool = False        #: reader reports theta or theta + pi
-    multipath: bool = True            #: image sources and scatterers (a preset may have none)
-    polarization: bool = True         #: 2*psi phase of a linear tag under a CP antenna
-    antenna_pattern: bool = True      #: reader antenna gain pattern (else isotropic at peak gain)
-    tag_pattern: bool = True          #: half-wave dipole pattern of the tag (else isotropic)
-    box_loss: bool = True             #: extra loss when the line of sight crosses the item
-    reader_offsets: bool = True       #: per-antenna cable delay and per-channel jitter
-    tag_offsets: bool = True          #: per-tag phase offset and its per-channel wobble
-    motion_error: bool = True         #: true motion departs from the commanded route
-    odometry_error: bool = True       #: reported odometry departs from the true motion
-    rssi_noise: bool = True           #: Gaussian RSSI noise
+    phase_noise: bool = True  #: Gaussian phase noise growing as the signal weakens
+    quantization: bool = True  #: 12-bit phase, 0.5 dB RSSI steps
+    pi_ambiguity: bool = False  #: reader reports theta or theta + pi
+    multipath: bool = True  #: image sources and scatterers (a preset may have none)
+    polarization: bool = True  #: 2*psi phase of a linear tag under a CP antenna
+    antenna_pattern: bool = True  #: reader antenna gain pattern (else isotropic at peak gain)
+    tag_pattern: bool = True  #: half-wave dipole pattern of the tag (else isotropic)
+    box_loss: bool = True  #: extra loss when the line of sight crosses the item
+    reader_offsets: bool = True  #: per-antenna cable delay and per-channel jitter
+    tag_offsets: bool = True  #: per-tag phase offset and its per-channel wobble
+    motion_error: bool = True  #: true motion departs from the commanded route
+    odometry_error: bool = True  #: reported odometry departs from the true motion
+    rssi_noise: bool = True  #: Gaussian RSSI noise
 
     # --- measurement ---
-    noise_rad: float = 0.1            #: phase noise sigma at strong signal (MRL Sec. 2.2)
-    noise_knee_dbm: float = -70.0     #: RSSI at which the noise variance has doubled
+    noise_rad: float = 0.1  #: phase noise sigma at strong signal (MRL Sec. 2.2)
+    noise_knee_dbm: float = -70.0  #: RSSI at which the noise variance has doubled
     rssi_noise_db: float = 0.75
-    pi_flip_prob: float = 0.5         #: chance per inventory round that the report is theta + pi
-    phase_steps: int = 4096           #: ImpinjRFPhaseAngle resolution
+    pi_flip_prob: float = 0.5  #: chance per inventory round that the report is theta + pi
+    phase_steps: int = 4096  #: ImpinjRFPhaseAngle resolution
     rssi_step_db: float = 0.5
 
     # --- reader and link budget (Impinj R420 class) ---
     tx_power_dbm: float = 30.0
     cable_loss_db: float = 1.0
-    antenna_gain_dbi: float = 8.5     #: Laird S9028PCL, 8.5 dBic (MRL Sec. 4.1)
-    beamwidth_deg: float = 70.0       #: half-power beamwidth
+    antenna_gain_dbi: float = 8.5  #: Laird S9028PCL, 8.5 dBic (MRL Sec. 4.1)
+    beamwidth_deg: float = 70.0  #: half-power beamwidth
     front_to_back_db: float = 20.0
     tag_sensitivity_dbm: float = -18.0
     reader_sensitivity_dbm: float = -84.0
     backscatter_loss_db: float = 18.0  #: modulation and tag losses on the way back
-    box_loss_db: float = 6.0          #: one way, through a filled cardboard box
-    read_rate_hz: float = 400.0       #: singulations per second shared by the powered tags
-    antenna_dwell_s: float = 0.2      #: time on one antenna before switching (one inventory round)
-    frequency_plan: str = "fixed"     #: fixed | china | fcc | etsi
+    box_loss_db: float = 6.0  #: one way, through a filled cardboard box
+    read_rate_hz: float = 400.0  #: singulations per second shared by the powered tags
+    antenna_dwell_s: float = 0.2  #: time on one antenna before switching (one inventory round)
+    frequency_plan: str = "fixed"  #: fixed | china | fcc | etsi
     fixed_frequency_hz: float = 920.625e6
     channel_dwell_s: float | None = None  #: None: the plan's default
     cable_delay_ns: tuple[float, float] = (20.0, 40.0)  #: range of per-antenna cable delays
-    channel_jitter_rad: float = 0.3   #: per (antenna, channel) reader phase jitter
-    tag_wobble_rad: float = 0.05      #: per (tag, channel) wobble of the tag's own offset
+    channel_jitter_rad: float = 0.3  #: per (antenna, channel) reader phase jitter
+    tag_wobble_rad: float = 0.05  #: per (tag, channel) wobble of the tag's own offset
 
     # --- multipath magnitudes ---
-    floor_gamma: float = -0.4         #: concrete floor reflection coefficient (amplitude)
-    metal_gamma: float = -0.9         #: metal shelf back
+    floor_gamma: float = -0.4  #: concrete floor reflection coefficient (amplitude)
+    metal_gamma: float = -0.9  #: metal shelf back
     wall_gamma: float = -0.5
-    scatterer_rho_m: float = 0.1      #: effective scattering length sqrt(RCS / 4 pi) of an upright
+    scatterer_rho_m: float = 0.1  #: effective scattering length sqrt(RCS / 4 pi) of an upright
 
     # --- robot ---
     speed_m_s: float = 0.1
     lift_speed_m_s: float = 0.15
-    speed_jitter: float = 0.03        #: relative sigma of the true speed
-    wobble_m: float = 0.005           #: sigma of lateral and vertical wobble of the true path
-    odometry_scale_error: float = 0.01  #: sigma of the odometry's relative distance error
-    gyro_drift_rad_s: float = 2e-4    #: sigma of the heading drift rate
-    odometry_noise_m: float = 0.002   #: white noise on the reported position
+    speed_jitter: float = 0.03  #: relative sigma of the true speed
+    wobble_m: float = 0.005  #: sigma of lateral and vertical wobble of the true path
+    odometry_scale_error: float = 0.003  #: sigma of the relative distance error of calibrated wheel odometry
+    gyro_drift_rad_s: float = 2e-4  #: sigma of the heading drift rate
+    odometry_noise_m: float = 0.002  #: white noise on the reported position
     tf_rate_hz: float = 50.0
 
     # --- scene sizes (each preset reads the ones it uses) ---
@@ -106,13 +106,21 @@ def apply_overrides(config: SimConfig, overrides: dict[str, Any]) -> SimConfig:
     overrides = dict(overrides)
     out = dataclasses.replace(config)
     if overrides.pop("noiseless", False):
-        for name in ("phase_noise", "quantization", "pi_ambiguity", "motion_error", "odometry_error", "rssi_noise"):
+        for name in (
+            "phase_noise",
+            "quantization",
+            "pi_ambiguity",
+            "motion_error",
+            "odometry_error",
+            "rssi_noise",
+        ):
             setattr(out, name, False)
     valid = set(config_fields())
     unknown = sorted(set(overrides) - valid)
     if unknown:
         raise InputError(
-            f"unknown simulator override(s) {', '.join(unknown)}; valid: noiseless, {', '.join(sorted(valid))}"
+            f"unknown simulator override(s) {', '.join(unknown)}; "
+            f"valid: noiseless, {', '.join(sorted(valid))}"
         )
     for name, value in overrides.items():
         setattr(out, name, value)

@@ -6,13 +6,15 @@ channel, whose offset is unknown) reports
 .. math:: \\theta_i = \\frac{4\\pi f_i}{c}\\,\\lVert \\mathbf{p} - \\mathbf{a}_i \\rVert + \\phi_{g(i)} + n_i,
           \\qquad n_i \\sim N(0, \\sigma_i^2).
 
-With :math:`\\mathbf{h}_i = \\frac{4\\pi f_i}{c}\\,\\frac{\\mathbf{p} - \\mathbf{a}_i}{\\lVert \\mathbf{p} - \\mathbf{a}_i\\rVert}`
+With :math:`\\mathbf{h}_i = \\frac{4\\pi f_i}{c}\\,\\mathbf{u}_i`, :math:`\\mathbf{u}_i` the unit vector
+from :math:`\\mathbf{a}_i` to :math:`\\mathbf{p}`,
 and weights :math:`w_i = \\sigma_i^{-2}`, the Fisher information of :math:`(\\mathbf{p}, \\phi)` is
 :math:`\\sum_i w_i [\\mathbf{h}_i; \\mathbf{e}_{g(i)}][\\mathbf{h}_i; \\mathbf{e}_{g(i)}]^T`, and
 eliminating the nuisance offsets (Schur complement) leaves
 
 .. math:: J = \\sum_g \\left( \\sum_{i \\in g} w_i \\mathbf{h}_i \\mathbf{h}_i^T
-          - \\frac{(\\sum_{i\\in g} w_i \\mathbf{h}_i)(\\sum_{i\\in g} w_i \\mathbf{h}_i)^T}{\\sum_{i\\in g} w_i} \\right).
+          - \\frac{\\mathbf{s}_g \\mathbf{s}_g^T}{\\sum_{i\\in g} w_i} \\right),
+          \\qquad \\mathbf{s}_g = \\sum_{i\\in g} w_i \\mathbf{h}_i.
 
 The bound is :math:`\\mathrm{Cov}(\\hat{\\mathbf p}) \\succeq J^{-1}` (Kay, *Fundamentals of
 Statistical Signal Processing I*, Eq. 3.20 and Sec. 3.9 on nuisance parameters). Directions in
@@ -103,4 +105,6 @@ def tag_crlb_m(sim, epc: str, noise_rad: float | None = None, per_read_noise: bo
         sigma = np.full(int(rows.sum()), sigma0)
     xyz = np.column_stack([r["antenna_x_m"][rows], r["antenna_y_m"][rows], r["antenna_z_m"][rows]])
     groups = r["antenna_port"][rows] * 10_000 + r["channel_index"][rows]
-    return position_crlb_m(np.asarray(sim.truth["tags"][epc.upper()]), xyz, r["frequency_hz"][rows], groups, sigma)
+    return position_crlb_m(
+        np.asarray(sim.truth["tags"][epc.upper()]), xyz, r["frequency_hz"][rows], groups, sigma
+    )

@@ -36,7 +36,9 @@ class Route:
     def start(cls, x_m: float, y_m: float, yaw_rad: float = 0.0, lift_z_m: float = 0.0) -> Route:
         return cls(t_s=[0.0], state=[(x_m, y_m, yaw_rad, lift_z_m)])
 
-    def _to(self, state: tuple[float, float, float, float], duration_s: float, kind: str, reading: bool) -> Route:
+    def _to(
+        self, state: tuple[float, float, float, float], duration_s: float, kind: str, reading: bool
+    ) -> Route:
         t0 = self.t_s[-1]
         duration_s = max(duration_s, 1e-3)
         self.t_s.append(t0 + duration_s)

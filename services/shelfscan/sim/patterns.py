@@ -16,7 +16,11 @@ def _rowdot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def antenna_gain_db(
-    boresight: np.ndarray, direction: np.ndarray, peak_gain_dbi: float, beamwidth_deg: float, front_to_back_db: float
+    boresight: np.ndarray,
+    direction: np.ndarray,
+    peak_gain_dbi: float,
+    beamwidth_deg: float,
+    front_to_back_db: float,
 ) -> np.ndarray:
     """Reader antenna gain toward ``direction``.
 
@@ -44,7 +48,9 @@ def dipole_gain(dipole_axis: np.ndarray, direction: np.ndarray) -> np.ndarray:
     return DIPOLE_PEAK_GAIN * (np.cos(0.5 * np.pi * cos_alpha) / sin_alpha) ** 2
 
 
-def polarization_angle_rad(reference_up: np.ndarray, dipole_axis: np.ndarray, direction: np.ndarray) -> np.ndarray:
+def polarization_angle_rad(
+    reference_up: np.ndarray, dipole_axis: np.ndarray, direction: np.ndarray
+) -> np.ndarray:
     """Angle :math:`\\psi` of the tag dipole around the line of sight, from the antenna's up axis.
 
     Both vectors are projected on the plane perpendicular to the propagation ``direction`` and

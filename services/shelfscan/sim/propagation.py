@@ -83,7 +83,9 @@ def _unit(v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return v / length[:, None], length
 
 
-def image_source(antenna_xyz_m: np.ndarray, plane_point_m: np.ndarray, plane_normal: np.ndarray) -> np.ndarray:
+def image_source(
+    antenna_xyz_m: np.ndarray, plane_point_m: np.ndarray, plane_normal: np.ndarray
+) -> np.ndarray:
     """Mirror image of each antenna in its plane: :math:`a - 2((a - p_0)\\cdot n)n`."""
     return antenna_xyz_m - 2.0 * _rowdot(antenna_xyz_m - plane_point_m, plane_normal)[:, None] * plane_normal
 
@@ -114,7 +116,9 @@ def _path_term(
 ) -> np.ndarray:
     """One path's complex one-way gain: patterns x amplitude x exp(-j(2 pi L / lambda + psi))."""
     if sw.antenna_pattern:
-        g_a = antenna_gain_db(rig_boresight, departure, sw.peak_gain_dbi, sw.beamwidth_deg, sw.front_to_back_db)
+        g_a = antenna_gain_db(
+            rig_boresight, departure, sw.peak_gain_dbi, sw.beamwidth_deg, sw.front_to_back_db
+        )
     else:
         g_a = np.full(departure.shape[0], sw.peak_gain_dbi)
     g_t = dipole_gain(tags.dipole, arrival) if sw.tag_pattern else np.full(departure.shape[0], 1.643)
@@ -134,13 +138,16 @@ def one_way_channel(
 ) -> np.ndarray:
     """Complex one-way channel (amplitude: square root of power gain) for each row.
 
-    Direct path :math:`h_0 = \\sqrt{G_a G_t / 2}\\,\\frac{\\lambda}{4\\pi d} e^{-j(2\\pi d/\\lambda + \\psi)}`,
+    Direct path
+    :math:`h_0 = \\sqrt{G_a G_t / 2}\\,\\frac{\\lambda}{4\\pi d} e^{-j(2\\pi d/\\lambda + \\psi)}`,
     plus, with ``multipath``, one term per valid image source (times the plane's reflection
     coefficient, with the CP handedness reversed so :math:`\\psi` changes sign) and per line
     scatterer. Rows whose antenna is behind the tag's metal back panel get 0.
     """
     los, d = _unit(tags.xyz_m - rig.xyz_m)
-    h = _path_term(rig.boresight, rig.up, los, los, tags, wavelength_m / (4.0 * np.pi * d), d, wavelength_m, 1.0, sw)
+    h = _path_term(
+        rig.boresight, rig.up, los, los, tags, wavelength_m / (4.0 * np.pi * d), d, wavelength_m, 1.0, sw
+    )
     if multipath:
         for k in range(tags.plane_point.shape[1]):
             p0, n = tags.plane_point[:, k], tags.plane_normal[:, k]
@@ -154,24 +161,42 @@ def one_way_channel(
             arrival, length = _unit(tags.xyz_m - image)
             departure = arrival - 2.0 * _rowdot(arrival, n)[:, None] * n
             up_image = rig.up - 2.0 * _rowdot(rig.up, n)[:, None] * n
-            term = _path_term(rig.boresight, up_image, departure, arrival, tags,
-                              wavelength_m / (4.0 * np.pi * length), length, wavelength_m, -1.0, sw)
+            term = _path_term(
+                rig.boresight,
+                up_image,
+                departure,
+                arrival,
+                tags,
+                wavelength_m / (4.0 * np.pi * length),
+                length,
+                wavelength_m,
+                -1.0,
+                sw,
+            )
             h = h + np.where(valid, np.nan_to_num(gamma) * term, 0.0)
         for k in range(tags.line_xy_m.shape[1]):
             rho = tags.line_rho_m[:, k]
             valid = np.isfinite(rho)
             if not valid.any():
                 continue
-            s = line_stationary_point(rig.xyz_m, tags.xyz_m, np.nan_to_num(tags.line_xy_m[:, k]),
-                                      np.nan_to_num(tags.line_z_m[:, k]))
+            s = line_stationary_point(
+                rig.xyz_m, tags.xyz_m, np.nan_to_num(tags.line_xy_m[:, k]), np.nan_to_num(tags.line_z_m[:, k])
+            )
             departure, l1 = _unit(s - rig.xyz_m)
             arrival, l2 = _unit(tags.xyz_m - s)
             # the point-scatterer law is a far-field one: within a wavelength of the upright it would
             # blow up, so each leg counts as at least one wavelength long
-            amplitude = wavelength_m * np.nan_to_num(rho) / (
-                4.0 * np.pi * np.maximum(l1, wavelength_m) * np.maximum(l2, wavelength_m))
-            term = _path_term(rig.boresight, rig.up, departure, arrival, tags, amplitude, l1 + l2, wavelength_m, 1.0, sw)
+            amplitude = (
+                wavelength_m
+                * np.nan_to_num(rho)
+                / (4.0 * np.pi * np.maximum(l1, wavelength_m) * np.maximum(l2, wavelength_m))
+            )
+            term = _path_term(
+                rig.boresight, rig.up, departure, arrival, tags, amplitude, l1 + l2, wavelength_m, 1.0, sw
+            )
             h = h + np.where(valid, term, 0.0)
     has_back = np.isfinite(tags.back_normal[:, 0])
-    behind = has_back & (_rowdot(rig.xyz_m - np.nan_to_num(tags.back_point), np.nan_to_num(tags.back_normal)) < 0)
+    behind = has_back & (
+        _rowdot(rig.xyz_m - np.nan_to_num(tags.back_point), np.nan_to_num(tags.back_normal)) < 0
+    )
     return np.where(behind, 0.0, h)

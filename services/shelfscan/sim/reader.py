@@ -50,9 +50,9 @@ class Offsets:
 
     ports: np.ndarray
     channels_hz: np.ndarray
-    cable_delay_s: np.ndarray         #: (ports,)
-    reader_phase_rad: np.ndarray      #: (ports, channels): theta_R(p, c), not wrapped
-    tag_phase_rad: np.ndarray         #: (tags, channels): theta_T(k, c), not wrapped
+    cable_delay_s: np.ndarray  #: (ports,)
+    reader_phase_rad: np.ndarray  #: (ports, channels): theta_R(p, c), not wrapped
+    tag_phase_rad: np.ndarray  #: (tags, channels): theta_T(k, c), not wrapped
 
 
 @dataclass
@@ -62,7 +62,7 @@ class RawReads:
     t_s: np.ndarray
     tag: np.ndarray
     antenna_port: np.ndarray
-    channel: np.ndarray               #: 0-based index into the hop table
+    channel: np.ndarray  #: 0-based index into the hop table
     frequency_hz: np.ndarray
     phase_rad: np.ndarray
     rssi_dbm: np.ndarray
@@ -84,7 +84,11 @@ def draw_offsets(scene: Scene, config: SimConfig, rng: np.random.Generator) -> O
         reader = 4.0 * np.pi * channels_hz[None, :] * cable_delay_s[:, None] + constant[:, None] + jitter
     else:
         reader = np.zeros((ports.shape[0], channels_hz.shape[0]))
-    tag = tag_constant[:, None] + wobble if config.tag_offsets else np.zeros((scene.n_tags, channels_hz.shape[0]))
+    tag = (
+        tag_constant[:, None] + wobble
+        if config.tag_offsets
+        else np.zeros((scene.n_tags, channels_hz.shape[0]))
+    )
     return Offsets(ports, channels_hz, cable_delay_s, reader, tag)
 
 
@@ -125,8 +129,13 @@ def _tag_rows(scene: Scene, tag: np.ndarray, multipath: bool) -> TagRows:
     )
 
 
-def _within_reach(config: SimConfig, antenna_xyz_m: np.ndarray, boresight: np.ndarray, tag_xyz_m: np.ndarray,
-                  wavelength_m: np.ndarray) -> np.ndarray:
+def _within_reach(
+    config: SimConfig,
+    antenna_xyz_m: np.ndarray,
+    boresight: np.ndarray,
+    tag_xyz_m: np.ndarray,
+    wavelength_m: np.ndarray,
+) -> np.ndarray:
     """Cheap necessary condition for being powered: free space, best tag alignment, no box."""
     diff = tag_xyz_m - antenna_xyz_m
     d = np.sqrt(np.einsum("ij,ij->i", diff, diff))
@@ -135,15 +144,27 @@ def _within_reach(config: SimConfig, antenna_xyz_m: np.ndarray, boresight: np.nd
     pattern_db = np.minimum(12.0 * (theta_deg / config.beamwidth_deg) ** 2, config.front_to_back_db)
     if not config.antenna_pattern:
         pattern_db = 0.0
-    margin_db = (config.tx_power_dbm - config.cable_loss_db + config.antenna_gain_dbi
-                 + 10.0 * np.log10(DIPOLE_PEAK_GAIN) - 3.0 - config.tag_sensitivity_dbm)
+    margin_db = (
+        config.tx_power_dbm
+        - config.cable_loss_db
+        + config.antenna_gain_dbi
+        + 10.0 * np.log10(DIPOLE_PEAK_GAIN)
+        - 3.0
+        - config.tag_sensitivity_dbm
+    )
     return 20.0 * np.log10(4.0 * np.pi * np.maximum(d, 1e-9) / wavelength_m) + pattern_db <= margin_db
 
 
 def max_range_m(config: SimConfig, frequency_hz: float) -> float:
     """Free-space distance at which a tag on boresight, best aligned, is just powered."""
-    margin_db = (config.tx_power_dbm - config.cable_loss_db + config.antenna_gain_dbi
-                 + 10.0 * np.log10(DIPOLE_PEAK_GAIN) - 3.0 - config.tag_sensitivity_dbm)
+    margin_db = (
+        config.tx_power_dbm
+        - config.cable_loss_db
+        + config.antenna_gain_dbi
+        + 10.0 * np.log10(DIPOLE_PEAK_GAIN)
+        - 3.0
+        - config.tag_sensitivity_dbm
+    )
     wavelength_m = C_M_S / frequency_hz
     return float(wavelength_m / (4.0 * np.pi) * 10.0 ** (margin_db / 20.0))
 
@@ -225,15 +246,24 @@ def simulate_reads(
         rng = np.random.default_rng([seed, 202, chunk])
         sl = slice(chunk * BLOCKS_PER_CHUNK, (chunk + 1) * BLOCKS_PER_CHUNK)
         c_start, c_port, c_channel = starts[sl], ports[sl], channels[sl]
-        mid_states = interpolate_states(trajectory.t_s, trajectory.true, c_start + 0.5 * config.antenna_dwell_s)
+        mid_states = interpolate_states(
+            trajectory.t_s, trajectory.true, c_start + 0.5 * config.antenna_dwell_s
+        )
         a_xyz, a_bore, a_up = scene.rig.antenna_pose(c_port, mid_states)
         pr, pt = _candidates(scene, a_xyz, range_m, face_key)
         # powered in this round: direct-path forward power (the exact, multipath check is per read)
         if pr.size:
-            reach = _within_reach(config, a_xyz[pr], a_bore[pr], scene.tag_xyz_m[pt], wavelengths[c_channel[pr]])
+            reach = _within_reach(
+                config, a_xyz[pr], a_bore[pr], scene.tag_xyz_m[pt], wavelengths[c_channel[pr]]
+            )
             pr, pt = pr[reach], pt[reach]
-            h = one_way_channel(Rig(a_xyz[pr], a_bore[pr], a_up[pr]), _tag_rows(scene, pt, False),
-                                wavelengths[c_channel[pr]], sw, multipath=False)
+            h = one_way_channel(
+                Rig(a_xyz[pr], a_bore[pr], a_up[pr]),
+                _tag_rows(scene, pt, False),
+                wavelengths[c_channel[pr]],
+                sw,
+                multipath=False,
+            )
             powered = _power_dbm(config, h)[0] >= config.tag_sensitivity_dbm
             pr, pt = pr[powered], pt[powered]
         n_rounds = c_start.shape[0]
@@ -247,7 +277,9 @@ def simulate_reads(
         noise = rng.standard_normal(read_round.shape[0])
         rssi_noise = rng.standard_normal(read_round.shape[0])
         order = np.argsort(t_s, kind="stable")
-        read_round, pick, t_s, noise, rssi_noise = (v[order] for v in (read_round, pick, t_s, noise, rssi_noise))
+        read_round, pick, t_s, noise, rssi_noise = (
+            v[order] for v in (read_round, pick, t_s, noise, rssi_noise)
+        )
         tag = pt[pick]
         port = c_port[read_round]
         channel = c_channel[read_round]
@@ -255,13 +287,22 @@ def simulate_reads(
 
         true_states = interpolate_states(trajectory.t_s, trajectory.true, t_s)
         t_xyz, t_bore, t_up = scene.rig.antenna_pose(port, true_states)
-        h = one_way_channel(Rig(t_xyz, t_bore, t_up), _tag_rows(scene, tag, config.multipath), wavelength, sw,
-                            config.multipath)
+        h = one_way_channel(
+            Rig(t_xyz, t_bore, t_up),
+            _tag_rows(scene, tag, config.multipath),
+            wavelength,
+            sw,
+            config.multipath,
+        )
         forward_dbm, rssi_dbm = _power_dbm(config, h)
         keep = forward_dbm >= config.tag_sensitivity_dbm
 
         port_index = np.searchsorted(offsets.ports, port)  # ports are sorted
-        phase = -np.angle(h * h) + offsets.reader_phase_rad[port_index, channel] + offsets.tag_phase_rad[tag, channel]
+        phase = (
+            -np.angle(h * h)
+            + offsets.reader_phase_rad[port_index, channel]
+            + offsets.tag_phase_rad[tag, channel]
+        )
         if config.phase_noise:
             sigma = config.noise_rad * np.sqrt(1.0 + 10.0 ** ((config.noise_knee_dbm - rssi_dbm) / 10.0))
             phase = phase + sigma * noise
@@ -277,15 +318,36 @@ def simulate_reads(
 
         reported_states = interpolate_states(trajectory.t_s, trajectory.reported, t_s[keep])
         r_xyz, r_bore, _ = scene.rig.antenna_pose(port[keep], reported_states)
-        out.append(RawReads(
-            t_s=t_s[keep], tag=tag[keep], antenna_port=port[keep], channel=channel[keep],
-            frequency_hz=offsets.channels_hz[channel[keep]], phase_rad=phase[keep], rssi_dbm=rssi[keep],
-            reported_xyz_m=r_xyz, reported_boresight=r_bore, true_xyz_m=t_xyz[keep],
-        ))
+        out.append(
+            RawReads(
+                t_s=t_s[keep],
+                tag=tag[keep],
+                antenna_port=port[keep],
+                channel=channel[keep],
+                frequency_hz=offsets.channels_hz[channel[keep]],
+                phase_rad=phase[keep],
+                rssi_dbm=rssi[keep],
+                reported_xyz_m=r_xyz,
+                reported_boresight=r_bore,
+                true_xyz_m=t_xyz[keep],
+            )
+        )
         if progress is not None:
             progress(chunk + 1, n_chunks)
     if not out:
         z = np.zeros(0)
-        return RawReads(z, z.astype(np.int64), z.astype(np.int64), z.astype(np.int64), z, z, z,
-                        np.zeros((0, 3)), np.zeros((0, 3)), np.zeros((0, 3)))
-    return RawReads(**{name: np.concatenate([getattr(r, name) for r in out]) for name in RawReads.__dataclass_fields__})
+        return RawReads(
+            z,
+            z.astype(np.int64),
+            z.astype(np.int64),
+            z.astype(np.int64),
+            z,
+            z,
+            z,
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+            np.zeros((0, 3)),
+        )
+    return RawReads(
+        **{name: np.concatenate([getattr(r, name) for r in out]) for name in RawReads.__dataclass_fields__}
+    )

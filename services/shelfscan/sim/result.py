@@ -54,8 +54,13 @@ class SimulatedPass:
     def static_transforms(self) -> list[Transform]:
         """``base_link`` (or ``lift``) -> ``rfid_ant_<port>`` for every antenna, for /tf_static."""
         return [
-            Transform(self.t0_s, m.parent, antenna_frame(m.port), tuple(float(v) for v in m.offset_m),
-                      m.rotation_xyzw())
+            Transform(
+                self.t0_s,
+                m.parent,
+                antenna_frame(m.port),
+                tuple(float(v) for v in m.offset_m),
+                m.rotation_xyzw(),
+            )
             for m in self.rig.mounts
         ]
 
@@ -67,11 +72,23 @@ class SimulatedPass:
         batches = []
         lift_xy = self.rig.lift_xy_m
         for i in range(t_s.shape[0]):
-            batch = [Transform(float(t_s[i]), MAP_FRAME, BASE_FRAME,
-                               (float(reported[i, 0]), float(reported[i, 1]), float(reported[i, 4])),
-                               tuple(float(v) for v in q[i]))]
+            batch = [
+                Transform(
+                    float(t_s[i]),
+                    MAP_FRAME,
+                    BASE_FRAME,
+                    (float(reported[i, 0]), float(reported[i, 1]), float(reported[i, 4])),
+                    tuple(float(v) for v in q[i]),
+                )
+            ]
             if lift_xy is not None:
-                batch.append(Transform(float(t_s[i]), BASE_FRAME, LIFT_FRAME,
-                                       (float(lift_xy[0]), float(lift_xy[1]), float(reported[i, 3]))))
+                batch.append(
+                    Transform(
+                        float(t_s[i]),
+                        BASE_FRAME,
+                        LIFT_FRAME,
+                        (float(lift_xy[0]), float(lift_xy[1]), float(reported[i, 3])),
+                    )
+                )
             batches.append(batch)
         return batches

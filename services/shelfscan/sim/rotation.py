@@ -46,11 +46,13 @@ def matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
 
 def quaternion_to_matrix(q_xyzw: np.ndarray) -> np.ndarray:
     x, y, z, w = np.asarray(q_xyzw, dtype=float) / np.linalg.norm(q_xyzw)
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
 
 
 def up_axis_matrix(up_axis: str) -> np.ndarray:
@@ -86,8 +88,11 @@ def orientation_record(r: np.ndarray) -> dict:
 def yaw_orientation_record(yaw_rad: float) -> dict:
     """:func:`orientation_record` of an upright item turned by ``yaw_rad`` about map z (fast path)."""
     yaw = math.atan2(math.sin(yaw_rad), math.cos(yaw_rad))
-    return {"quaternion_xyzw": [0.0, 0.0, round(math.sin(0.5 * yaw), 9), round(math.cos(0.5 * yaw), 9)],
-            "yaw_rad": round(yaw, 9), "up_axis": "+z"}
+    return {
+        "quaternion_xyzw": [0.0, 0.0, round(math.sin(0.5 * yaw), 9), round(math.cos(0.5 * yaw), 9)],
+        "yaw_rad": round(yaw, 9),
+        "up_axis": "+z",
+    }
 
 
 def random_rotation(rng: np.random.Generator, up_axes: tuple[str, ...]) -> np.ndarray:

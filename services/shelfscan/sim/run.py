@@ -24,8 +24,9 @@ def preset_config(preset: str, **overrides: Any) -> SimConfig:
     return apply_overrides(get_preset(preset).defaults(SimConfig()), overrides)
 
 
-def simulate(preset: str, seed: int, progress: Callable[[int, int], None] | None = None,
-             **overrides: Any) -> SimulatedPass:
+def simulate(
+    preset: str, seed: int, progress: Callable[[int, int], None] | None = None, **overrides: Any
+) -> SimulatedPass:
     """Simulate one pass of ``preset`` with the random stream of ``seed``.
 
     ``overrides`` replace :class:`~shelfscan.sim.config.SimConfig` fields by name (``noise_rad=0.2``,
@@ -59,9 +60,21 @@ def simulate(preset: str, seed: int, progress: Callable[[int, int], None] | None
     reads = {name: np.asarray(reads[name], dtype=dtype) for name, dtype in COLUMNS.items()}
     pass_id = f"SIM-{preset}-{seed}"
     truth = _truth(preset, seed, pass_id, scene, trajectory, offsets, config)
-    return SimulatedPass(preset=preset, seed=seed, pass_id=pass_id, reads=reads, layout=scene.layout,
-                         truth=truth, config=config, scene=scene, trajectory=trajectory, offsets=offsets,
-                         tag_index=raw.tag, true_antenna_xyz_m=raw.true_xyz_m, t0_s=T0_S)
+    return SimulatedPass(
+        preset=preset,
+        seed=seed,
+        pass_id=pass_id,
+        reads=reads,
+        layout=scene.layout,
+        truth=truth,
+        config=config,
+        scene=scene,
+        trajectory=trajectory,
+        offsets=offsets,
+        tag_index=raw.tag,
+        true_antenna_xyz_m=raw.true_xyz_m,
+        t0_s=T0_S,
+    )
 
 
 def _round(values: np.ndarray, digits: int = 6) -> list:
@@ -76,8 +89,11 @@ def _truth(preset, seed, pass_id, scene, trajectory, offsets, config) -> dict:  
     antennas = {}
     for m in scene.rig.mounts:
         xyz, bore, _ = scene.rig.antenna_pose(np.full(idx.shape[0], m.port), trajectory.true[idx])
-        antennas[str(m.port)] = {"t_s": _round(T0_S + trajectory.t_s[idx], 3), "position_m": _round(xyz, 5),
-                                 "boresight": _round(bore, 5)}
+        antennas[str(m.port)] = {
+            "t_s": _round(T0_S + trajectory.t_s[idx], 3),
+            "position_m": _round(xyz, 5),
+            "boresight": _round(bore, 5),
+        }
     sweeps = [
         {"kind": kind, "t_start_s": round(T0_S + t0, 3), "t_end_s": round(T0_S + t1, 3)}
         for t0, t1, kind, reading in scene.route.segments
@@ -87,16 +103,20 @@ def _truth(preset, seed, pass_id, scene, trajectory, offsets, config) -> dict:  
         "preset": preset,
         "seed": seed,
         "pass_id": pass_id,
-        "tags": {str(epc): _round(xyz) for epc, xyz in zip(scene.epcs, scene.tag_xyz_m)},
+        "tags": {str(epc): _round(xyz) for epc, xyz in zip(scene.epcs, scene.tag_xyz_m, strict=True)},
         "items": scene.truth_items,
         "misplaced": list(scene.misplaced),
         "sweeps": sweeps,
         "antennas": antennas,
         "reader": {
             "channels_hz": _round(offsets.channels_hz, 1),
-            "cable_delay_s": {str(p): float(d) for p, d in zip(offsets.ports, offsets.cable_delay_s)},
-            "phase_offset_rad": {str(p): _round(np.mod(row, 2 * np.pi)) for p, row in
-                                 zip(offsets.ports, offsets.reader_phase_rad)},
+            "cable_delay_s": {
+                str(p): float(d) for p, d in zip(offsets.ports, offsets.cable_delay_s, strict=True)
+            },
+            "phase_offset_rad": {
+                str(p): _round(np.mod(row, 2 * np.pi))
+                for p, row in zip(offsets.ports, offsets.reader_phase_rad, strict=True)
+            },
         },
         "config": {k: v for k, v in dataclasses.asdict(config).items() if k != "extra"},
     }

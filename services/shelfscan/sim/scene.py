@@ -27,7 +27,9 @@ class TagSet:
     face_normal: list[Any] = field(default_factory=list)
     face_id: list[int] = field(default_factory=list)
 
-    def add(self, epc: str, xyz_m: Any, dipole: Any, face_normal: Any = (np.nan,) * 3, face_id: int = 0) -> None:
+    def add(
+        self, epc: str, xyz_m: Any, dipole: Any, face_normal: Any = (np.nan,) * 3, face_id: int = 0
+    ) -> None:
         """One tag; vectors may be tuples or arrays (kept as given, converted once in build_scene)."""
         self.epc.append(epc.upper())
         self.xyz_m.append(xyz_m)

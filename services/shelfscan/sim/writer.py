@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
@@ -17,21 +17,36 @@ import numpy as np
 from shelfscan.formats.mcap_pass import PassMcapWriter
 from shelfscan.sim.result import SimulatedPass
 
-CSV_HEADER = ("timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz,antenna_x_m,antenna_y_m,antenna_z_m,"
-              "antenna_bx,antenna_by,antenna_bz,channel_index")
+CSV_HEADER = (
+    "timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz,antenna_x_m,antenna_y_m,antenna_z_m,"
+    "antenna_bx,antenna_by,antenna_bz,channel_index"
+)
 _CSV_ROW = "%.6f,%s,%d,%.6f,%.2f,%.1f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d"
 _CHUNK = 200_000
 
 
 def write_csv(sim: SimulatedPass, path: Path, progress: Callable[[str], None] | None = None) -> Path:
     r = sim.reads
-    names = ("t_s", "epc", "antenna_port", "phase_rad", "rssi_dbm", "frequency_hz", "antenna_x_m", "antenna_y_m",
-             "antenna_z_m", "boresight_x", "boresight_y", "boresight_z", "channel_index")
+    names = (
+        "t_s",
+        "epc",
+        "antenna_port",
+        "phase_rad",
+        "rssi_dbm",
+        "frequency_hz",
+        "antenna_x_m",
+        "antenna_y_m",
+        "antenna_z_m",
+        "boresight_x",
+        "boresight_y",
+        "boresight_z",
+        "channel_index",
+    )
     with open(path, "w", encoding="utf-8", newline="\n") as out:
         out.write(CSV_HEADER + "\n")
         for start in range(0, sim.n_reads, _CHUNK):
-            cols = [r[name][start:start + _CHUNK].tolist() for name in names]
-            out.write("\n".join(map(_CSV_ROW.__mod__, zip(*cols))))
+            cols = [r[name][start : start + _CHUNK].tolist() for name in names]
+            out.write("\n".join(map(_CSV_ROW.__mod__, zip(*cols, strict=True))))
             out.write("\n")
             if progress is not None and sim.n_reads > 10 * _CHUNK:
                 progress(f"pass.csv: {min(start + _CHUNK, sim.n_reads)}/{sim.n_reads} reads")
@@ -42,28 +57,57 @@ def write_mcap(sim: SimulatedPass, path: Path, progress: Callable[[str], None] |
     r = sim.reads
     tf_t_s = sim.t0_s + sim.trajectory.t_s
     batches = sim.dynamic_transforms()
-    started = datetime.fromtimestamp(sim.t0_s, tz=timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+    started = datetime.fromtimestamp(sim.t0_s, tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
     with PassMcapWriter(path) as writer:
-        writer.add_pass_metadata(pass_id=sim.pass_id, robot_id="sim-robot", site_id=sim.scene.site_id,
-                                 route_id=sim.scene.route_id, started_at=started)
+        writer.add_pass_metadata(
+            pass_id=sim.pass_id,
+            robot_id="sim-robot",
+            site_id=sim.scene.site_id,
+            route_id=sim.scene.route_id,
+            started_at=started,
+        )
         writer.add_transforms(sim.static_transforms(), static=True)
         # interleave transforms and reads in time order: tf sample i goes before reads at t >= its time
         tf_before = np.searchsorted(r["t_s"], tf_t_s, side="left")
-        cols = [r[name].tolist() for name in ("t_s", "epc", "antenna_port", "phase_rad", "rssi_dbm",
-                                               "frequency_hz", "channel_index")]
+        cols = [
+            r[name].tolist()
+            for name in (
+                "t_s",
+                "epc",
+                "antenna_port",
+                "phase_rad",
+                "rssi_dbm",
+                "frequency_hz",
+                "channel_index",
+            )
+        ]
         next_read = 0
         report_every = max(1, len(batches) // 20)
         for i, batch in enumerate(batches):
             for k in range(next_read, int(tf_before[i])):
-                writer.add_read(t_s=cols[0][k], epc=cols[1][k], antenna_port=cols[2][k], phase_rad=cols[3][k],
-                                rssi_dbm=cols[4][k], frequency_hz=cols[5][k], channel_index=cols[6][k])
+                writer.add_read(
+                    t_s=cols[0][k],
+                    epc=cols[1][k],
+                    antenna_port=cols[2][k],
+                    phase_rad=cols[3][k],
+                    rssi_dbm=cols[4][k],
+                    frequency_hz=cols[5][k],
+                    channel_index=cols[6][k],
+                )
             next_read = max(next_read, int(tf_before[i]))
             writer.add_transforms(batch)
             if progress is not None and sim.n_reads > 2_000_000 and i % report_every == 0:
                 progress(f"pass.mcap: {next_read}/{sim.n_reads} reads")
         for k in range(next_read, sim.n_reads):  # none: reads never outlast the transforms
-            writer.add_read(t_s=cols[0][k], epc=cols[1][k], antenna_port=cols[2][k], phase_rad=cols[3][k],
-                            rssi_dbm=cols[4][k], frequency_hz=cols[5][k], channel_index=cols[6][k])
+            writer.add_read(
+                t_s=cols[0][k],
+                epc=cols[1][k],
+                antenna_port=cols[2][k],
+                phase_rad=cols[3][k],
+                rssi_dbm=cols[4][k],
+                frequency_hz=cols[5][k],
+                channel_index=cols[6][k],
+            )
     return path
 
 
@@ -74,8 +118,14 @@ def write_json(value: dict, path: Path) -> Path:
     return path
 
 
-def write_pass(sim: SimulatedPass, out_dir: str | Path, *, mcap: bool = True, csv: bool = True,
-               progress: Callable[[str], None] | None = None) -> dict[str, Path]:
+def write_pass(
+    sim: SimulatedPass,
+    out_dir: str | Path,
+    *,
+    mcap: bool = True,
+    csv: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Path]:
     """Write the pass's files into ``out_dir`` (created if needed); returns name -> path."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

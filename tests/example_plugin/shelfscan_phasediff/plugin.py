@@ -10,7 +10,6 @@ from __future__ import annotations
 import numpy as np
 from pydantic import BaseModel, Field
 from scipy.optimize import least_squares
-
 from shelfscan.localize.api import (
     LocalizationResult,
     NotLocated,
@@ -18,6 +17,7 @@ from shelfscan.localize.api import (
     Progress,
     TagEstimate,
 )
+
 from shelfscan_phasediff.steps import concat, jacobian, phase_steps, residuals_rad
 
 

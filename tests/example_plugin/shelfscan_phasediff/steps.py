@@ -16,7 +16,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-
 from shelfscan.localize.api import ReadGroup
 
 C_M_S = 299_792_458.0

@@ -34,13 +34,25 @@ def _preset(name: str, module, summary: str, with_name: bool = False) -> Preset:
 PRESETS: dict[str, Preset] = {
     p.name: p
     for p in (
-        _preset("mrl-2d", mrl, "MRL Sec. 4.3: one antenna, tags in its plane 0.6-1.6 m away, 0.1 m/s, 920.625 MHz"),
+        _preset(
+            "mrl-2d", mrl, "MRL Sec. 4.3: one antenna, tags in its plane 0.6-1.6 m away, 0.1 m/s, 920.625 MHz"
+        ),
         _preset("mrl-3d", mrl, "MRL Sec. 4.4: two antennas stacked 0.7 m apart, 0.1 m/s, 920.625 MHz"),
-        _preset("3dloc-free", threedloc, "3DLoc Sec. V: tag-array box(es), vertical then horizontal sweep, free space"),
+        _preset(
+            "3dloc-free",
+            threedloc,
+            "3DLoc Sec. V: tag-array box(es), vertical then horizontal sweep, free space",
+        ),
         _preset("3dloc-multipath", threedloc, "3DLoc Sec. V in a multipath room (floor, metal wall, poles)"),
-        _preset("aisle", shelving, "one warehouse aisle face: bays, levels, items, boxes, reference tags, FCC hopping",
-                with_name=True),
-        _preset("warehouse", shelving, "many aisles, both faces: about 10^5 items and 10^7 reads", with_name=True),
+        _preset(
+            "aisle",
+            shelving,
+            "one warehouse aisle face: bays, levels, items, boxes, reference tags, FCC hopping",
+            with_name=True,
+        ),
+        _preset(
+            "warehouse", shelving, "many aisles, both faces: about 10^5 items and 10^7 reads", with_name=True
+        ),
     )
 }
 

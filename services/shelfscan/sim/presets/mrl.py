@@ -47,18 +47,31 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
         tags.add(epc, (x_m[k], y_m[k], z_m[k]), (0.0, 0.0, 1.0))
         item_id = f"ITEM-{k + 1:06d}"
         items.append({"item_id": item_id, "sku": "SKU-MRL", "slot_id": "MRL-AREA", "tags": [{"epc": epc}]})
-        truth_items[item_id] = {"position_m": [round(float(v), 6) for v in (x_m[k], y_m[k], z_m[k])],
-                                "slot_id": "MRL-AREA"}
+        truth_items[item_id] = {
+            "position_m": [round(float(v), 6) for v in (x_m[k], y_m[k], z_m[k])],
+            "slot_id": "MRL-AREA",
+        }
     x_end = float(x_m.max()) + 1.5
     route = Route.start(-1.0, 0.0).drive_to(x_end, 0.0, config.speed_m_s)
     layout = {
         "site_id": f"sim-{preset}",
-        "slots": [{"slot_id": "MRL-AREA", "aisle_id": "MRL", "min_m": [-1.0, 0.3, 0.0],
-                   "max_m": [x_end, 2.0, 2.0]}],
+        "slots": [
+            {"slot_id": "MRL-AREA", "aisle_id": "MRL", "min_m": [-1.0, 0.3, 0.0], "max_m": [x_end, 2.0, 2.0]}
+        ],
         "items": items,
         "reference_tags": [],
     }
     floor = (np.zeros(3), np.array([0.0, 0.0, 1.0]), config.floor_gamma)
-    return build_scene(preset, tags, [Face.everywhere()], [floor],
-                       RobotRig(tuple(mounts)), route, layout, truth_items, [],
-                       site_id=layout["site_id"], route_id="track-x")
+    return build_scene(
+        preset,
+        tags,
+        [Face.everywhere()],
+        [floor],
+        RobotRig(tuple(mounts)),
+        route,
+        layout,
+        truth_items,
+        [],
+        site_id=layout["site_id"],
+        route_id="track-x",
+    )

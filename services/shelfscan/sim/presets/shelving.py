@@ -1,7 +1,8 @@
 """A warehouse aisle and a whole warehouse of them.
 
 Geometry (map ``x`` along the aisles, ``z`` up): aisle ``k`` is centred on ``y = k * AISLE_PITCH_M``;
-its racks' faces stand 0.9 m either side of the centre line (a 1.8 m aisle), 0.5 m deep, with a metal back panel.
+its racks' faces stand 0.9 m either side of the centre line (a 1.8 m aisle), 0.5 m deep,
+with a metal back panel.
 Bays are 1 m wide between racking uprights, levels 0.45 m high from 0.15 m. Slot ids are
 ``A<aisle>-B<bay>-L<level>``; the ``+y`` face has bays 1..n, the ``-y`` face n+1..2n.
 
@@ -73,21 +74,26 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
     truth_items: dict[str, dict] = {}
     # sub-slot places left empty, where misplaced items may end up: (slot_id, centre x, y, z deck, face)
     empty_places: list[tuple[str, float, float, float, int, int, int]] = []
-    single_items: list[int] = []   # indices into `items` of single-tag items
+    single_items: list[int] = []  # indices into `items` of single-tag items
     n_tag = n_ref = n_single = n_box = 0
 
     def tag_physics(aisle: int, side: int, bay_x0: float) -> None:
         y_c = aisle * AISLE_PITCH_M
-        per_tag_planes.append(((0.0, y_c + side * BACK_Y_M, 0.0, 0.0, -side, 0.0, config.metal_gamma),
-                               (0.0, y_c - side * FACE_Y_M, 0.0, 0.0, side, 0.0, config.wall_gamma)))
+        per_tag_planes.append(
+            (
+                (0.0, y_c + side * BACK_Y_M, 0.0, 0.0, -side, 0.0, config.metal_gamma),
+                (0.0, y_c - side * FACE_Y_M, 0.0, 0.0, side, 0.0, config.wall_gamma),
+            )
+        )
         lines_xy.append(((bay_x0, y_c + side * FACE_Y_M), (bay_x0 + BAY_M, y_c + side * FACE_Y_M)))
 
     for aisle in range(n_aisles):
         y_c = aisle * AISLE_PITCH_M
         for side in sides:
             face_id = len(faces)
-            faces.append(Face(np.array([-np.inf, y_c - FACE_Y_M, -np.inf]),
-                              np.array([np.inf, y_c + FACE_Y_M, np.inf])))
+            faces.append(
+                Face(np.array([-np.inf, y_c - FACE_Y_M, -np.inf]), np.array([np.inf, y_c + FACE_Y_M, np.inf]))
+            )
             y_face, y_back = y_c + side * FACE_Y_M, y_c + side * BACK_Y_M
             y_lo, y_hi = min(y_face, y_back), max(y_face, y_back)
             base_yaw = 0.0 if side > 0 else np.pi
@@ -97,9 +103,14 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
                 for level in range(1, n_levels + 1):
                     z0 = LEVEL_Z0_M + (level - 1) * LEVEL_M
                     slot_id = _slot_id(aisle, bay, level)
-                    slots.append({"slot_id": slot_id, "aisle_id": f"A{aisle + 1:02d}",
-                                  "min_m": [x0, round(y_lo, 6), round(z0, 6)],
-                                  "max_m": [x0 + BAY_M, round(y_hi, 6), round(z0 + LEVEL_M, 6)]})
+                    slots.append(
+                        {
+                            "slot_id": slot_id,
+                            "aisle_id": f"A{aisle + 1:02d}",
+                            "min_m": [x0, round(y_lo, 6), round(z0, 6)],
+                            "max_m": [x0 + BAY_M, round(y_hi, 6), round(z0 + LEVEL_M, 6)],
+                        }
+                    )
                     y_mid = 0.5 * (y_face + y_back)
                     if rng.random() < config.box_fraction:
                         for j in range(2):
@@ -108,20 +119,37 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
                             n_box += 1
                             yaw = base_yaw + np.pi * rng.integers(2) + np.radians(rng.uniform(-3, 3))
                             r = yaw_matrix(np.array(yaw))
-                            centre = np.array([x0 + 0.25 + 0.5 * j + rng.uniform(-0.02, 0.02),
-                                               y_mid + rng.uniform(-0.03, 0.03), z0 + 0.5 * BOX_DIMS_M[2]])
+                            centre = np.array(
+                                [
+                                    x0 + 0.25 + 0.5 * j + rng.uniform(-0.02, 0.02),
+                                    y_mid + rng.uniform(-0.03, 0.03),
+                                    z0 + 0.5 * BOX_DIMS_M[2],
+                                ]
+                            )
                             item_id = f"BOX-{n_box:06d}"
                             layout_tags = []
                             for tag in array_tags(BOX_DIMS_M, config.array_spacing_m, config.tags_per_array):
                                 n_tag += 1
                                 epc = epc_for(code, n_tag)
-                                tags.add(epc, centre + r @ tag.offset_m, r @ tag.axis, r @ tag.face_normal, face_id)
+                                tags.add(
+                                    epc, centre + r @ tag.offset_m, r @ tag.axis, r @ tag.face_normal, face_id
+                                )
                                 tag_physics(aisle, side, x0)
                                 layout_tags.append(layout_tag(epc, tag))
-                            items.append({"item_id": item_id, "sku": "SKU-BOX", "slot_id": slot_id,
-                                          "dims_m": [float(v) for v in BOX_DIMS_M], "tags": layout_tags})
-                            truth_items[item_id] = {"position_m": [round(float(v), 6) for v in centre],
-                                                    "slot_id": slot_id, "orientation": orientation_record(r)}
+                            items.append(
+                                {
+                                    "item_id": item_id,
+                                    "sku": "SKU-BOX",
+                                    "slot_id": slot_id,
+                                    "dims_m": [float(v) for v in BOX_DIMS_M],
+                                    "tags": layout_tags,
+                                }
+                            )
+                            truth_items[item_id] = {
+                                "position_m": [round(float(v), 6) for v in centre],
+                                "slot_id": slot_id,
+                                "orientation": orientation_record(r),
+                            }
                         continue
                     width = BAY_M / per_slot
                     for j in range(per_slot):
@@ -131,7 +159,11 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
                             continue
                         n_single += 1
                         u = rng.random(8).tolist()
-                        dims = (0.12 + u[0] * (min(0.30, 0.95 * width) - 0.12), 0.2 + 0.2 * u[1], 0.1 + 0.25 * u[2])
+                        dims = (
+                            0.12 + u[0] * (min(0.30, 0.95 * width) - 0.12),
+                            0.2 + 0.2 * u[1],
+                            0.1 + 0.25 * u[2],
+                        )
                         turn = 0 if u[3] < 0.7 else int(rng.integers(1, 4))
                         yaw = base_yaw + 0.5 * math.pi * turn + math.radians(rng.uniform(-5, 5))
                         c, s_ = math.cos(yaw), math.sin(yaw)
@@ -140,21 +172,39 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
                         a = rng.uniform(0.0, math.pi)
                         axis = (math.cos(a), 0.0, math.sin(a))
                         # item -> map: rotation about z by yaw, then the centroid
-                        xyz = (centre[0] + c * offset[0] - s_ * offset[1], centre[1] + s_ * offset[0] + c * offset[1],
-                               centre[2] + offset[2])
+                        xyz = (
+                            centre[0] + c * offset[0] - s_ * offset[1],
+                            centre[1] + s_ * offset[0] + c * offset[1],
+                            centre[2] + offset[2],
+                        )
                         n_tag += 1
                         epc = epc_for(code, n_tag)
                         tags.add(epc, xyz, (c * axis[0], s_ * axis[0], axis[2]), (s_, -c, 0.0), face_id)
                         tag_physics(aisle, side, x0)
                         item_id = f"ITEM-{n_single:06d}"
                         single_items.append(len(items))
-                        items.append({"item_id": item_id, "sku": f"SKU-{int(rng.integers(1, 500)):03d}",
-                                      "slot_id": slot_id, "dims_m": [round(v, 4) for v in dims],
-                                      "tags": [{"epc": epc, "offset_m": [round(v, 6) for v in offset],
-                                                "axis": [round(v, 6) for v in axis]}]})
-                        truth_items[item_id] = {"position_m": [round(v, 6) for v in centre],
-                                                "slot_id": slot_id, "orientation": yaw_orientation_record(yaw),
-                                                "_tag": len(tags.epc) - 1, "_dims_z": dims[2]}
+                        items.append(
+                            {
+                                "item_id": item_id,
+                                "sku": f"SKU-{int(rng.integers(1, 500)):03d}",
+                                "slot_id": slot_id,
+                                "dims_m": [round(v, 4) for v in dims],
+                                "tags": [
+                                    {
+                                        "epc": epc,
+                                        "offset_m": [round(v, 6) for v in offset],
+                                        "axis": [round(v, 6) for v in axis],
+                                    }
+                                ],
+                            }
+                        )
+                        truth_items[item_id] = {
+                            "position_m": [round(v, 6) for v in centre],
+                            "slot_id": slot_id,
+                            "orientation": yaw_orientation_record(yaw),
+                            "_tag": len(tags.epc) - 1,
+                            "_dims_z": dims[2],
+                        }
             # reference tags on every second front upright, low and high
             for b in range(0, n_bays + 1, 2):
                 for z in (LEVEL_Z0_M + 0.05, LEVEL_Z0_M + (n_levels - 1) * LEVEL_M + 0.05):
@@ -195,10 +245,17 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
     n = len(tags.epc)
     planes = np.array(per_tag_planes, dtype=float).reshape(n, 2, 7)
     back_panels = planes[:, 0, 0:6].copy()
-    lines = (np.array(lines_xy).reshape(n, 2, 2), np.broadcast_to([0.0, UPRIGHT_TOP_M], (n, 2, 2)).copy(),
-             np.full((n, 2), config.scatterer_rho_m))
-    rig = RobotRig((AntennaMount(1, False, (0.0, 0.25, 0.75), (0.0, 1.0, 0.0)),
-                    AntennaMount(2, False, (0.0, 0.25, 1.55), (0.0, 1.0, 0.0))))
+    lines = (
+        np.array(lines_xy).reshape(n, 2, 2),
+        np.broadcast_to([0.0, UPRIGHT_TOP_M], (n, 2, 2)).copy(),
+        np.full((n, 2), config.scatterer_rho_m),
+    )
+    rig = RobotRig(
+        (
+            AntennaMount(1, False, (0.0, 0.25, 0.75), (0.0, 1.0, 0.0)),
+            AntennaMount(2, False, (0.0, 0.25, 1.55), (0.0, 1.0, 0.0)),
+        )
+    )
     x_end = n_bays * BAY_M + 1.5
     route = Route.start(-1.5, 0.0)
     for aisle in range(n_aisles):
@@ -210,7 +267,19 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
                 route.turn_to(0.5 * np.pi).drive_to(-1.5, y_c + AISLE_PITCH_M, config.speed_m_s).turn_to(0.0)
     layout = {"site_id": f"sim-{preset}", "slots": slots, "items": items, "reference_tags": reference_tags}
     floor = (np.zeros(3), np.array([0.0, 0.0, 1.0]), config.floor_gamma)
-    return build_scene(preset, tags, faces, [floor], rig, route, layout, truth_items, sorted(misplaced),
-                       site_id=layout["site_id"], route_id="serpentine" if len(sides) == 2 else "A01",
-                       per_tag_planes=planes, back_panels=back_panels,
-                       lines=lines)
+    return build_scene(
+        preset,
+        tags,
+        faces,
+        [floor],
+        rig,
+        route,
+        layout,
+        truth_items,
+        sorted(misplaced),
+        site_id=layout["site_id"],
+        route_id="serpentine" if len(sides) == 2 else "A01",
+        per_tag_planes=planes,
+        back_panels=back_panels,
+        lines=lines,
+    )

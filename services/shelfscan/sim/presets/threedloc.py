@@ -46,7 +46,9 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
     k = 0
     centres_x = (np.arange(n_boxes) - 0.5 * (n_boxes - 1)) * BOX_PITCH_M
     for b in range(n_boxes):
-        centre = np.array([centres_x[b] + rng.uniform(-0.1, 0.1), rng.uniform(1.1, 1.5), rng.uniform(0.65, 0.95)])
+        centre = np.array(
+            [centres_x[b] + rng.uniform(-0.1, 0.1), rng.uniform(1.1, 1.5), rng.uniform(0.65, 0.95)]
+        )
         r = random_rotation(rng, _UP_AXES)
         item_id = f"BOX-{b + 1:06d}"
         layout_tags = []
@@ -55,17 +57,29 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
             epc = epc_for(_CODE[preset], k)
             tags.add(epc, centre + r @ tag.offset_m, r @ tag.axis, r @ tag.face_normal)
             layout_tags.append(layout_tag(epc, tag))
-        items.append({"item_id": item_id, "sku": "SKU-3DLOC", "slot_id": "BENCH",
-                      "dims_m": [float(v) for v in DIMS_M], "tags": layout_tags})
-        truth_items[item_id] = {"position_m": [round(float(v), 6) for v in centre], "slot_id": "BENCH",
-                                "orientation": orientation_record(r)}
+        items.append(
+            {
+                "item_id": item_id,
+                "sku": "SKU-3DLOC",
+                "slot_id": "BENCH",
+                "dims_m": [float(v) for v in DIMS_M],
+                "tags": layout_tags,
+            }
+        )
+        truth_items[item_id] = {
+            "position_m": [round(float(v), 6) for v in centre],
+            "slot_id": "BENCH",
+            "orientation": orientation_record(r),
+        }
     x0, x1 = float(centres_x[0]) - 1.0, float(centres_x[-1]) + 1.0
     x_mid = 0.5 * (x0 + x1)
-    route = (Route.start(x_mid, 0.0, 0.0, 0.3)
-             .lift_to(1.3, config.lift_speed_m_s)                       # vertical sweep
-             .lift_to(0.8, 0.3, reading=False)                          # reposition, reader paused
-             .drive_to(x0, 0.0, 0.3, reading=False)
-             .drive_to(x1, 0.0, config.speed_m_s))                      # horizontal sweep
+    route = (
+        Route.start(x_mid, 0.0, 0.0, 0.3)
+        .lift_to(1.3, config.lift_speed_m_s)  # vertical sweep
+        .lift_to(0.8, 0.3, reading=False)  # reposition, reader paused
+        .drive_to(x0, 0.0, 0.3, reading=False)
+        .drive_to(x1, 0.0, config.speed_m_s)
+    )  # horizontal sweep
     rig = RobotRig((AntennaMount(1, True, (0.0, 0.0, 0.0), (0.0, 1.0, 0.0)),), lift_xy_m=(0.0, 0.0))
     planes: list[tuple[np.ndarray, np.ndarray, float]] = []
     lines = None
@@ -77,13 +91,28 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
             (np.array([x1 + 1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), config.wall_gamma),
         ]
         poles = np.array([[x_mid + 0.6, 0.8], [x_mid - 0.7, 1.9]])
-        lines = (np.broadcast_to(poles, (n, 2, 2)).copy(), np.broadcast_to([0.0, 2.0], (n, 2, 2)).copy(),
-                 np.full((n, 2), 3.0 * config.scatterer_rho_m))
+        lines = (
+            np.broadcast_to(poles, (n, 2, 2)).copy(),
+            np.broadcast_to([0.0, 2.0], (n, 2, 2)).copy(),
+            np.full((n, 2), 3.0 * config.scatterer_rho_m),
+        )
     layout = {
         "site_id": f"sim-{preset}",
         "slots": [{"slot_id": "BENCH", "aisle_id": "LAB", "min_m": [x0, 0.5, 0.0], "max_m": [x1, 2.0, 1.6]}],
         "items": items,
         "reference_tags": [],
     }
-    return build_scene(preset, tags, [Face.everywhere()], planes, rig, route, layout,
-                       truth_items, [], site_id=layout["site_id"], route_id="raster-zx", lines=lines)
+    return build_scene(
+        preset,
+        tags,
+        [Face.everywhere()],
+        planes,
+        rig,
+        route,
+        layout,
+        truth_items,
+        [],
+        site_id=layout["site_id"],
+        route_id="raster-zx",
+        lines=lines,
+    )

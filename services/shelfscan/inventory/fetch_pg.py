@@ -1,0 +1,47 @@
+"""Fetch-location on PostgreSQL without a thread hop: the hot path of the picking robots.
+
+Measured at 10^6 items and 50 clients (tests/benchmarks/bench_fetch.py), handing each request to the
+thread pool and through SQLAlchemy's connection checkout cost more server CPU than everything else
+together. This answers an item id with one precompiled statement on a small pool of async psycopg
+connections in autocommit mode (psycopg prepares it server-side after a few uses). Anything it cannot
+answer (an EPC, an unknown id) goes to the general path in ``inventory.service``.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+import psycopg
+from sqlalchemy.dialects import postgresql
+from sqlalchemy.engine import URL
+
+
+class AsyncLocator:
+    def __init__(self, url: URL, sql: str, *, size: int = 8) -> None:
+        # libpq takes the SQLAlchemy URL once the driver suffix is gone.
+        self.conninfo = url.set(drivername="postgresql").render_as_string(hide_password=False)
+        self.sql = sql
+        self._slots = asyncio.Semaphore(size)
+        self._idle: list[psycopg.AsyncConnection[Any]] = []
+
+    async def fetch(self, key: str) -> tuple[Any, ...] | None:
+        async with self._slots:
+            conn = self._idle.pop() if self._idle else await psycopg.AsyncConnection.connect(self.conninfo, autocommit=True)
+            try:
+                cursor = await conn.execute(self.sql, {"key": key})
+                row = await cursor.fetchone()
+            except BaseException:
+                # A broken or cancelled connection is not reused; the next request opens a fresh one.
+                await conn.close()
+                raise
+            self._idle.append(conn)
+            return row
+
+    async def close(self) -> None:
+        while self._idle:
+            await self._idle.pop().close()
+
+
+def compile_for_postgresql(statement: Any) -> str:
+    return str(statement.compile(dialect=postgresql.psycopg.dialect()))

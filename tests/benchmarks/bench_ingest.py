@@ -1,0 +1,274 @@
+"""Ingestion speed: a 10^6-read pass as MCAP and as CSV, into SQLite and into PostgreSQL.
+
+    .venv/bin/python tests/benchmarks/bench_ingest.py [--reads 1000000] [--pg-url URL] [--workdir DIR]
+
+Each ingest runs ``shelfscan.ingest.pipeline.ingest_file`` in a fresh child process on a fresh,
+migrated database; the child reports the time of the ingest call alone and its peak RSS
+(``resource.getrusage`` maxrss, so imports count too). The ceiling is PostgreSQL's own
+``psql \\copy`` of the very rows ingestion stored, exported to CSV, into the same empty table.
+Results go to the ``ingest`` block of docs/benchmarks.md (``--no-write`` to skip).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import subprocess
+import sys
+import tempfile
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+T0 = 1_765_584_000.0
+READS_PER_S = 1000.0
+TF_HZ = 20.0
+SPEED_M_S = 0.3
+N_TAGS = 2000
+PORTS = (1, 2, 3, 4)
+TARGET_READS_S = {"postgresql": 150_000, "sqlite": 100_000}
+PEAK_RSS_LIMIT_MB = 500
+PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
+
+
+def _reads(n: int) -> dict[str, np.ndarray]:
+    rng = np.random.default_rng(20261213)
+    t = T0 + np.sort(rng.uniform(0.0, n / READS_PER_S, n))
+    return {
+        "t_s": t,
+        "epc_i": rng.integers(0, N_TAGS, n),
+        "port": rng.choice(PORTS, n),
+        "phase": rng.uniform(0.0, 2 * math.pi, n),
+        "rssi": rng.uniform(-80.0, -40.0, n),
+        "channel": rng.integers(1, 51, n),
+    }
+
+
+def _epc(i: int) -> str:
+    return f"E2801160600002091234{i:04X}"
+
+
+def _antenna_in_base(port: int) -> tuple[float, float, float]:
+    return (0.1, 0.25, 0.3 + 0.4 * port)
+
+
+def make_mcap(path: Path, n: int) -> None:
+    """A realistic pass: reads interleaved with /tf at 20 Hz, four antennas on /tf_static."""
+    from shelfscan.formats.mcap_pass import PassMcapWriter, Transform
+
+    r = _reads(n)
+    duration_s = n / READS_PER_S
+    tf_times = T0 - 0.5 + np.arange(int((duration_s + 1.0) * TF_HZ) + 1) / TF_HZ
+    with PassMcapWriter(path) as w:
+        w.add_pass_metadata(pass_id="BENCH-MCAP", robot_id="bench")
+        w.add_transforms([Transform(T0, "base_link", f"rfid_ant_{p}", _antenna_in_base(p), (0.0, 0.0, -0.7071068, 0.7071068))
+                          for p in PORTS], static=True)
+        k = 0
+        for i in range(n):
+            while k < len(tf_times) and tf_times[k] <= r["t_s"][i]:
+                w.add_transforms([Transform(float(tf_times[k]), "map", "base_link", (SPEED_M_S * (tf_times[k] - T0), 0.0, 0.0))])
+                k += 1
+            ch = int(r["channel"][i])
+            w.add_read(t_s=float(r["t_s"][i]), epc=_epc(int(r["epc_i"][i])), antenna_port=int(r["port"][i]),
+                       phase_rad=float(r["phase"][i]), rssi_dbm=float(r["rssi"][i]), frequency_hz=902_750_000.0 + 500_000.0 * (ch - 1),
+                       channel_index=ch)
+        for t in tf_times[k:]:
+            w.add_transforms([Transform(float(t), "map", "base_link", (SPEED_M_S * (t - T0), 0.0, 0.0))])
+
+
+def make_csv(path: Path, n: int) -> None:
+    r = _reads(n)
+    x = SPEED_M_S * (r["t_s"] - T0) + 0.1
+    with open(path, "w") as fh:
+        fh.write("timestamp_s,epc,antenna_port,phase_rad,rssi_dbm,frequency_hz,antenna_x_m,antenna_y_m,antenna_z_m,channel_index\n")
+        epcs = [_epc(i) for i in range(N_TAGS)]
+        for i in range(n):
+            p = int(r["port"][i])
+            ch = int(r["channel"][i])
+            fh.write(f"{r['t_s'][i]:.6f},{epcs[r['epc_i'][i]]},{p},{r['phase'][i]:.5f},{r['rssi'][i]:.2f},"
+                     f"{902_750_000 + 500_000 * (ch - 1)},{x[i]:.4f},0.2500,{0.3 + 0.4 * p:.4f},{ch}\n")
+
+
+def child(url: str, file: str) -> None:
+    """Runs in a fresh process: one ingest, then its numbers as JSON on stdout.
+
+    With ``url`` ``parse-only``, the file is only read, checked and placed (no database), which
+    splits the ingest time into parsing and storing.
+    """
+    path = Path(file)
+    started = time.perf_counter()
+    if url == "parse-only":
+        from shelfscan.config import get_settings
+        from shelfscan.ingest import csv as csv_source
+        from shelfscan.ingest import mcap as mcap_source
+
+        chunk = get_settings().ingest_chunk_reads
+        if path.suffix == ".mcap":
+            batches = mcap_source.iter_batches(path, path.name, mcap_source.read_transforms(path, path.name), chunk)
+        else:
+            batches = csv_source.iter_batches(path, path.name, chunk)
+        stored, rejected = 0, 0
+        for batch in batches:
+            stored += len(batch)
+            rejected += sum(batch.rejected.values())
+    else:
+        from shelfscan.db.engine import open_engine
+        from shelfscan.ingest.pipeline import ingest_file
+
+        engine = open_engine(url)
+        started = time.perf_counter()
+        result = ingest_file(engine, path, progress=lambda m: print(m, file=sys.stderr))
+        stored, rejected = result.reads_stored, result.reads_rejected
+    elapsed = time.perf_counter() - started
+    maxrss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"elapsed_s": elapsed, "reads_stored": stored, "reads_rejected": rejected, "maxrss_mb": maxrss_mb}))
+
+
+def _run_child(url: str, file: Path) -> dict:
+    proc = subprocess.run([sys.executable, __file__, "--child", url, str(file)], capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        raise SystemExit(f"ingest of {file} into {url} failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+def _pg_database(admin_url: str) -> tuple[str, str]:
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    name = f"shelfscan_bench_{uuid.uuid4().hex[:8]}"
+    admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'CREATE DATABASE "{name}"'))
+    admin.dispose()
+    return name, make_url(admin_url).set(database=name).render_as_string(hide_password=False)
+
+
+def _drop_pg(admin_url: str, name: str) -> None:
+    from sqlalchemy import create_engine, text
+
+    admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
+    with admin.connect() as conn:
+        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+    admin.dispose()
+
+
+def _migrate(url: str) -> None:
+    from shelfscan.db.engine import open_engine
+
+    open_engine(url).dispose()
+
+
+def _psql_ceiling(url: str, workdir: Path) -> dict:
+    """``psql \\copy`` of the rows ingestion stored, from CSV, into the emptied table."""
+    from sqlalchemy.engine import make_url
+
+    from shelfscan.ingest.pg_copy import COLUMNS
+
+    u = make_url(url)
+    psql = ["psql", "-X", "-q", "-h", u.host or "127.0.0.1", "-p", str(u.port or 5432), "-U", u.username or "postgres", u.database]
+    rows_csv = workdir / "ceiling_rows.csv"
+    columns = ", ".join(COLUMNS)
+    subprocess.run([*psql, "-c", f"\\copy (SELECT {columns} FROM reads) TO '{rows_csv}' CSV"], check=True)
+    subprocess.run([*psql, "-c", "TRUNCATE reads", "-c", "CHECKPOINT"], check=True)
+    started = time.perf_counter()
+    subprocess.run([*psql, "-c", f"\\copy reads ({columns}) FROM '{rows_csv}' CSV"], check=True)
+    elapsed = time.perf_counter() - started
+    n = sum(1 for _ in open(rows_csv))
+    rows_csv.unlink()
+    return {"elapsed_s": elapsed, "rows": n}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--reads", type=int, default=1_000_000)
+    parser.add_argument("--pg-url", default=os.environ.get("SHELFSCAN_TEST_PG_URL", PG_ADMIN_URL))
+    parser.add_argument("--workdir", type=Path, default=Path(tempfile.gettempdir()) / "shelfscan-bench-ingest")
+    parser.add_argument("--no-write", action="store_true", help="print the table, do not update docs/benchmarks.md")
+    parser.add_argument("--child", nargs=2, metavar=("URL", "FILE"), help=argparse.SUPPRESS)
+    args = parser.parse_args()
+    if args.child:
+        child(*args.child)
+        return
+
+    args.workdir.mkdir(parents=True, exist_ok=True)
+    mcap_path = args.workdir / f"pass-{args.reads}.mcap"
+    csv_path = args.workdir / f"pass-{args.reads}.csv"
+    for path, make in ((mcap_path, make_mcap), (csv_path, make_csv)):
+        if not path.exists():
+            print(f"writing {path} ...", file=sys.stderr)
+            make(path.with_suffix(".tmp" + path.suffix), args.reads)
+            path.with_suffix(".tmp" + path.suffix).rename(path)
+
+    load_before = os.getloadavg()
+    rows = []
+    ceiling = None
+    parse_s = {}
+    for fmt, path in (("MCAP", mcap_path), ("CSV", csv_path)):
+        parse_s[fmt] = _run_child("parse-only", path)["elapsed_s"]
+        print(f"{fmt}: parsing alone {parse_s[fmt]:.1f} s", file=sys.stderr)
+        for backend in ("sqlite", "postgresql"):
+            if backend == "sqlite":
+                db = args.workdir / "bench.db"
+                for suffix in ("", "-wal", "-shm"):
+                    Path(f"{db}{suffix}").unlink(missing_ok=True)
+                url, name = f"sqlite:///{db}", None
+            else:
+                name, url = _pg_database(args.pg_url)
+            try:
+                _migrate(url)
+                result = _run_child(url, path)
+                if backend == "postgresql" and fmt == "MCAP":
+                    ceiling = _psql_ceiling(url, args.workdir)
+                    print(f"psql \\copy ceiling: {ceiling['elapsed_s']:.1f} s", file=sys.stderr)
+            finally:
+                if name:
+                    _drop_pg(args.pg_url, name)
+            rate = result["reads_stored"] / result["elapsed_s"]
+            rows.append((fmt, backend, result, rate))
+            print(f"{fmt} -> {backend}: {result['reads_stored']:,} reads in {result['elapsed_s']:.1f} s = {rate:,.0f} reads/s, "
+                  f"peak RSS {result['maxrss_mb']:.0f} MB", file=sys.stderr)
+    load_after = os.getloadavg()
+
+    command = "`.venv/bin/python tests/benchmarks/bench_ingest.py" + ("" if args.reads == 1_000_000 else f" --reads {args.reads}") + "`"
+    lines = [
+        command,
+        "",
+        f"{args.reads:,}-read pass, one ingest per row in a fresh process on a fresh database "
+        f"(load average {load_before[0]:.1f} before, {load_after[0]:.1f} after, on 2 cores).",
+        "",
+        "| input | database | reads stored | rejected | ingest s | of which parsing alone s | reads/s | target reads/s | peak RSS MB |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for fmt, backend, result, rate in rows:
+        target = TARGET_READS_S[backend]
+        mark = "met" if rate >= target else "**missed**"
+        lines.append(f"| {fmt} | {backend} | {result['reads_stored']:,} | {result['reads_rejected']:,} | {result['elapsed_s']:.1f} | "
+                     f"{parse_s[fmt]:.1f} | {rate:,.0f} | {target:,} ({mark}) | {result['maxrss_mb']:.0f} |")
+    if ceiling:
+        ceiling_rate = ceiling["rows"] / ceiling["elapsed_s"]
+        pg = {fmt: rate for fmt, backend, _, rate in rows if backend == "postgresql"}
+        lines += ["", f"Ceiling: `psql \\copy` of the same {ceiling['rows']:,} rows from CSV into the emptied `reads` "
+                      f"took {ceiling['elapsed_s']:.1f} s = {ceiling_rate:,.0f} rows/s; ingestion reaches "
+                      + ", ".join(f"{fmt} {rate / ceiling_rate:.0%}" for fmt, rate in pg.items()) + " of it."]
+    lines += ["", "\"Parsing alone\" reads, checks and places the same file without a database, so the rest of an ingest is "
+                  "storing. The two overlap (a writer thread stores a chunk while the next is parsed) only when a core is free. "
+                  "In a cProfile run of MCAP parsing, JSON decoding (`orjson.loads` on a chunk's messages joined into one array) "
+                  "is about a third of the time and zstd decompression (each chunk twice: the transforms pass, then the reads "
+                  "pass) the next largest item; per-field list comprehensions and checks make up the rest."]
+    body = "\n".join(lines)
+    print(body)
+    if not args.no_write:
+        from _report import replace_block
+
+        print(f"wrote {replace_block('benchmarks.md', 'ingest', body)}", file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,86 @@
+"""The pure parts of the inventory: fusing estimates across passes, and items against slots."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from shelfscan.inventory.fusion import fuse
+from shelfscan.inventory.geometry import (
+    approach_normal, containing_box, distance_to_box, is_misplaced, outside_confidence, quaternion_matrix)
+
+HOUR = 3600.0
+
+
+def test_single_estimate_is_returned_as_is():
+    f = fuse([[1, 2, 3]], [[0.1, 0.2, 0.3]], [0.0], window_s=HOUR, k=3)
+    assert f.position_m == pytest.approx([1, 2, 3]) and f.sigma_m == pytest.approx([0.1, 0.2, 0.3]) and f.used == (0,)
+
+
+def test_agreeing_estimates_are_inverse_variance_weighted():
+    f = fuse([[0.0, 0, 0], [0.1, 0, 0]], [[0.1, 0.1, 0.1], [0.05, 0.05, 0.05]], [0.0, 60.0], window_s=HOUR, k=3)
+    w_old, w_new = 1 / 0.1**2, 1 / 0.05**2
+    assert f.position_m[0] == pytest.approx(0.1 * w_new / (w_old + w_new))
+    assert f.sigma_m[0] == pytest.approx(1 / math.sqrt(w_old + w_new))
+    assert f.newest == 1 and set(f.used) == {0, 1}
+
+
+def test_an_item_that_moved_keeps_only_its_newest_estimate():
+    f = fuse([[0.0, 0, 0], [1.0, 0, 0]], [[0.02] * 3, [0.02] * 3], [0.0, 60.0], window_s=HOUR, k=3)
+    assert f.position_m == pytest.approx([1.0, 0, 0]) and f.used == (1,)
+
+
+def test_estimates_older_than_the_window_are_dropped():
+    f = fuse([[0.0, 0, 0], [0.01, 0, 0]], [[0.02] * 3, [0.02] * 3], [0.0, 2 * HOUR], window_s=HOUR, k=3)
+    assert f.used == (1,)
+
+
+def test_order_of_inputs_does_not_matter():
+    rng = np.random.default_rng(3)
+    pos = rng.normal(0, 0.01, (5, 3))
+    sig = rng.uniform(0.01, 0.05, (5, 3))
+    t = np.arange(5) * 60.0
+    a = fuse(pos, sig, t, window_s=HOUR, k=3)
+    order = rng.permutation(5)
+    b = fuse(pos[order], sig[order], t[order], window_s=HOUR, k=3)
+    assert a.position_m == pytest.approx(b.position_m) and a.sigma_m == pytest.approx(b.sigma_m)
+
+
+def test_containing_box_prefers_the_smallest_and_none_outside():
+    mins = np.array([[0, 0, 0], [0.4, 0.4, 0.4]], dtype=float)
+    maxs = np.array([[1, 1, 1], [0.6, 0.6, 0.6]], dtype=float)
+    assert containing_box(np.array([0.5, 0.5, 0.5]), mins, maxs) == 1
+    assert containing_box(np.array([0.9, 0.9, 0.9]), mins, maxs) == 0
+    assert containing_box(np.array([2.0, 0.5, 0.5]), mins, maxs) is None
+    assert containing_box(np.array([0.5, 0.5, 0.5]), np.zeros((0, 3)), np.zeros((0, 3))) is None
+
+
+def test_distance_to_box_and_misplacement_margin():
+    lo, hi = np.zeros(3), np.ones(3)
+    assert distance_to_box(np.array([0.5, 0.5, 0.5]), lo, hi)[0] == 0.0
+    d, offset = distance_to_box(np.array([1.3, 1.4, 0.5]), lo, hi)
+    assert d == pytest.approx(0.5) and offset == pytest.approx([0.3, 0.4, 0.0])
+    sigma = np.array([0.05, 0.05, 0.05])
+    assert is_misplaced(d, offset, sigma, margin_m=0.05, k_sigma=2)
+    assert not is_misplaced(d, offset, np.array([0.3, 0.3, 0.3]), margin_m=0.05, k_sigma=2)
+    assert not is_misplaced(0.0, np.zeros(3), sigma, margin_m=0.05, k_sigma=2)
+
+
+def test_confidence_is_the_normal_tail_beyond_the_margin():
+    offset = np.array([0.1, 0.0, 0.0])
+    assert outside_confidence(0.1, offset, np.array([0.05, 9.0, 9.0]), 0.1) == pytest.approx(0.5)
+    near = outside_confidence(0.12, offset * 1.2, np.array([0.05, 1, 1]), 0.1)
+    far = outside_confidence(0.3, offset * 3, np.array([0.05, 1, 1]), 0.1)
+    assert 0.5 < near < far < 1.0
+    assert outside_confidence(0.0, np.zeros(3), np.ones(3), 0.1) == 0.0
+
+
+def test_approach_normal_picks_the_face_toward_the_aisle():
+    assert approach_normal(np.array([0.0, -1.0, 0.0])).tolist() == [0.0, -1.0, 0.0]
+    yaw_90 = quaternion_matrix(np.array([0, 0, math.sin(math.pi / 4), math.cos(math.pi / 4)]))
+    # Rotated 90 degrees about z, the box's +x face now looks along map +y.
+    n = approach_normal(np.array([0.2, 1.0, 0.0]) / np.linalg.norm([0.2, 1.0, 0.0]), yaw_90)
+    assert n == pytest.approx([0.0, 1.0, 0.0], abs=1e-9)
+    assert np.linalg.norm(n) == pytest.approx(1.0)
