@@ -13,8 +13,9 @@ Mobile RFID-Augmented Robots*, IEEE TMC 20(4), 2021 ("the paper"). Modules, one 
 
 Beyond the paper (each documented where it lives): :mod:`.noise` (per-read phase noise from the
 profile), :mod:`.stitch` (dwells of a hopping reader joined into one range profile),
-:mod:`.refine` (least-squares polish of each line fix from all reads), :mod:`.odometry`
-(odometry distance-scale self-calibration; off by default).
+:mod:`.refine` (least-squares polish of each line fix from all reads), :mod:`.floor` (3D: a
+joint fit with the floor's reflection in the phase model), :mod:`.odometry` (odometry
+distance-scale self-calibration; off by default).
 """
 
 __version__ = "0.1.0"

@@ -31,7 +31,6 @@ from .line_fix import LineFix, LineProfile, LineSettings, prepare_line, solve_li
 from .odometry import calibrate_scale
 from .stacked import stack_jacobian, stack_two_lines
 
-
 #: Reads per antenna line given to the two-ray fit (see _floor_refined).
 _FLOOR_FIT_READS = 400
 
@@ -234,9 +233,10 @@ def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> TagEstimat
     fit = _floor_refined(profiles or [], position_m, params, e_h)
     if fit is not None:
         position_m = fit.position_m
+        # The fit's covariance knows only the phase noise; the stacked estimate's sigma also carries
+        # the odometry scale and the channel spread, so the larger of the two is reported.
         fit_sigma_m = np.sqrt(np.clip(np.diag(fit.covariance_m2), 0.0, None) + params.sigma_floor_m**2)
-        quality = _quality(fit_sigma_m, params)
-        sigma_m = fit_sigma_m
+        sigma_m = np.maximum(sigma_m, fit_sigma_m)
     if bool(stacked.clipped):
         quality = "poor"  # the two distances disagree by more than the lines' separation allows
     return TagEstimate(epc, position_m, sigma_m, quality, fa.reads_used + fb.reads_used)

@@ -1,7 +1,6 @@
 """The two-ray floor model (floor.py): its Jacobian and a joint fit that removes the floor's bias."""
 
 import numpy as np
-
 from shelfscan_mrl.floor import fit_two_ray, two_ray_phase_rad
 
 WAVELENGTH_M = 299_792_458.0 / 920.625e6
