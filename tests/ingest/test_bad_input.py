@@ -175,3 +175,11 @@ def test_refusals_through_the_subprocess_cli(shelfscan, engine, seeded, tmp_path
         (tmp_path / "cut.mcap").write_bytes(data[: int(len(data) * 0.6)])
         path, expected = tmp_path / "cut.mcap", "cut.mcap: truncated"
     assert_refused(shelfscan, engine, seeded, path, expected, env=SMALL_CHUNKS)
+
+
+def test_missing_trailing_text_field(cli, engine, seeded, tmp_path):
+    # reader_id is last and a text column: numpy's parser never sees it, the field count must.
+    lines = [line + ",r1" for line in csv_lines(50)]
+    lines[0] = lines[0].rsplit(",", 1)[0] + ",reader_id"
+    lines[30] = lines[30].rsplit(",", 1)[0]
+    assert_refused(cli, engine, seeded, write_csv(tmp_path / "pass.csv", lines), "pass.csv line 31: expected 10 fields, found 9")

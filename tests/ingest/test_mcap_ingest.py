@@ -145,3 +145,41 @@ def test_optional_read_fields_round_trip(engine, tmp_path):
     assert sorted(table["channel_index"][with_reader].tolist()) == [1, 2, 3]
     assert sorted(table["doppler_hz"][with_reader].tolist()) == [-5.0, -2.5, 0.0]
     assert (table["channel_index"][~with_reader] == -1).all() and np.isnan(table["doppler_hz"][~with_reader]).all()
+
+
+def test_deleting_a_pass_deletes_its_reads(engine, tmp_path):
+    # reads has no foreign keys (speed); the migration's trigger keeps the cascade.
+    from sqlalchemy import delete, func, select
+
+    from shelfscan.passes.models import Pass, Read
+
+    kept = ingest_file(engine, write_pass(tmp_path / "a.mcap", n_reads=6))
+    gone = ingest_file(engine, write_pass(tmp_path / "b.mcap", n_reads=9, metadata={"pass_id": "B"}))
+    with engine.begin() as conn:
+        conn.execute(delete(Pass).where(Pass.id == gone.pass_pk))
+    with engine.connect() as conn:
+        counts = dict(conn.execute(select(Read.pass_pk, func.count()).group_by(Read.pass_pk)).all())
+    assert counts == {kept.pass_pk: 6}
+
+
+@pytest.mark.parametrize("layout", ["no-message-indexes", "unchunked", "lz4"])
+def test_other_mcap_layouts_read_the_same(engine, tmp_path, monkeypatch, layout):
+    # Chunks without message indexes are walked record by record; unchunked messages are
+    # top-level records; lz4 is the other compression the format allows.
+    import functools
+
+    import shelfscan.formats.mcap_pass as mcap_pass
+    from mcap.writer import CompressionType, IndexType, Writer
+
+    options = {"no-message-indexes": {"index_types": IndexType.CHUNK}, "unchunked": {"use_chunking": False},
+               "lz4": {"compression": CompressionType.LZ4}}[layout]
+    reference = load_reads(engine, ingest_file(engine, write_pass(tmp_path / "ref.mcap", n_reads=25)).pass_pk)
+
+    def writer(*args, **kwargs):  # type: ignore[no-untyped-def]
+        return Writer(*args, **{**kwargs, **options})
+
+    monkeypatch.setattr(mcap_pass, "Writer", functools.partial(writer))
+    other = write_pass(tmp_path / f"{layout}.mcap", n_reads=25, metadata={"pass_id": layout})
+    table = load_reads(engine, ingest_file(engine, other).pass_pk)
+    for name in ("t_s", "antenna_x_m", "boresight_x", "phase_rad"):
+        np.testing.assert_array_equal(table[name], reference[name])

@@ -101,6 +101,10 @@ def _fast(lines: list[str], layout: _Layout) -> dict[str, np.ndarray] | None:
     """Numeric columns by numpy's C parser, or None when the chunk needs the careful path."""
     if any('"' in line for line in lines) or any(not line.strip() for line in lines):
         return None
+    # Text columns are cut out by position, so every line must have exactly the header's fields.
+    commas = layout.width - 1
+    if any(line.count(",") != commas for line in lines):
+        return None
     usecols = [layout.index[c] for c in layout.numeric]
     try:
         values = np.loadtxt(lines, delimiter=",", usecols=usecols, dtype=np.float64, ndmin=2, comments=None)

@@ -49,8 +49,8 @@ class McapTransforms:
     antenna_frames: dict[int, str]
 
 
-def _messages(reader: McapRecordReader, name: str) -> Iterator[tuple[str, MessageBatch]]:
-    """``(topic, batch)`` for every chunk, with format errors named after the file."""
+def _messages(reader: McapRecordReader, name: str) -> Iterator[MessageBatch]:
+    """The wanted messages chunk by chunk, with format errors named after the file."""
     try:
         for batch in reader:
             for cid in np.unique(batch.channel_ids).tolist():
@@ -59,7 +59,7 @@ def _messages(reader: McapRecordReader, name: str) -> Iterator[tuple[str, Messag
                     raise InputError(
                         f"{name}: channel {info.topic} has message encoding {info.message_encoding!r}; only 'json' is supported"
                     )
-            yield "", batch
+            yield batch
     except McapFormatError as exc:
         raise InputError(f"{name}: {exc}") from exc
 
@@ -87,7 +87,7 @@ def _vec(obj: Any, keys: str) -> tuple[float, ...]:
 def _collect_transforms(path: Path, name: str, tree: TransformTree, poses: list[tuple[str, float, tuple, tuple]]) -> McapRecordReader:
     reader = McapRecordReader(path, TRANSFORM_TOPICS)
     counts: Counter[str] = Counter()
-    for _, batch in _messages(reader, name):
+    for batch in _messages(reader, name):
         topics = [reader.channels[cid].topic for cid in batch.channel_ids.tolist()]
         numbers = []
         for topic in topics:
@@ -252,7 +252,7 @@ def iter_batches(path: Path, name: str, transforms: McapTransforms, chunk_reads:
     pending: list[bytes] = []
     first_number = 1  # 1-based number of the first pending read message, for error messages
     total = 0
-    for _, batch in _messages(reader, name):
+    for batch in _messages(reader, name):
         pending.extend(batch.data)
         if len(pending) >= chunk_reads:
             yield _batch(pending, first_number, name, transforms)

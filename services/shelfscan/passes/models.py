@@ -8,11 +8,12 @@ of a 24-character string. Its primary key ``(pass_pk, epc_pk, seq)`` is the inde
 rows themselves are stored in that order.
 
 ``reads`` has no foreign keys, by measurement: on PostgreSQL the two per-row referential checks
-(``passes``, ``epcs``) took two thirds of a 10^6-row ``COPY`` (21.7 s against 7.1 s without them,
-docs/benchmarks.md, ingest). Ingestion is the only writer and takes both keys from rows it holds
-in the same transaction, and ``epcs`` rows are never deleted; deleting a pass still deletes its
-reads, through the ``trg_passes_delete_reads`` trigger created by the migration (one statement
-per deleted pass instead of one check per read).
+(``passes``, ``epcs``) took two thirds of a 10^6-row ``psql \\copy`` into this table (21.7 s with
+both, 14.7 s with one, 7.1 s with none, 2026-12-13 on the 2-core development machine).
+Ingestion is the only writer and takes both keys from rows it holds in the same transaction, and
+``epcs`` rows are never deleted; deleting a pass still deletes its reads, through the
+``trg_passes_delete_reads`` trigger created by the migration (one statement per deleted pass
+instead of one check per read).
 """
 
 from __future__ import annotations
