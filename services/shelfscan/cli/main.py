@@ -48,13 +48,7 @@ def cli(ctx: click.Context, db_url: str | None) -> None:
 
 def _register() -> None:
     for module_name, attr in BUILTIN_COMMANDS:
-        try:
-            module = importlib.import_module(module_name)
-        except ModuleNotFoundError as exc:
-            if exc.name == module_name:  # not written yet in this checkout
-                continue
-            raise
-        cli.add_command(getattr(module, attr))
+        cli.add_command(getattr(importlib.import_module(module_name), attr))
     for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
         if ep.name in cli.commands:
             raise SystemExit(f"shelfscan: command {ep.name!r} from {ep.value} clashes with a built-in command")
