@@ -18,7 +18,7 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # api_seed and api_server, imported by the test modules
     sys.path.insert(0, str(HERE))
 
-from api_server import Server, make_tokens, start_server, stop_server  # noqa: E402
+from api_server import Server, make_tokens, start_server, stop_server
 
 PG_URL = os.environ.get("SHELFSCAN_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres")
 

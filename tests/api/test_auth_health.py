@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import httpx
-
 from shelfscan.auth.service import revoke
 from shelfscan.db.engine import create, session_scope
 

@@ -10,7 +10,6 @@ import sys
 import time
 
 import httpx
-
 from api_server import free_port
 
 

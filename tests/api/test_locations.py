@@ -7,7 +7,6 @@ import io
 import math
 
 import pytest
-
 from api_seed import seed
 
 

@@ -8,12 +8,9 @@ import time
 from pathlib import Path
 
 import pytest
-from sqlalchemy import func, select
-
-from shelfscan.db.engine import create, session_scope
-
-
 from api_server import make_tokens, start_server, stop_server
+from shelfscan.db.engine import create, session_scope
+from sqlalchemy import func, select
 
 
 @pytest.fixture(params=["mrl-3d", "aisle"])

@@ -15,7 +15,6 @@ from __future__ import annotations
 import argparse
 import io
 import os
-import platform
 import random
 import re
 import shutil
@@ -34,7 +33,7 @@ from sqlalchemy.engine import make_url
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
-from _report import replace_block  # noqa: E402
+from _report import replace_block
 
 ITEMS_PER_SLOT = 5
 CHUNK = 100_000
@@ -212,7 +211,7 @@ def parse_wrk(out: str) -> dict[str, float]:
 
     result: dict[str, float] = {}
     for pct in ("50", "75", "90", "99"):
-        m = re.search(rf"^\s+{pct}%\s+([\d.]+)(us|ms|s)\s*$", out, re.M)
+        m = re.search(rf"^\s+{pct}%\s+([\d.]+)(us|ms|s)\s*$", out, re.MULTILINE)
         if m:
             result[f"p{pct}_ms"] = ms(*m.groups())
     m = re.search(r"Requests/sec:\s+([\d.]+)", out)

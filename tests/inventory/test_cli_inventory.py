@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
-from api_seed import seed  # noqa: E402
+from api_seed import seed
 
 POSITION_FIELDS = {"item_id", "position_m", "sigma_m", "slot_id", "plugin", "pass_id", "observed_at"}
 
@@ -47,10 +47,9 @@ def test_positions_tags_and_report_follow_the_formats(shelfscan, db_url):
 def test_positions_catch_up_with_estimates_written_without_a_refresh(shelfscan, db_url):
     """Estimates stored by a path that did not refresh positions are picked up before reading."""
     # (imported by name: ``import shelfscan...`` would shadow the ``shelfscan`` fixture)
-    from sqlalchemy import select
-
     from shelfscan.db.engine import create, session_scope
-    from shelfscan.db.models import ItemEstimate, Item
+    from shelfscan.db.models import Item, ItemEstimate
+    from sqlalchemy import select
 
     ids = seed(db_url, prefix="CAT")
     engine = create(db_url)

@@ -6,10 +6,15 @@ import math
 
 import numpy as np
 import pytest
-
 from shelfscan.inventory.fusion import fuse
 from shelfscan.inventory.geometry import (
-    approach_normal, containing_box, distance_to_box, is_misplaced, outside_confidence, quaternion_matrix)
+    approach_normal,
+    containing_box,
+    distance_to_box,
+    is_misplaced,
+    outside_confidence,
+    quaternion_matrix,
+)
 
 HOUR = 3600.0
 

@@ -5,8 +5,6 @@ from __future__ import annotations
 from datetime import timedelta
 
 import pytest
-from sqlalchemy import select, update
-
 from shelfscan.config import Settings
 from shelfscan.db.base import utcnow
 from shelfscan.db.engine import session_scope
@@ -15,6 +13,7 @@ from shelfscan.jobs import queue, scheduler
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.worker import Worker
 from shelfscan.reports.models import Report
+from sqlalchemy import select, update
 
 
 def _settings(db_url: str, **kw) -> Settings:  # type: ignore[no-untyped-def]

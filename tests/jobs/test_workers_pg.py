@@ -11,11 +11,10 @@ from collections import Counter
 from pathlib import Path
 
 import pytest
-from sqlalchemy import select
-
 from shelfscan.db.engine import session_scope
 from shelfscan.jobs import queue
 from shelfscan.jobs.models import Job
+from sqlalchemy import select
 
 HERE = Path(__file__).resolve().parent
 

@@ -11,14 +11,14 @@ from pathlib import Path
 import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "api"))
-from api_seed import seed  # noqa: E402
+from api_seed import seed
 
 
 class _Hook(BaseHTTPRequestHandler):
     received: list[dict] = []  # type: ignore[type-arg]
     status = 200
 
-    def do_POST(self) -> None:  # noqa: N802
+    def do_POST(self) -> None:
         body = self.rfile.read(int(self.headers["Content-Length"]))
         type(self).received.append(json.loads(body))
         self.send_response(type(self).status)
@@ -39,10 +39,9 @@ def webhook():  # type: ignore[no-untyped-def]
 
 
 def _reports(db_url: str) -> list:  # type: ignore[type-arg]
-    from sqlalchemy import select
-
     from shelfscan.db.engine import create, session_scope
     from shelfscan.db.models import Report
+    from sqlalchemy import select
 
     engine = create(db_url)
     with session_scope(engine) as session:
@@ -82,13 +81,12 @@ def test_bad_date_is_refused(shelfscan):
 
 
 def test_nightly_localizes_the_nights_passes_that_lack_it_and_only_once(shelfscan, engine, db_url, tmp_path):
-    from sqlalchemy import select
-
     from shelfscan.db.engine import session_scope
     from shelfscan.db.models import Pass
     from shelfscan.ingest.pipeline import ingest_file
     from shelfscan.sim import simulate, write_pass
     from shelfscan.sites.service import import_layout
+    from sqlalchemy import select
 
     write_pass(simulate("mrl-3d", 1), tmp_path)
     import_layout(engine, tmp_path / "layout.json")

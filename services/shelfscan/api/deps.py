@@ -28,9 +28,8 @@ def get_settings_dep(request: Request) -> Settings:
 
 def get_db(request: Request) -> Iterator[Session]:
     """A session per request: committed when the endpoint returns, rolled back when it raises."""
-    with request.app.state.sessions() as session:
-        with session.begin():
-            yield session
+    with request.app.state.sessions() as session, session.begin():
+        yield session
 
 
 SessionDep = Annotated[Session, Depends(get_db)]

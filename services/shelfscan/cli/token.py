@@ -44,7 +44,8 @@ def list_(ctx: click.Context) -> None:
 @click.argument("token_id", type=int)
 @click.pass_context
 def revoke(ctx: click.Context, token_id: int) -> None:
-    from shelfscan.auth.service import describe, revoke as do_revoke
+    from shelfscan.auth.service import describe
+    from shelfscan.auth.service import revoke as do_revoke
     from shelfscan.db.engine import session_scope
 
     engine = engine_for(ctx)

@@ -27,16 +27,26 @@ class AsyncLocator:
 
     async def fetch(self, key: str) -> tuple[Any, ...] | None:
         async with self._slots:
-            conn = self._idle.pop() if self._idle else await psycopg.AsyncConnection.connect(self.conninfo, autocommit=True)
             try:
-                cursor = await conn.execute(self.sql, {"key": key})
-                row = await cursor.fetchone()
-            except BaseException:
-                # A broken or cancelled connection is not reused; the next request opens a fresh one.
-                await conn.close()
-                raise
-            self._idle.append(conn)
-            return row
+                return await self._fetch_on(self._idle.pop() if self._idle else None, key)
+            except psycopg.OperationalError:
+                # The server restarted or dropped an idle connection: drop the idle ones, retry once afresh.
+                while self._idle:
+                    await self._idle.pop().close()
+                return await self._fetch_on(None, key)
+
+    async def _fetch_on(self, conn: psycopg.AsyncConnection[Any] | None, key: str) -> tuple[Any, ...] | None:
+        if conn is None:
+            conn = await psycopg.AsyncConnection.connect(self.conninfo, autocommit=True)
+        try:
+            cursor = await conn.execute(self.sql, {"key": key})
+            row = await cursor.fetchone()
+        except BaseException:
+            # A broken or cancelled connection is never reused.
+            await conn.close()
+            raise
+        self._idle.append(conn)
+        return row
 
     async def close(self) -> None:
         while self._idle:

@@ -8,8 +8,9 @@ from fastapi import APIRouter, Request
 from fastapi.concurrency import run_in_threadpool
 from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
+from starlette.routing import Route
 
-from shelfscan.api.deps import ReadAccess, SessionDep, read_only
+from shelfscan.api.deps import ReadAccess, SessionDep, read_only, require
 from shelfscan.inventory import service
 
 router = APIRouter(tags=["inventory"], dependencies=[ReadAccess])
@@ -60,12 +61,33 @@ class BatchResponse(BaseModel):
             responses={404: {"description": "unknown id, or known but never located; detail says which"}})
 async def fetch_location(key: str, request: Request) -> JSONResponse:
     """The newest position of an item, by item id or by the EPC of one of its tags."""
+    return await _locate(request, key)
+
+
+async def _locate(request: Request, key: str) -> JSONResponse:
     locator = request.app.state.locator
     if locator is not None:
         row = await locator.fetch(key)
         if row is not None:
             return JSONResponse(service.location_json(row))
     return JSONResponse(await run_in_threadpool(read_only, request, lambda conn: service.locate_fast(conn, key)))
+
+
+_check_read = require("read")
+
+
+async def fetch_location_lane(request: Request) -> JSONResponse:
+    """``fetch_location`` as a plain Starlette endpoint, routed ahead of the FastAPI one.
+
+    FastAPI's dependency and parameter machinery was a third of the server's CPU per fetch at the
+    benchmark's load; this lane does the same checks by hand (the read scope, the one path
+    parameter). The FastAPI route stays registered, so the OpenAPI schema documents it.
+    """
+    await _check_read(request)
+    return await _locate(request, request.path_params["key"])
+
+
+FAST_LANES = [Route("/v1/locations/{key}", fetch_location_lane, methods=["GET"])]
 
 
 @router.post("/locations/batch", response_model=BatchResponse)

@@ -14,7 +14,7 @@ from shelfscan.passes.models import Pass
 
 
 def job_json(job: Job, pass_id: str | None = None) -> dict[str, Any]:
-    iso = lambda v: None if v is None else v.isoformat()  # noqa: E731
+    iso = lambda v: None if v is None else v.isoformat()
     duration_s = None
     if job.started_at and job.finished_at:
         duration_s = round((job.finished_at - job.started_at).total_seconds(), 3)

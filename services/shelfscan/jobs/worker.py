@@ -21,7 +21,7 @@ from shelfscan.config import Settings
 from shelfscan.errors import ShelfscanError
 from shelfscan.jobs import queue
 from shelfscan.jobs.kinds import Handler, load_kinds
-from shelfscan.observability.metrics import JOBS_FINISHED, JOB_SECONDS
+from shelfscan.observability.metrics import JOB_SECONDS, JOBS_FINISHED
 
 log = logging.getLogger("shelfscan.worker")
 

@@ -82,8 +82,8 @@ def _plan(rows: Sequence[dict[str, Any]], slots: Sequence[dict[str, Any]]) -> st
     def px(x: float, y: float) -> tuple[float, float]:
         return (x - x0) * scale, height_px - (y - y0) * scale
 
-    parts = [f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width_px:.0f} {height_px:.0f}" '
-             f'width="{width_px:.0f}" height="{height_px:.0f}" role="img" aria-label="plan view">']
+    parts = [(f'<svg xmlns="http://www.w3.org/2000/svg" viewBox="0 0 {width_px:.0f} {height_px:.0f}" '
+              f'width="{width_px:.0f}" height="{height_px:.0f}" role="img" aria-label="plan view">')]
     seen = set()
     for s in slots:
         key = (round(s["min_m"][0], 3), round(s["min_m"][1], 3), round(s["max_m"][0], 3), round(s["max_m"][1], 3))

@@ -1,6 +1,6 @@
 from __future__ import annotations
 
-from typing import Any
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Body
 
@@ -11,7 +11,8 @@ router = APIRouter(prefix="/layout", tags=["layout"], dependencies=[AdminAccess]
 
 
 @router.post("")
-def import_layout(engine: EngineDep, layout: Any = Body(..., description="a layout.json document (formats.md section 3)")) -> dict[str, int]:
+def import_layout(engine: EngineDep,
+                  layout: Annotated[Any, Body(description="a layout.json document (formats.md section 3)")]) -> dict[str, int]:
     """Import slots, items and tags; importing the same layout twice changes nothing."""
     from shelfscan.sites.service import import_layout as do_import
 

@@ -28,7 +28,7 @@ class TooLarge(ShelfscanError):
 def pass_json(p: Any) -> dict[str, Any]:
     if isinstance(p, dict):
         return p
-    iso = lambda v: None if v is None else v.isoformat()  # noqa: E731
+    iso = lambda v: None if v is None else v.isoformat()
     return {"pass_id": p.pass_id, "robot_id": p.robot_id, "site_id": p.site_id, "route_id": p.route_id,
             "started_at": iso(p.started_at), "ended_at": iso(p.ended_at), "source_name": p.source_name,
             "source_format": p.source_format, "reads_stored": p.reads_stored, "reads_rejected": p.reads_rejected,
