@@ -95,7 +95,7 @@ class ThreeDLocParams(BaseModel):
     )
     flip_tie_ratio: float = Field(1.01, ge=1, description="with verification, a runner-up flip state within "
                                   "this factor of the best horizontal cost makes the flip state undecided")
-    flip_candidate_ratio: float = Field(3.0, ge=1, description="flip states within this factor of the best "
+    flip_candidate_ratio: float = Field(1.3, ge=1, description="flip states within this factor of the best "
                                         "height cost are tried on the horizontal sweep")
     loss: Literal["linear", "soft_l1", "huber", "cauchy"] = Field(
         "linear", description="least-squares loss of Eq. 8 (linear: the paper's sum of squares)"
@@ -170,8 +170,11 @@ class ThreeDLocLocalizer:
         settings = p.sweep_settings()
         vertical = [s for s in data.sweeps if s.kind == "vertical"]
         horizontal = [s for s in data.sweeps if s.kind == "horizontal"]
-        v_lines = best_lines(data.groups, vertical, settings) if vertical else {}
-        h_lines = best_lines(data.groups, horizontal, settings) if horizontal else {}
+        # Without both sweeps nothing can be located (every item and tag gets its reason below), so
+        # the AoA lines, the expensive part on long passes, are not computed at all.
+        both = bool(vertical) and bool(horizontal)
+        v_lines = best_lines(data.groups, vertical, settings) if both else {}
+        h_lines = best_lines(data.groups, horizontal, settings) if both else {}
         reads = defaultdict(int)
         for tl in list(v_lines.values()) + list(h_lines.values()):
             reads[tl.epc] += tl.reads_used
@@ -374,6 +377,10 @@ class ThreeDLocLocalizer:
         vertical: list[Sweep],
         reads_used: int,
     ) -> TagEstimate | NotLocated:
+        if not vertical:
+            return NotLocated(epc, "the pass has no vertical sweep, which 3dloc needs for heights", kind="tag")
+        if not h_lines:
+            return NotLocated(epc, "the pass has no horizontal sweep with usable reads", kind="tag")
         if epc not in v_lines or epc not in h_lines:
             missing = "vertical" if epc not in v_lines else "horizontal"
             return NotLocated(epc, f"no usable AoA line on a {missing} sweep for this tag", kind="tag")
