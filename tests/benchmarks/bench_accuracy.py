@@ -223,7 +223,8 @@ def cm(values: np.ndarray, digits: int = 1) -> str:
 
 
 def rate(score: Score) -> str:
-    return f"{score.reads / score.seconds:,.0f}" if score.seconds > 0 else "-"
+    """Reads per second of plugin time; "-" when it located nothing (a quick refusal is no speed)."""
+    return f"{score.reads / score.seconds:,.0f}" if score.seconds > 0 and score.tags_located else "-"
 
 
 def per_tag_table(results: dict[str, dict[str, Score]]) -> str:
@@ -316,8 +317,8 @@ def speed_table(results: dict[str, dict[str, Score]]) -> str | None:
     rows = []
     for preset, scores in results.items():
         m, h = scores.get("mrl"), scores.get("hologram")
-        if m is None or h is None or m.seconds <= 0 or h.seconds <= 0:
-            continue
+        if m is None or h is None or m.seconds <= 0 or h.seconds <= 0 or not (m.tags_located and h.tags_located):
+            continue  # a plugin that located nothing has no speed to compare
         rm, rh = m.reads / m.seconds, h.reads / h.seconds
         rows.append(f"| {preset} | {rm:,.0f} | {rh:,.0f} | {rm / rh:.1f} |")
     if not rows:
@@ -362,14 +363,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     per_tag = header + (
         "Absolute error per axis over all located tags; `along/depth` presets lie in one sweep's plane and "
         "are scored along the track and in distance from it. CRLB: median over read tags of the per-axis "
-        "Cramér-Rao bound (`shelfscan.sim.crlb.tag_crlb_m`, the simulator's own noise). Time: plugin run "
-        "time summed over passes; reads/s = reads handed to the plugin / that time.\n\n" + per_tag_table(results))
+        "Cramér-Rao bound (`shelfscan.sim.crlb.tag_crlb_m`, the simulator's own noise); it takes the reported "
+        "antenna positions as exact, so odometry error (which the simulator adds) is not in it. Targets count "
+        "tags not located as misses. Time: plugin run time summed over passes; reads/s = reads handed to the "
+        "plugin / that time.\n\n" + per_tag_table(results))
     print(per_tag)
     blocks = {("accuracy.md", "per-tag"): per_tag}
     if adarf is not None:
         adarf_scores, n_passes = adarf
         text = header + (f"{n_passes} AdaRF test experiments (one antenna, 50 stops 2 cm apart, 8 channels); scored "
-                         "along the track and in depth from it (`plane_2d`).\n\n" + adarf_table(adarf_scores, n_passes))
+                         "along the track and in depth from it (`plane_2d`). Depth bias > 0: placed too far from "
+                         "the track.\n\n" + adarf_table(adarf_scores, n_passes))
         print(text)
         blocks[("accuracy.md", "adarf")] = text
     if any(p in results for p in OBJECT_PRESETS):

@@ -44,27 +44,6 @@ def test_positions_tags_and_report_follow_the_formats(shelfscan, db_url):
     assert page.startswith("<!doctype html>") and "<svg" in page and ids["OUT"] in page
 
 
-def test_positions_catch_up_with_estimates_written_without_a_refresh(shelfscan, db_url):
-    """Estimates stored by a path that did not refresh positions are picked up before reading."""
-    # (imported by name: ``import shelfscan...`` would shadow the ``shelfscan`` fixture)
-    from shelfscan.db.engine import create, session_scope
-    from shelfscan.db.models import Item, ItemEstimate
-    from sqlalchemy import select
-
-    ids = seed(db_url, prefix="CAT")
-    engine = create(db_url)
-    with session_scope(engine) as session:
-        item = session.scalars(select(Item).where(Item.item_id == ids["GONE"])).one()
-        est = session.scalars(select(ItemEstimate)).first()
-        session.add(ItemEstimate(pass_pk=est.pass_pk, plugin="hologram", plugin_version="1", params_hash="h",
-                                 quality="fair", item_pk=item.id, x_m=1.5, y_m=0.2, z_m=0.2, sigma_x_m=0.05,
-                                 sigma_y_m=0.05, sigma_z_m=0.05, observed_at=est.observed_at))
-    engine.dispose()
-    positions = json.loads(shelfscan("positions", "--format", "json").stdout)
-    gone = [p for p in positions if p["item_id"] == ids["GONE"]]
-    assert gone and gone[0]["slot_id"] == ids["B"] and gone[0]["plugin"] == "hologram"
-
-
 def test_token_create_list_revoke(shelfscan):
     created = json.loads(shelfscan("token", "create", "--scope", "read", "--scope", "ingest", "--name", "robot-7").stdout)
     assert created["token"].startswith("sst_") and created["scopes"] == ["ingest", "read"]

@@ -160,6 +160,8 @@ class ThreeDLocLocalizer:
     name = "3dloc"
     version = __version__
     Params = ThreeDLocParams
+    #: 3DLoc needs tag arrays under a vertical and a horizontal sweep (shelfscan.localize.conformance)
+    conformance_scene = "raster-arrays"
 
     def localize(
         self, data: PassData, params: BaseModel | None = None, progress: Progress | None = None

@@ -15,11 +15,10 @@ from shelfscan.cli.common import emit, engine_for
 def positions(ctx: click.Context, pass_id: str | None, plugin: str | None, fmt: str) -> None:
     """The latest position of every located item."""
     from shelfscan.db.engine import session_scope
-    from shelfscan.inventory.service import item_positions, refresh_stale
+    from shelfscan.inventory.service import item_positions
 
     engine = engine_for(ctx)
     with session_scope(engine) as session:
-        refresh_stale(session)
         rows = item_positions(session, pass_id=pass_id, plugin=plugin)
     engine.dispose()
     # formats.md section 4 fields only: outside tools parse exactly these.

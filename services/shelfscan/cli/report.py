@@ -20,12 +20,10 @@ def report() -> None:
 def misplaced(ctx: click.Context, fmt: str) -> None:
     """Items whose latest position is outside their assigned slot."""
     from shelfscan.db.engine import session_scope
-    from shelfscan.inventory.service import refresh_stale
     from shelfscan.reports.service import render_report
 
     engine = engine_for(ctx)
     with session_scope(engine) as session:
-        refresh_stale(session)
         text, _ = render_report(session, fmt)
     engine.dispose()
     sys.stdout.write(text if text.endswith("\n") else text + "\n")

@@ -105,22 +105,6 @@ def refresh_positions(session: Session, *, pass_pk: int | None = None, item_pks:
     return len(rows)
 
 
-def refresh_stale(session: Session, settings: Settings | None = None) -> int:
-    """Recompute the items whose estimates are newer than their current position.
-
-    Writers of estimates refresh positions themselves; this catches results written by a path
-    that did not (an older ``shelfscan localize``), before the CLI reads the inventory.
-    """
-    stale = (
-        select(ItemEstimate.item_pk)
-        .outerjoin(ItemPosition, ItemPosition.item_pk == ItemEstimate.item_pk)
-        .where((ItemPosition.item_pk.is_(None)) | (ItemEstimate.created_at > ItemPosition.updated_at))
-        .distinct()
-    )
-    pks = list(session.scalars(stale))
-    return refresh_positions(session, item_pks=pks, settings=settings) if pks else 0
-
-
 def _read_directions(session: Session, pass_pks: set[int], item_pks: Sequence[int]) -> dict[tuple[int, int], np.ndarray]:
     """Mean antenna position of the reads of each item's tags, per (pass, item): where it was seen from."""
     if not pass_pks:

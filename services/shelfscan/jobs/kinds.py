@@ -23,7 +23,6 @@ Handler = Callable[[Engine, ClaimedJob, Settings], dict[str, Any]]
 
 
 def run_localize(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str, Any]:
-    from shelfscan.inventory.service import refresh_positions
     from shelfscan.localize.runner import run_localization
     from shelfscan.passes.models import Pass
 
@@ -31,10 +30,7 @@ def run_localize(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[st
         pass_id = session.scalar(select(Pass.pass_id).where(Pass.id == job.pass_pk))
     if pass_id is None:
         raise NotFoundError(f"job {job.id}: pass {job.pass_pk} no longer exists")
-    result = run_localization(engine, pass_id, job.plugin or "auto", job.params or None, job_pk=job.id)
-    with session_scope(engine) as session:
-        items_positioned = refresh_positions(session, pass_pk=job.pass_pk, settings=settings)
-    return {**_plain(result), "items_positioned": items_positioned}
+    return _plain(run_localization(engine, pass_id, job.plugin or "auto", job.params or None, job_pk=job.id))
 
 
 def run_nightly(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str, Any]:

@@ -118,13 +118,14 @@ def _auto_plan(data: PassData, registry: PluginRegistry) -> list[tuple[str, set[
 
 
 def derive_item_estimates(data: PassData, result: LocalizationResult) -> list[ItemEstimate]:
-    """Item positions for items whose tags were located but that the plugin gave no estimate.
+    """Item positions for items whose tags were located but that the plugin said nothing about.
 
     Without an orientation a tag's offset cannot be rotated into ``map``, so the item is put at the
     mean of its located tags and each offset's length is added to the uncertainty as a uniform
     spread (``|offset|^2 / 3`` per axis). A single tag with no offset gives the tag's own estimate.
     """
-    have = {i.item_id for i in result.items}
+    # an item the plugin itself declared not located is left so (``auto`` may retry it elsewhere)
+    have = {i.item_id for i in result.items} | {nl.key for nl in result.not_located if nl.kind == "item"}
     by_item: dict[str, list[TagEstimate]] = {}
     for t in result.tags:
         item_id = data.tag_items.get(t.epc)
@@ -219,6 +220,7 @@ def run_localization(
 ) -> dict[str, Any]:
     """Localize a stored pass and replace the results of each plugin that ran."""
     from shelfscan.estimates.service import replace_results
+    from shelfscan.inventory.service import refresh_positions
     from shelfscan.passes.models import Pass
     from shelfscan.passes.reads import load_reads
     from shelfscan.sites.export import layout_dict
@@ -250,7 +252,9 @@ def run_localization(
                                   for it in run.result.items if it.item_id in item_epcs},
                 item_tags_used={it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items},
             )
-    return {"pass_id": pass_id, **outcome.summary()}
+        # the fetch-location answer must change in the same transaction as the estimates behind it
+        items_positioned = refresh_positions(session, pass_pk=pass_pk)
+    return {"pass_id": pass_id, **outcome.summary(), "items_positioned": items_positioned}
 
 
 def _last_read_times(reads: Mapping[str, np.ndarray]) -> dict[str, datetime]:

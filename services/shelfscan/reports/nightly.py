@@ -49,7 +49,6 @@ def parse_date(value: str | date | None) -> date:
 
 def run_nightly(engine: Engine, settings: Settings, *, date: str | date | None = None, schedule: str = "manual",
                 period: str | None = None, job_pk: int | None = None) -> dict[str, Any]:
-    from shelfscan.inventory.service import refresh_positions
     from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
     from shelfscan.localize.runner import run_localization
     from shelfscan.reports.service import misplacement_report, render_report
@@ -76,7 +75,6 @@ def run_nightly(engine: Engine, settings: Settings, *, date: str | date | None =
             try:
                 result = run_localization(engine, pass_id, plugin, None, job_pk=local_job)
                 with session_scope(engine) as session:
-                    refresh_positions(session, pass_pk=pass_pk, settings=settings)
                     mark_succeeded(session, session.get(Job, local_job), json.loads(json.dumps(result, default=str)))
                 localized.append({"pass_id": pass_id, "plugin": plugin, "job_id": local_job})
             except Exception as exc:  # one bad pass must not keep the report from the others
