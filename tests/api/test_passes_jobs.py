@@ -89,3 +89,40 @@ def test_bad_job_filters_are_4xx(server, query):
     with server.client("read") as c:
         r = c.get("/v1/jobs", params=query)
     assert r.status_code == 422
+
+
+def _reads_and_poses(tmp_path):
+    """A reads-only MCAP (what `shelfscan collect` writes) and the robot's own transforms MCAP."""
+    from shelfscan.formats.mcap_pass import PassMcapWriter, Transform
+
+    t0 = 1765584000.0
+    reads, poses = tmp_path / "reads.mcap", tmp_path / "robot.mcap"
+    with PassMcapWriter(reads) as w:
+        for i in range(30):
+            w.add_read(t_s=t0 + 0.1 * i + 0.05, epc="E280116060000209ABCD0001", antenna_port=1, phase_rad=1.0,
+                       rssi_dbm=-60.0, frequency_hz=920.625e6)
+    with PassMcapWriter(poses) as w:
+        w.add_transforms([Transform(t0, "base_link", "rfid_ant_1", (0.0, 0.0, 0.8))], static=True)
+        for i in range(40):
+            w.add_transforms([Transform(t0 + 0.1 * i, "map", "base_link", (0.01 * i, 0.0, 0.0))])
+    return reads.read_bytes(), poses.read_bytes()
+
+
+def test_a_reads_only_mcap_is_placed_with_poses_uploaded_first(server, tmp_path):
+    reads, poses = _reads_and_poses(tmp_path)
+    with server.client("ingest") as c:
+        alone = c.post("/v1/passes", params={"filename": "reads.mcap"}, content=reads)
+        uploaded = c.post("/v1/poses", params={"filename": "robot.mcap"}, content=poses)
+        poses_id = uploaded.json()["poses_id"]
+        placed = c.post("/v1/passes", params={"filename": "reads.mcap", "poses_id": poses_id, "pass_id": "API-POSES"},
+                        content=reads)
+        unknown = c.post("/v1/passes", params={"filename": "reads.mcap", "poses_id": "0" * 64}, content=reads)
+        malformed = c.post("/v1/passes", params={"filename": "reads.mcap", "poses_id": "../etc"}, content=reads)
+        not_poses = c.post("/v1/poses", params={"filename": "robot.mcap"}, content=reads)
+    assert alone.status_code == 422 and "transforms" in alone.json()["detail"]
+    assert uploaded.status_code == 201, uploaded.text
+    assert placed.status_code == 201, placed.text
+    assert placed.json()["reads_stored"] == 30 and placed.json()["reads_rejected"] == 0
+    assert unknown.status_code == 404 and "poses_id" in unknown.json()["detail"]
+    assert malformed.status_code == 422 and "poses_id" in malformed.json()["detail"]
+    assert not_poses.status_code == 422 and "robot.mcap" in not_poses.json()["detail"]

@@ -63,6 +63,8 @@ class _StopOnSignals:
 @click.option("--out", "out_path", required=True, type=click.Path(dir_okay=False, path_type=Path), help="Pass MCAP to write.")
 @click.option("--post", "post_url", default=None, metavar="URL",
               help="Upload the finished MCAP to the API at URL (POST URL/v1/passes; token from SHELFSCAN_TOKEN).")
+@click.option("--poses", "poses_path", default=None, type=click.Path(exists=True, dir_okay=False, path_type=Path),
+              help="With --post: the robot's transforms MCAP for this pass, uploaded first (POST URL/v1/poses).")
 @click.option("--session", type=click.IntRange(0, 3), default=0, show_default=True, help="Gen2 session.")
 @click.option("--search-mode", type=click.Choice(sorted(SEARCH_MODES)), default="dual-target", show_default=True,
               help="Impinj inventory search mode.")
@@ -84,6 +86,7 @@ def collect(
     duration_s: float | None,
     out_path: Path,
     post_url: str | None,
+    poses_path: Path | None,
     session: int,
     search_mode: str,
     report_n: int,
@@ -107,6 +110,8 @@ def collect(
         keepalive_ms=round(keepalive_s * 1000),
     )
     token = os.environ.get("SHELFSCAN_TOKEN")
+    if poses_path is not None and post_url is None:
+        raise InputError("--poses is uploaded with the pass: it needs --post URL")
     if post_url is not None and not token:
         # Checked now, not after a long pass that then could not be delivered.
         raise InputError("--post needs the API token in SHELFSCAN_TOKEN")
@@ -140,5 +145,5 @@ def collect(
     if post_url is not None:
         if collector.sink is None:
             raise InputError("nothing to upload: the inventory never started")
-        summary["upload"] = post_pass(post_url, out_path, token=token)
+        summary["upload"] = post_pass(post_url, out_path, token=token, poses_path=poses_path)
     emit(summary)

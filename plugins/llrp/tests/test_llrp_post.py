@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from fakereader.scene import Scene
 from fakereader.server import FakeReader
 from llrp_helpers import collect
 
@@ -129,15 +130,27 @@ def test_post_to_the_real_api(tmp_path: Path) -> None:
             assert time.monotonic() < deadline, "shelfscan serve did not come up"
             time.sleep(0.2)
         out = tmp_path / "aisle-7.mcap"
-        with FakeReader(speedup=4) as reader:
+        scene = Scene()
+        with FakeReader(scene, speedup=4) as reader:
             result = collect(reader.address, out, "--antennas", "1,2", "--duration", "0.5", "--pass-id", "P-POST-1",
                              "--post", base, env={"SHELFSCAN_TOKEN": token})
-        # Today's API authenticates the upload and parses the MCAP, then refuses it: a live pass
-        # holds reads only (the robot records /tf separately) and POST /v1/passes takes no poses
-        # file. Reported as a contract gap; when the API accepts it, this must become exit 0.
+        # A live pass holds reads only (the robot records /tf separately): without its poses the
+        # API parses it and refuses it, naming the file, and the MCAP is kept.
         assert result.code == 6, result.stderr
         line = result.stderr.strip().splitlines()[-1]
         assert f"{base}/v1/passes answered 422: aisle-7.mcap: no transforms" in line
+        assert out.exists()
+        # With the robot's poses uploaded alongside, the same kind of pass is stored and placed.
+        poses = tmp_path / "robot.mcap"
+        scene.write_poses(poses)
+        out2 = tmp_path / "aisle-8.mcap"
+        with FakeReader(scene, speedup=4) as reader:
+            result = collect(reader.address, out2, "--antennas", "1,2", "--duration", "0.5", "--pass-id", "P-POST-2",
+                             "--post", base, "--poses", str(poses), env={"SHELFSCAN_TOKEN": token})
+        assert result.code == 0, result.stderr
+        upload = json.loads(result.stdout)["upload"]
+        assert upload["pass_id"] == "P-POST-2" and upload["duplicate"] is False
+        assert upload["reads_stored"] == json.loads(result.stdout)["reads"] > 0
         assert out.exists()
     finally:
         server.terminate()

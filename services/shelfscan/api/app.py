@@ -92,7 +92,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     # Routes are matched in order: fetch-location, the busiest by far, comes first.
     app.include_router(inventory_views.router, prefix="/v1")
     app.include_router(health.router)
-    for router in (passes.router, job_views.router, report_views.router, layout.router, plugins.router):
+    for router in (passes.router, passes.poses_router, job_views.router, report_views.router, layout.router, plugins.router):
         app.include_router(router, prefix="/v1")
     app.router.routes[0:0] = inventory_views.FAST_LANES
     app.add_middleware(RequestContext, access_log=settings.access_log)

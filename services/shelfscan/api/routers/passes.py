@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
+import re
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -17,6 +19,7 @@ from shelfscan.errors import InputError, ShelfscanError
 from shelfscan.observability.metrics import PASSES_UPLOADED
 
 router = APIRouter(prefix="/passes", tags=["passes"])
+poses_router = APIRouter(prefix="/poses", tags=["passes"])
 
 SUFFIXES = (".mcap", ".csv", ".csv.gz")
 
@@ -36,23 +39,9 @@ def pass_json(p: Any) -> dict[str, Any]:
             "created_at": iso(p.created_at), "reads_pruned_at": iso(p.reads_pruned_at)}
 
 
-@router.post("", status_code=201, dependencies=[IngestAccess], responses={200: {"description": "already ingested"}})
-async def upload_pass(
-    request: Request,
-    filename: str = Query(..., description="the file's name; its ending (.mcap, .csv, .csv.gz) gives the format"),
-    pass_id: str | None = Query(None, description="overrides the pass id in the file"),
-    robot_id: str | None = Query(None),
-) -> JSONResponse:
-    """Upload one pass as the request body (``Content-Type: application/octet-stream``).
-
-    A file already ingested is recognised and answered with ``duplicate: true`` (200). A new pass
-    (201) queues localization with the plugins of the ``auto_localize_plugins`` setting.
-    """
+async def _spool(request: Request, suffix: str) -> Path:
+    """Stream the request body to a temporary file, enforcing the upload size limit."""
     settings = request.app.state.settings
-    name = Path(filename).name
-    suffix = next((s for s in sorted(SUFFIXES, key=len, reverse=True) if name.lower().endswith(s)), None)
-    if suffix is None:
-        raise InputError(f"filename: {filename!r} must end in {', '.join(SUFFIXES)}")
     declared = request.headers.get("content-length")
     if declared is not None and declared.isdigit() and int(declared) > settings.upload_max_bytes:
         raise TooLarge(f"body: {declared} bytes exceeds the upload limit of {settings.upload_max_bytes} bytes")
@@ -70,21 +59,99 @@ async def upload_pass(
                 out.write(chunk)
         if size == 0:
             raise InputError("body: the upload is empty")
-        engine = request.app.state.engine
-        result, job_ids = await run_in_threadpool(_ingest_and_queue, engine, settings, tmp, name, pass_id, robot_id)
-    finally:
+    except BaseException:
         Path(tmp).unlink(missing_ok=True)
+        raise
+    return Path(tmp)
+
+
+def _poses_dir(settings: Any) -> Path:
+    return Path(settings.upload_dir or tempfile.gettempdir()) / "shelfscan-poses"
+
+
+@poses_router.post("", status_code=201, dependencies=[IngestAccess])
+async def upload_poses(
+    request: Request,
+    filename: str = Query(..., description="the poses MCAP's name (must end in .mcap)"),
+) -> JSONResponse:
+    """Upload the robot's transforms, recorded by its own stack, as an MCAP body.
+
+    Answers ``poses_id``; a reads-only MCAP (from ``shelfscan collect``) is then uploaded to
+    ``POST /v1/passes?poses_id=...``, the HTTP form of ``shelfscan ingest reads.mcap --poses``.
+    """
+    name = Path(filename).name
+    if not name.lower().endswith(".mcap"):
+        raise InputError(f"filename: {filename!r} must end in .mcap")
+    tmp = await _spool(request, ".mcap")
+    try:
+        await run_in_threadpool(_check_poses, tmp, name)
+        digest = await run_in_threadpool(_sha256, tmp)
+        target = _poses_dir(request.app.state.settings) / f"{digest}.mcap"
+        target.parent.mkdir(parents=True, exist_ok=True)
+        os.replace(tmp, target)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return JSONResponse({"poses_id": digest, "filename": name}, status_code=201)
+
+
+def _sha256(path: Path) -> str:
+    h = hashlib.sha256()
+    with path.open("rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def _check_poses(path: Path, name: str) -> None:
+    from shelfscan.ingest.mcap import read_transforms
+
+    read_transforms(path, name)  # raises InputError naming the file when there are no usable transforms
+
+
+@router.post("", status_code=201, dependencies=[IngestAccess], responses={200: {"description": "already ingested"}})
+async def upload_pass(
+    request: Request,
+    filename: str = Query(..., description="the file's name; its ending (.mcap, .csv, .csv.gz) gives the format"),
+    pass_id: str | None = Query(None, description="overrides the pass id in the file"),
+    robot_id: str | None = Query(None),
+    poses_id: str | None = Query(None, description="robot transforms uploaded before to POST /v1/poses, for a reads-only MCAP"),
+) -> JSONResponse:
+    """Upload one pass as the request body (``Content-Type: application/octet-stream``).
+
+    A file already ingested is recognised and answered with ``duplicate: true`` (200). A new pass
+    (201) queues localization with the plugins of the ``auto_localize_plugins`` setting.
+    """
+    settings = request.app.state.settings
+    name = Path(filename).name
+    suffix = next((s for s in sorted(SUFFIXES, key=len, reverse=True) if name.lower().endswith(s)), None)
+    if suffix is None:
+        raise InputError(f"filename: {filename!r} must end in {', '.join(SUFFIXES)}")
+    poses_path = None
+    if poses_id is not None:
+        if not re.fullmatch(r"[0-9a-f]{64}", poses_id):
+            raise InputError(f"poses_id: {poses_id!r} is not an id returned by POST /v1/poses")
+        poses_path = _poses_dir(settings) / f"{poses_id}.mcap"
+        if not poses_path.is_file():
+            raise InputError(f"poses_id: no poses file {poses_id} was uploaded", status_code=404)
+    tmp = await _spool(request, suffix)
+    try:
+        engine = request.app.state.engine
+        result, job_ids = await run_in_threadpool(_ingest_and_queue, engine, settings, str(tmp), name, pass_id, robot_id,
+                                                  poses_path)
+    finally:
+        tmp.unlink(missing_ok=True)
     PASSES_UPLOADED.labels(duplicate=str(bool(result.duplicate)).lower()).inc()
     body = {"pass_id": result.pass_id, "reads_stored": result.reads_stored, "reads_rejected": result.reads_rejected,
             "rejected_reasons": result.rejected_reasons, "duplicate": result.duplicate, "job_ids": job_ids}
     return JSONResponse(body, status_code=200 if result.duplicate else 201)
 
 
-def _ingest_and_queue(engine, settings, path: str, name: str, pass_id: str | None, robot_id: str | None):  # type: ignore[no-untyped-def]
+def _ingest_and_queue(engine, settings, path: str, name: str, pass_id: str | None, robot_id: str | None,  # type: ignore[no-untyped-def]
+                      poses_path: Path | None = None):
     from shelfscan.ingest.pipeline import ingest_file
     from shelfscan.jobs.queue import enqueue
 
-    result = ingest_file(engine, Path(path), pass_id=pass_id, robot_id=robot_id, source_name=name)
+    result = ingest_file(engine, Path(path), pass_id=pass_id, robot_id=robot_id, source_name=name, poses_path=poses_path)
     job_ids: list[int] = []
     if not result.duplicate:
         with session_scope(engine) as session:
@@ -108,12 +175,6 @@ def list_passes(session: SessionDep, limit: int = Query(100, ge=1, le=1000), off
 
 @router.get("/{pass_id}", dependencies=[ReadOrIngestAccess])
 def show_pass(pass_id: str, session: SessionDep) -> dict[str, Any]:
-    from sqlalchemy import select
+    from shelfscan.passes.service import get_pass
 
-    from shelfscan.errors import NotFoundError
-    from shelfscan.passes.models import Pass
-
-    stored = session.scalar(select(Pass).where(Pass.pass_id == pass_id))
-    if stored is None:
-        raise NotFoundError(f"pass {pass_id!r} does not exist")
-    return pass_json(stored)
+    return pass_json(get_pass(session, pass_id))
