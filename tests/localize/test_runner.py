@@ -77,3 +77,16 @@ def test_items_are_derived_from_their_tags_with_offsets_in_the_uncertainty():
 def test_conformance_catches_a_plugin_that_guesses_on_degenerate_input():
     with pytest.raises(AssertionError, match="noiseless recovery|degenerate"):
         check_localizer(GuessingLocalizer)
+
+
+def test_auto_hands_what_mrl_cannot_locate_to_the_hologram():
+    from tests.localize.toy_plugins import NamedHologram, RefusingMrl
+
+    singles = make_scene("single")
+    data = build_pass_data("P3", singles.reads, singles.layout)
+    outcome = localize_pass_data(data, "auto", registry=PluginRegistry.from_classes([RefusingMrl, NamedHologram]))
+    assert [r.plugin.name for r in outcome.runs] == ["mrl", "hologram"]
+    assert {t.epc for t in outcome.runs[1].result.tags} == set(data.epcs())
+    assert outcome.summary()["not_located"] == {}
+    only_mrl = localize_pass_data(data, "auto", registry=PluginRegistry.from_classes([RefusingMrl]))
+    assert only_mrl.summary()["not_located"] == {"reads spread too thin over channels": len(data.epcs())}

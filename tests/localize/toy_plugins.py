@@ -61,3 +61,16 @@ class NamedArrayLocalizer(OffsetLocalizer):
 class NamedMrl(OffsetLocalizer):
     name = "mrl"
     version = "9.9"
+
+
+class RefusingMrl(OffsetLocalizer):
+    """Stands in for mrl on a pass it cannot unwrap: locates nothing, with a reason."""
+
+    name = "mrl"
+
+    def localize(self, data: PassData, params: OffsetParams, progress=None) -> LocalizationResult:
+        return LocalizationResult(not_located=[NotLocated(e, "reads spread too thin over channels") for e in data.epcs()])
+
+
+class NamedHologram(OffsetLocalizer):
+    name = "hologram"

@@ -4,9 +4,9 @@
 ``run_localization`` loads a stored pass, calls it, and replaces the stored results.
 
 ``auto`` (cli.md) picks per item: ``3dloc`` for items with tag arrays when the pass has a vertical
-sweep, ``mrl`` for everything else, including EPCs that are not in the layout. Items that ``3dloc``
-cannot locate fall back to ``mrl`` on their tags. Parameters under ``auto`` may be namespaced
-(``mrl.noise_rad=0.2``); a plain key goes to every chosen plugin that has it.
+sweep, ``mrl`` for everything else, including EPCs that are not in the layout; whatever a method
+cannot locate goes to the next (3dloc, then mrl, then hologram). Parameters under ``auto`` may be
+namespaced (``mrl.noise_rad=0.2``); a plain key goes to every plugin auto may run that has it.
 """
 
 from __future__ import annotations
@@ -29,6 +29,8 @@ from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import LoadedPlugin, PluginRegistry, installed, params_hash, validate_params
 
 AUTO = "auto"
+#: what ``auto`` runs, in turn, on the tags still not located
+AUTO_CHAIN = ("mrl", "hologram")
 _QUALITY_ORDER = {"good": 0, "fair": 1, "poor": 2}
 
 
@@ -101,20 +103,17 @@ def _subset(data: PassData, epcs: set[str]) -> PassData:
                     reference_tags=data.reference_tags)
 
 
-def _auto_plan(data: PassData, registry: PluginRegistry) -> list[tuple[str, set[str]]]:
-    epcs = set(data.epcs())
-    has_vertical = any(s.kind == "vertical" for s in data.sweeps)
-    array_epcs = {t.epc for item in data.items.values() if item.has_arrays for t in item.tags} & epcs
-    plan: list[tuple[str, set[str]]] = []
-    if has_vertical and array_epcs and "3dloc" in registry.plugins:
-        plan.append(("3dloc", array_epcs))
-        epcs -= array_epcs
-    fallback = next((n for n in ("mrl", "hologram") if n in registry.plugins), None)
-    if epcs:
-        if fallback is None:
-            raise NotFoundError("auto needs the mrl (or hologram) plugin, and neither is installed")
-        plan.append((fallback, epcs))
-    return plan
+def _array_epcs(data: PassData, registry: PluginRegistry) -> set[str]:
+    """The read tags of tag-array items that ``3dloc`` can take: the pass needs a vertical sweep."""
+    if "3dloc" not in registry.plugins or not any(s.kind == "vertical" for s in data.sweeps):
+        return set()
+    return {t.epc for item in data.items.values() if item.has_arrays for t in item.tags} & set(data.epcs())
+
+
+def _located_keys(run: PluginRun, data: PassData) -> set[str]:
+    """EPCs a run has settled: its located tags, minus those of items it declared not located."""
+    refused = {nl.key for nl in run.result.not_located if nl.kind == "item"} - {i.item_id for i in run.result.items}
+    return {t.epc for t in run.result.tags if data.tag_items.get(t.epc) not in refused}
 
 
 def derive_item_estimates(data: PassData, result: LocalizationResult) -> list[ItemEstimate]:
@@ -151,29 +150,37 @@ def localize_pass_data(
     registry: PluginRegistry | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> Outcome:
-    """Run ``plugin`` (or the ``auto`` choice) on one pass's data. Touches no database."""
+    """Run ``plugin`` (or the ``auto`` choice) on one pass's data. Touches no database.
+
+    ``auto`` runs ``3dloc`` on tag-array items when the pass has a vertical sweep, then each method
+    of :data:`AUTO_CHAIN` in turn on what is still not located (``mrl`` first: it needs phase
+    profiles that unwrap, which a fast robot under FCC hopping does not give; the ``hologram``
+    then takes those tags, with the larger sigma it reports).
+    """
     registry = registry or installed()
-    raw = dict(params or {})
-    if plugin == AUTO:
-        plan = _auto_plan(data, registry)
-    else:
-        plan = [(registry.get(plugin).name, set(data.epcs()))]
-    loaded = [registry.get(name) for name, _ in plan]
-    routed = split_params(raw, loaded, auto=plugin == AUTO)
+    if plugin != AUTO:
+        chosen = registry.get(plugin)
+        params_by_name = {chosen.name: validate_params(chosen, split_params(dict(params or {}), [chosen], auto=False)[chosen.name])}
+        return Outcome([_run_one(chosen, params_by_name[chosen.name], data, progress)])
+    chain = [n for n in AUTO_CHAIN if n in registry.plugins]
+    if not chain:
+        raise NotFoundError(f"auto needs one of {', '.join(AUTO_CHAIN)}, and none is installed")
+    arrays = _array_epcs(data, registry)
+    loaded = [registry.get(n) for n in (["3dloc"] if arrays else []) + chain]
+    routed = split_params(dict(params or {}), loaded, auto=True)
     validated = {p.name: validate_params(p, routed[p.name]) for p in loaded}  # all errors before any work
     outcome = Outcome()
-    for name, epcs in plan:
-        outcome.runs.append(_run_one(registry.get(name), validated[name], _subset(data, epcs), progress))
-    if plugin == AUTO and outcome.runs and outcome.runs[0].plugin.name == "3dloc":
-        unlocated = {nl.key for nl in outcome.runs[0].result.not_located if nl.kind == "item"} - {
-            i.item_id for i in outcome.runs[0].result.items}
-        retry = {e for e, i in data.tag_items.items() if i in unlocated}
-        if retry:
-            fallback = next((n for n in ("mrl", "hologram") if n in registry.plugins), None)
-            if fallback is not None:
-                run = _run_one(registry.get(fallback), validated.get(fallback) or validate_params(registry.get(fallback), {}),
-                               _subset(data, retry), progress)
-                _merge(outcome, run)
+    remaining = set(data.epcs())
+    if arrays:
+        run = _run_one(registry.get("3dloc"), validated["3dloc"], _subset(data, arrays), progress)
+        outcome.runs.append(run)
+        remaining -= _located_keys(run, data)
+    for name in chain:
+        if not remaining:
+            break
+        run = _run_one(registry.get(name), validated[name], _subset(data, remaining), progress)
+        _merge(outcome, run)
+        remaining -= _located_keys(run, data)
     return outcome
 
 
