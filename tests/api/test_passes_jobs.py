@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import httpx
 import pytest
 
 
@@ -126,3 +127,7 @@ def test_a_reads_only_mcap_is_placed_with_poses_uploaded_first(server, tmp_path)
     assert unknown.status_code == 404 and "poses_id" in unknown.json()["detail"]
     assert malformed.status_code == 422 and "poses_id" in malformed.json()["detail"]
     assert not_poses.status_code == 422 and "robot.mcap" in not_poses.json()["detail"]
+    metrics = {line.split(" ")[0]: float(line.split(" ")[1]) for line in httpx.get(f"{server.base_url}/metrics").text.splitlines()
+               if line and not line.startswith("#")}
+    assert metrics['shelfscan_reads_ingested_total{outcome="stored"}'] >= 30
+    assert 'shelfscan_jobs{state="queued"}' in metrics and 'shelfscan_jobs{state="running"}' in metrics

@@ -136,6 +136,19 @@ class Histogram(_Metric):
         return _HistogramChild(self.bucket_bounds)
 
 
+class _GaugeChild(_CounterChild):
+    def set(self, value: float) -> None:
+        with self._lock:
+            self.value = float(value)
+
+
+class Gauge(_Metric):
+    kind = "gauge"
+
+    def _new_child(self) -> _GaugeChild:
+        return _GaugeChild()
+
+
 def render() -> str:
     with _lock:
         metrics = list(_registry)
@@ -147,3 +160,6 @@ HTTP_SECONDS = Histogram("shelfscan_http_request_duration_seconds", "Time to ans
 JOBS_FINISHED = Counter("shelfscan_jobs_finished_total", "Job attempts finished, by outcome.", ("kind", "state"))
 JOB_SECONDS = Histogram("shelfscan_job_duration_seconds", "Time a job attempt ran.", ("kind",))
 PASSES_UPLOADED = Counter("shelfscan_passes_uploaded_total", "Pass uploads through the API.", ("duplicate",))
+READS_INGESTED = Counter("shelfscan_reads_ingested_total", "Reads of uploaded passes, stored or rejected.", ("outcome",))
+#: read from the jobs table when /metrics is scraped, so every API process reports the shared queue
+JOBS_IN_QUEUE = Gauge("shelfscan_jobs", "Jobs in the queue now, by state.", ("state",))

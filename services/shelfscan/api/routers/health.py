@@ -7,7 +7,7 @@ from fastapi.responses import JSONResponse, PlainTextResponse
 from sqlalchemy import text
 
 from shelfscan.api.deps import EngineDep
-from shelfscan.observability.metrics import render
+from shelfscan.observability.metrics import JOBS_IN_QUEUE, render
 
 router = APIRouter(tags=["health"])
 
@@ -37,5 +37,14 @@ def readyz(engine: EngineDep) -> JSONResponse:
 
 
 @router.get("/metrics", response_class=PlainTextResponse)
-def metrics() -> PlainTextResponse:
+def metrics(engine: EngineDep) -> PlainTextResponse:
+    from sqlalchemy import func, select
+
+    from shelfscan.jobs.models import Job
+
+    with engine.connect() as connection:
+        counts = dict(connection.execute(select(Job.state, func.count()).where(Job.state.in_(("queued", "running")))
+                                         .group_by(Job.state)).all())
+    for state in ("queued", "running"):
+        JOBS_IN_QUEUE.labels(state=state).set(counts.get(state, 0))
     return PlainTextResponse(render(), media_type="text/plain; version=0.0.4; charset=utf-8")

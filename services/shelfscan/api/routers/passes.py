@@ -16,7 +16,7 @@ from fastapi.responses import JSONResponse
 from shelfscan.api.deps import IngestAccess, ReadOrIngestAccess, SessionDep
 from shelfscan.db.engine import session_scope
 from shelfscan.errors import InputError, ShelfscanError
-from shelfscan.observability.metrics import PASSES_UPLOADED
+from shelfscan.observability.metrics import PASSES_UPLOADED, READS_INGESTED
 
 router = APIRouter(prefix="/passes", tags=["passes"])
 poses_router = APIRouter(prefix="/poses", tags=["passes"])
@@ -141,6 +141,9 @@ async def upload_pass(
     finally:
         tmp.unlink(missing_ok=True)
     PASSES_UPLOADED.labels(duplicate=str(bool(result.duplicate)).lower()).inc()
+    if not result.duplicate:
+        READS_INGESTED.labels(outcome="stored").inc(result.reads_stored)
+        READS_INGESTED.labels(outcome="rejected").inc(result.reads_rejected)
     body = {"pass_id": result.pass_id, "reads_stored": result.reads_stored, "reads_rejected": result.reads_rejected,
             "rejected_reasons": result.rejected_reasons, "duplicate": result.duplicate, "job_ids": job_ids}
     return JSONResponse(body, status_code=200 if result.duplicate else 201)
