@@ -32,7 +32,9 @@ def test_demo_prints_a_token_that_works_on_the_api_it_serves(tmp_path):
                 report = httpx.get(f"{summary['url']}/v1/reports/misplaced", headers=headers, timeout=5)
                 break
             except httpx.HTTPError:
-                assert time.monotonic() < deadline and proc.poll() is None, "the demo server did not come up"
+                if proc.poll() is not None:
+                    raise AssertionError(f"the demo server exited with {proc.returncode}:\n{proc.stderr.read()}")
+                assert time.monotonic() < deadline, "the demo server did not come up within 60 s"
                 time.sleep(0.3)
         assert report.status_code == 200
         assert sorted(r["item_id"] for r in report.json()) == sorted(summary["misplaced_item_ids"])
