@@ -32,7 +32,9 @@ def get_db(request: Request) -> Iterator[Session]:
         yield session
 
 
-SessionDep = Annotated[Session, Depends(get_db)]
+#: scope="function": the commit happens before the response is sent, so a client that reads right
+#: after a write (POST /v1/jobs, then GET /v1/jobs/{id}) sees it.
+SessionDep = Annotated[Session, Depends(get_db, scope="function")]
 EngineDep = Annotated[Engine, Depends(get_engine)]
 SettingsDep = Annotated[Settings, Depends(get_settings_dep)]
 
