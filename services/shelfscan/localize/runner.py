@@ -96,7 +96,8 @@ def split_params(raw: Mapping[str, Any], plugins: list[LoadedPlugin], *, auto: b
 
 
 def _subset(data: PassData, epcs: set[str]) -> PassData:
-    groups = tuple(g for g in data.groups if g.epc in epcs or g.epc in {r.epc for r in data.reference_tags})
+    keep = epcs | {r.epc for r in data.reference_tags}
+    groups = tuple(g for g in data.groups if g.epc in keep)
     tag_items = {e: i for e, i in data.tag_items.items() if e in epcs}
     items = {i: data.items[i] for i in set(tag_items.values())}
     return PassData(pass_id=data.pass_id, groups=groups, sweeps=data.sweeps, items=items, tag_items=tag_items,
