@@ -6,6 +6,7 @@ import csv
 import io
 import math
 
+import httpx
 import pytest
 from api_seed import seed
 
@@ -28,6 +29,9 @@ def test_fetch_by_item_id_gives_position_sigma_slot_pass_and_approach_face(serve
     # Read from y = -1: the face an arm approaches is the box's -y face.
     assert body["approach_normal"] == pytest.approx([0.0, -1.0, 0.0])
     assert r.headers["x-request-id"]
+    # fetch latency is what operators watch: its requests carry their route, not "unmatched"
+    metrics = httpx.get(f"{server.base_url}/metrics").text
+    assert 'shelfscan_http_request_duration_seconds_count{method="GET",route="/v1/locations/{key}"}' in metrics
 
 
 def test_fetch_by_epc_is_case_insensitive(server, ids):

@@ -84,10 +84,14 @@ async def fetch_location_lane(request: Request) -> JSONResponse:
     parameter). The FastAPI route stays registered, so the OpenAPI schema documents it.
     """
     await _check_read(request)
+    # FastAPI's routes put themselves in the scope and Starlette's do not; the request metrics are
+    # labelled by the route found there
+    request.scope["route"] = FETCH_LANE
     return await _locate(request, request.path_params["key"])
 
 
-FAST_LANES = [Route("/v1/locations/{key}", fetch_location_lane, methods=["GET"])]
+FETCH_LANE = Route("/v1/locations/{key}", fetch_location_lane, methods=["GET"])
+FAST_LANES = [FETCH_LANE]
 
 
 @router.post("/locations/batch", response_model=BatchResponse)
