@@ -83,31 +83,19 @@ def write_mcap(sim: SimulatedPass, path: Path, progress: Callable[[str], None] |
         ]
         next_read = 0
         report_every = max(1, len(batches) // 20)
+
+        def add_reads(lo: int, hi: int) -> None:
+            for k in range(lo, hi):
+                writer.add_read(t_s=cols[0][k], epc=cols[1][k], antenna_port=cols[2][k], phase_rad=cols[3][k],
+                                rssi_dbm=cols[4][k], frequency_hz=cols[5][k], channel_index=cols[6][k])
+
         for i, batch in enumerate(batches):
-            for k in range(next_read, int(tf_before[i])):
-                writer.add_read(
-                    t_s=cols[0][k],
-                    epc=cols[1][k],
-                    antenna_port=cols[2][k],
-                    phase_rad=cols[3][k],
-                    rssi_dbm=cols[4][k],
-                    frequency_hz=cols[5][k],
-                    channel_index=cols[6][k],
-                )
+            add_reads(next_read, int(tf_before[i]))
             next_read = max(next_read, int(tf_before[i]))
             writer.add_transforms(batch)
             if progress is not None and sim.n_reads > 2_000_000 and i % report_every == 0:
                 progress(f"pass.mcap: {next_read}/{sim.n_reads} reads")
-        for k in range(next_read, sim.n_reads):  # none: reads never outlast the transforms
-            writer.add_read(
-                t_s=cols[0][k],
-                epc=cols[1][k],
-                antenna_port=cols[2][k],
-                phase_rad=cols[3][k],
-                rssi_dbm=cols[4][k],
-                frequency_hz=cols[5][k],
-                channel_index=cols[6][k],
-            )
+        add_reads(next_read, sim.n_reads)  # none: reads never outlast the transforms
     return path
 
 
