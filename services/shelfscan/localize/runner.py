@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 from pydantic import BaseModel
-from sqlalchemy import Engine, select
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from shelfscan.errors import InputError, NotFoundError
@@ -229,14 +229,12 @@ def run_localization(
     """Localize a stored pass and replace the results of each plugin that ran."""
     from shelfscan.estimates.service import replace_results
     from shelfscan.inventory.service import refresh_positions
-    from shelfscan.passes.models import Pass
     from shelfscan.passes.reads import load_reads
+    from shelfscan.passes.service import get_pass
     from shelfscan.sites.export import layout_dict
 
     with Session(engine) as session:
-        stored = session.scalars(select(Pass).where(Pass.pass_id == pass_id)).one_or_none()
-        if stored is None:
-            raise NotFoundError(f"pass {pass_id!r} does not exist")
+        stored = get_pass(session, pass_id)
         if stored.reads_pruned_at is not None:
             raise InputError(f"pass {pass_id!r}: its raw reads were pruned on {stored.reads_pruned_at:%Y-%m-%d}; it cannot be localized again")
         pass_pk = stored.id
