@@ -7,6 +7,7 @@ or the app starts.
 from __future__ import annotations
 
 from functools import lru_cache
+from typing import Literal
 
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
@@ -19,6 +20,10 @@ class Settings(BaseSettings):
     database_url: str = DEFAULT_DATABASE_URL
     #: Reads per bulk write during ingestion; bounds ingestion memory.
     ingest_chunk_reads: int = 50_000
+    #: Parse passes in a child process while this one stores them: ``auto`` does so for files of
+    #: at least ``ingest_parse_process_min_bytes`` when a second core is free.
+    ingest_parse_process: Literal["auto", "always", "never"] = "auto"
+    ingest_parse_process_min_bytes: int = 16 * 1024**2
 
     # --- HTTP API, jobs, inventory and reports (issue 6) ---
     #: Largest pass upload the API accepts, in bytes (the body is streamed to disk, never held in memory).

@@ -1,7 +1,7 @@
 """Accuracy of every installed localization plugin on the simulator presets and on real reads.
 
     .venv/bin/python tests/benchmarks/bench_accuracy.py [--plugins mrl,hologram,3dloc]
-        [--presets mrl-2d,...] [--seeds N] [--boxes N] [--quick] [--no-write]
+        [--presets mrl-2d,...] [--seeds N] [--boxes N] [--quick] [--no-write] [--blocks objects,...]
 
 For each preset and seed it simulates a pass, builds the plugin input exactly as the service does
 (``shelfscan.localize.prepare.build_pass_data``), runs each plugin through the service's runner
@@ -47,10 +47,10 @@ from shelfscan.localize.runner import localize_pass_data
 from shelfscan.sim import simulate
 from shelfscan.sim.crlb import tag_crlb_m
 
-PRESETS = ("mrl-2d", "mrl-3d", "3dloc-free", "3dloc-multipath", "aisle")
+PRESETS = ("mrl-2d", "mrl-3d", "3dloc-free", "3dloc-multipath", "3dloc-metal-wall", "aisle")
 #: presets whose tags lie in the plane of one straight sweep: scored along track and in depth
 PLANAR_PRESETS = {"mrl-2d"}
-OBJECT_PRESETS = ("3dloc-free", "3dloc-multipath")
+OBJECT_PRESETS = ("3dloc-free", "3dloc-multipath", "3dloc-metal-wall")
 #: passes per preset by default: enough tags for a P90 (the aisle has ~180 tags a pass)
 DEFAULT_SEEDS = {"mrl-2d": 3, "mrl-3d": 3, "aisle": 1}
 #: the papers' claims, as (limits per scored axis in m, share of tags that must be within them)
@@ -58,9 +58,12 @@ TAG_TARGETS = {
     "mrl-2d": ((0.05, 0.05), 0.90, "MRL: < 5 cm per axis for >= 90 % of tags"),
     "mrl-3d": ((0.07, 0.07, 0.12), 0.80, "MRL: X, Y < 7 cm and Z < 12 cm for >= 80 %"),
 }
-#: 3DLoc Sec. VI: object centroid mean error, and target-array centre (3DLoc vs its hologram baseline)
-CENTROID_TARGET_M = {"3dloc-free": 0.10, "3dloc-multipath": 0.153}
-ARRAY_CENTRE_TARGET_M = {"3dloc-multipath": {"3dloc": 0.08, "hologram": 0.167}}
+#: 3DLoc Sec. VI: object centroid mean error, and target-array centre (3DLoc vs its hologram baseline);
+#: the paper has one multipath room, so the harsher 3dloc-metal-wall is held to the same numbers
+CENTROID_TARGET_M = {"3dloc-free": 0.10, "3dloc-multipath": 0.153, "3dloc-metal-wall": 0.153}
+ARRAY_CENTRE_TARGET_M = {room: {"3dloc": 0.08, "hologram": 0.167} for room in ("3dloc-multipath", "3dloc-metal-wall")}
+#: every block this script can write
+BLOCKS = ("per-tag", "adarf", "objects", "localize-speed")
 #: the data set's README: a plain per-channel hologram on all 24 experiments of the split
 ADARF_REFERENCE = "plain hologram (data README, 24 experiments) | - | 2.5 / 4.9 | 9.5 / 23 | about +7 | - | -"
 
@@ -338,7 +341,14 @@ def main(argv: Sequence[str] | None = None) -> int:
                         help="3DLoc presets: boxes in random orientations, one pass each (default 20)")
     parser.add_argument("--quick", action="store_true", help="1 seed, 5 boxes, 2 AdaRF experiments")
     parser.add_argument("--no-write", action="store_true", help="print the tables, leave the docs alone")
+    parser.add_argument("--blocks", default=",".join(BLOCKS),
+                        help=f"comma-separated blocks to write (default: all of {', '.join(BLOCKS)}); "
+                        "without adarf the AdaRF passes are not run")
     args = parser.parse_args(argv)
+    blocks_wanted = {b for b in args.blocks.split(",") if b}
+    unknown = sorted(blocks_wanted - set(BLOCKS))
+    if unknown:
+        parser.error(f"unknown block(s) {', '.join(unknown)}; blocks: {', '.join(BLOCKS)}")
     command = "python tests/benchmarks/bench_accuracy.py" + "".join(
         f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv))
     seeds = 1 if args.quick else args.seeds
@@ -356,7 +366,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     for preset in presets:
         n = boxes if preset in OBJECT_PRESETS else seeds if seeds is not None else DEFAULT_SEEDS.get(preset, 2)
         results[preset] = bench_preset(preset, range(1, n + 1), plugins, registry, {})
-    adarf = bench_adarf(plugins, registry, 2 if args.quick else None)
+    adarf = bench_adarf(plugins, registry, 2 if args.quick else None) if "adarf" in blocks_wanted else None
     elapsed = time.perf_counter() - started
 
     header = f"Command: `.venv/bin/python {command[len('python '):]}` ({elapsed / 60:.1f} min on this machine)\n\n"
@@ -391,6 +401,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         blocks[("benchmarks.md", "localize-speed")] = text
     if not args.no_write:
         for (page, name), body in blocks.items():
+            if name not in blocks_wanted:
+                continue
             replace_block(page, name, body)
             progress(f"wrote block {name} of docs/{page}")
     return 0

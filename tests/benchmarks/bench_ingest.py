@@ -12,6 +12,7 @@ Results go to the ``ingest`` block of docs/benchmarks.md (``--no-write`` to skip
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import os
@@ -34,6 +35,8 @@ SPEED_M_S = 0.3
 N_TAGS = 2000
 PORTS = (1, 2, 3, 4)
 TARGET_READS_S = {"postgresql": 150_000, "sqlite": 100_000}
+#: How the rows parse: the default (a child process for big files) and in-process parsing.
+PARSING = {"auto": "child process", "never": "in-process"}
 PEAK_RSS_LIMIT_MB = 500
 PG_ADMIN_URL = "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
 
@@ -127,12 +130,23 @@ def child(url: str, file: str) -> None:
         result = ingest_file(engine, path, progress=lambda m: print(m, file=sys.stderr))
         stored, rejected = result.reads_stored, result.reads_rejected
     elapsed = time.perf_counter() - started
-    maxrss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    # the parser process, when used, is a child of this one and holds its own chunks
+    maxrss_mb = (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss) / 1024
     print(json.dumps({"elapsed_s": elapsed, "reads_stored": stored, "reads_rejected": rejected, "maxrss_mb": maxrss_mb}))
 
 
-def _run_child(url: str, file: Path) -> dict:
-    proc = subprocess.run([sys.executable, __file__, "--child", url, str(file)], capture_output=True, text=True, check=False)
+def _parsing_label(parsing: str, path: Path) -> str:
+    from shelfscan.config import get_settings
+    from shelfscan.ingest.parse_process import wanted
+
+    if parsing == "auto" and not wanted("auto", path.stat().st_size, get_settings().ingest_parse_process_min_bytes):
+        return "in-process (auto: small file or one core)"
+    return PARSING[parsing]
+
+
+def _run_child(url: str, file: Path, parsing: str = "auto") -> dict:
+    env = {**os.environ, "SHELFSCAN_INGEST_PARSE_PROCESS": parsing}
+    proc = subprocess.run([sys.executable, __file__, "--child", url, str(file)], capture_output=True, text=True, check=False, env=env)
     if proc.returncode != 0:
         raise SystemExit(f"ingest of {file} into {url} failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -213,7 +227,7 @@ def main() -> None:
     for fmt, path in (("MCAP", mcap_path), ("CSV", csv_path)):
         parse_s[fmt] = _run_child("parse-only", path)["elapsed_s"]
         print(f"{fmt}: parsing alone {parse_s[fmt]:.1f} s", file=sys.stderr)
-        for backend in ("sqlite", "postgresql"):
+        for backend, parsing in itertools.product(("sqlite", "postgresql"), PARSING):
             if backend == "sqlite":
                 db = args.workdir / "bench.db"
                 for suffix in ("", "-wal", "-shm"):
@@ -223,16 +237,17 @@ def main() -> None:
                 name, url = _pg_database(args.pg_url)
             try:
                 _migrate(url)
-                result = _run_child(url, path)
-                if backend == "postgresql" and fmt == "MCAP":
+                result = _run_child(url, path, parsing)
+                if backend == "postgresql" and fmt == "MCAP" and ceiling is None:
                     ceiling = _psql_ceiling(url, args.workdir)
                     print(f"psql \\copy ceiling: {ceiling['elapsed_s']:.1f} s", file=sys.stderr)
             finally:
                 if name:
                     _drop_pg(args.pg_url, name)
             rate = result["reads_stored"] / result["elapsed_s"]
-            rows.append((fmt, backend, result, rate))
-            print(f"{fmt} -> {backend}: {result['reads_stored']:,} reads in {result['elapsed_s']:.1f} s = {rate:,.0f} reads/s, "
+            label = _parsing_label(parsing, path)
+            rows.append((fmt, backend, label, result, rate))
+            print(f"{fmt} -> {backend} ({label}): {result['reads_stored']:,} reads in {result['elapsed_s']:.1f} s = {rate:,.0f} reads/s, "
                   f"peak RSS {result['maxrss_mb']:.0f} MB", file=sys.stderr)
     load_after = os.getloadavg()
 
@@ -243,22 +258,25 @@ def main() -> None:
         f"{args.reads:,}-read pass, one ingest per row in a fresh process on a fresh database "
         f"(load average {load_before[0]:.1f} before, {load_after[0]:.1f} after, on 2 cores).",
         "",
-        "| input | database | reads stored | rejected | ingest s | of which parsing alone s | reads/s | target reads/s | peak RSS MB |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "| input | database | parsing | reads stored | rejected | ingest s | parsing alone s | reads/s | target reads/s | peak RSS MB |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for fmt, backend, result, rate in rows:
+    for fmt, backend, parsing, result, rate in rows:
         target = TARGET_READS_S[backend]
         mark = "met" if rate >= target else "**missed**"
-        lines.append(f"| {fmt} | {backend} | {result['reads_stored']:,} | {result['reads_rejected']:,} | {result['elapsed_s']:.1f} | "
+        lines.append(f"| {fmt} | {backend} | {parsing} | {result['reads_stored']:,} | {result['reads_rejected']:,} | {result['elapsed_s']:.1f} | "
                      f"{parse_s[fmt]:.1f} | {rate:,.0f} | {target:,} ({mark}) | {result['maxrss_mb']:.0f} |")
     if ceiling:
         ceiling_rate = ceiling["rows"] / ceiling["elapsed_s"]
-        pg = {fmt: rate for fmt, backend, _, rate in rows if backend == "postgresql"}
+        pg = {fmt: rate for fmt, backend, parsing, _, rate in rows if backend == "postgresql" and parsing == PARSING["auto"]}
         lines += ["", f"Ceiling: `psql \\copy` of the same {ceiling['rows']:,} rows from CSV into the emptied `reads` "
                       f"took {ceiling['elapsed_s']:.1f} s = {ceiling_rate:,.0f} rows/s; ingestion reaches "
                       + ", ".join(f"{fmt} {rate / ceiling_rate:.0%}" for fmt, rate in pg.items()) + " of it."]
     lines += ["", "\"Parsing alone\" reads, checks and places the same file without a database, so the rest of an ingest is "
-                  "storing. The two overlap (a writer thread stores a chunk while the next is parsed) only when a core is free. "
+                  "storing. By default (`ingest_parse_process = auto`, files of 16 MiB and more) a child process parses while "
+                  "the ingest stores, so the two overlap on two cores; `in-process` rows (`SHELFSCAN_INGEST_PARSE_PROCESS=never`) "
+                  "parse on the ingest's own thread, where a writer thread overlaps only the database's own work. Peak RSS adds "
+                  "the parser's. "
                   "In a cProfile run of MCAP parsing, JSON decoding (`orjson.loads` on a chunk's messages joined into one array) "
                   "is about a third of the time and zstd decompression (each chunk twice: the transforms pass, then the reads "
                   "pass) the next largest item; per-field list comprehensions and checks make up the rest."]

@@ -3,7 +3,7 @@ window size of Algorithm 1 (Fig. 12), plus the object-level numbers of the ``3dl
 
     .venv/bin/python tests/benchmarks/bench_threedloc_micro.py [--seeds 5] [--boxes 4] [--no-write]
 
-For each preset (``3dloc-free``, ``3dloc-multipath``) and seed it simulates one pass of ``--boxes``
+For each preset (``3dloc-free``, ``3dloc-multipath``, ``3dloc-metal-wall``) and seed it simulates one pass of ``--boxes``
 boxes in random orientations (``shelfscan.sim.simulate``), builds the plugin input as the service
 does (``build_pass_data``) and runs ``3dloc`` with the parameters under test. Per tag (Fig. 13
 style): the error of each array tag's own AoA line on the horizontal sweep, ``hypot`` of the foot
@@ -33,7 +33,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import replace_block
 
-PRESETS = ("3dloc-free", "3dloc-multipath")
+PRESETS = ("3dloc-free", "3dloc-multipath", "3dloc-metal-wall")
+#: the presets with reflectors, where the window size of Algorithm 1 matters
+MULTIPATH_PRESETS = ("3dloc-multipath", "3dloc-metal-wall")
 WINDOWS_M = (0.05, 0.10, 0.15, 0.20, 0.25, 0.30)
 
 
@@ -121,7 +123,12 @@ def main(argv: list[str] | None = None) -> int:
     command = "/work/main/.venv/bin/python tests/benchmarks/bench_threedloc_micro.py " + shlex.join(
         [f"--seeds={args.seeds}", f"--boxes={args.boxes}"])
     plugin = ThreeDLocLocalizer()
-    configs = {"suppression on (w = 15 cm)": ThreeDLocParams(), "suppression off": ThreeDLocParams(suppression=False)}
+    configs = {
+        "suppression on (w = 15 cm)": ThreeDLocParams(),
+        "suppression off": ThreeDLocParams(suppression=False),
+        "suppression on, Eq. 8 as the paper (target array, no tag weights)": ThreeDLocParams(
+            fit_tags="target", tag_weighting="none"),
+    }
     window_configs = {w: ThreeDLocParams(window_m=w) for w in WINDOWS_M}
     rows_a, rows_b = [], []
     t0 = time.time()
@@ -129,8 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         tag_err = {k: [] for k in configs}
         tag_face = {k: [] for k in configs}
         objs = {k: [] for k in configs}
-        win_tag = {w: [] for w in WINDOWS_M}
-        win_obj = {w: [] for w in WINDOWS_M}
+        win_tag: dict[float, list] = {w: [] for w in WINDOWS_M}
+        win_obj: dict[float, list] = {w: [] for w in WINDOWS_M}
         for seed in range(args.seeds):
             sim = simulate(preset, seed, n_boxes=args.boxes)
             data = build_pass_data(sim.pass_id, sim.reads, sim.layout)
@@ -139,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
                 tag_err[name].append(e)
                 tag_face[name].append(f)
                 objs[name] += object_scores(sim, data, plugin.localize(data, params))
-            if preset == "3dloc-multipath":
+            if preset in MULTIPATH_PRESETS:
                 for w, params in window_configs.items():
                     win_tag[w].append(per_tag_errors(sim, data, params)[0])
                     win_obj[w] += object_scores(sim, data, plugin.localize(data, params))
@@ -148,9 +155,10 @@ def main(argv: list[str] | None = None) -> int:
             e, f = np.concatenate(tag_err[name]) * 100, np.concatenate(tag_face[name])
             rows_a.append(f"| {preset} | {name} | {np.mean(e):.1f} / {np.median(e):.1f} | "
                           f"{np.mean(e[f]):.1f} / {np.median(e[f]):.1f} ({f.sum()}) | {summarise(objs[name])} |")
-        for w in WINDOWS_M if preset == "3dloc-multipath" else ():
+        for w in WINDOWS_M if preset in MULTIPATH_PRESETS else ():
             e = np.concatenate(win_tag[w]) * 100
-            rows_b.append(f"| {w * 100:.0f} | {np.mean(e):.1f} / {np.median(e):.1f} | {summarise(win_obj[w])} |")
+            rows_b.append(f"| {preset} | {w * 100:.0f} | {np.mean(e):.1f} / {np.median(e):.1f} | "
+                          f"{summarise(win_obj[w])} |")
     n_boxes = args.seeds * args.boxes
     body = "\n".join([
         "```",
@@ -170,10 +178,10 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|---|---|---|",
         *rows_a,
         "",
-        "(b) Window size of Algorithm 1 on 3dloc-multipath (paper Fig. 12)",
+        "(b) Window size of Algorithm 1 on the multipath presets (paper Fig. 12)",
         "",
-        "| window (cm) | per tag, all | located | centroid | array centre | up axis | yaw |",
-        "|---|---|---|---|---|---|---|",
+        "| preset | window (cm) | per tag, all | located | centroid | array centre | up axis | yaw |",
+        "|---|---|---|---|---|---|---|---|",
         *rows_b,
         "",
         ("Paper targets (Sec. V): object centroid mean 10 cm free space, 15.3 cm multipath; array centre "

@@ -75,7 +75,9 @@ class LineProfile:
     read_wavelength_m: np.ndarray
     read_segment: np.ndarray
     read_xyz_m: np.ndarray  # antenna positions as reported
-    stitched: bool  # read phases are a stitched pseudo-phase on one reference wavelength
+    # read phases are a pseudo-phase stitched across channels on one reference wavelength (a
+    # single-channel profile "stitched" only at real gaps keeps its true phases: False)
+    stitched: bool
 
 
 @dataclass(frozen=True)
@@ -169,7 +171,8 @@ def prepare_line(group: ReadGroup, sweep: Sweep, settings: LineSettings) -> Line
     return LineProfile(group, sweep, triad_s_m[:, usable], triad_theta_rad[:, usable],
                        triad_sigma_rad[:, usable], wavelength_m[usable], channel_keys(frequency_hz[k][usable]),
                        inside.n, s_m[in_segment], theta_rad[in_segment], sigma_rad[in_segment],
-                       read_wavelength_m[in_segment], segment, inside.antenna_xyz_m[order][in_segment], stitch)
+                       read_wavelength_m[in_segment], segment, inside.antenna_xyz_m[order][in_segment],
+                       stitch and bool(np.any(channel_keys(frequency_hz) != channel_keys(frequency_hz[:1]))))
 
 
 def solve_line(profile: LineProfile, settings: LineSettings, scale: float = 1.0) -> LineFix | str:

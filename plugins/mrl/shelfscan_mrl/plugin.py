@@ -8,8 +8,9 @@ boresight side.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from itertools import combinations
-from typing import Literal
+from typing import Literal, NamedTuple
 
 import numpy as np
 from pydantic import BaseModel, Field
@@ -25,14 +26,15 @@ from shelfscan.localize.api import (
 )
 
 from . import __version__
-from .floor import fit_two_ray
+from .floor_fit import fit_two_ray_batch, stack_problems
 from .frames import line_pair, mean_boresight, side_unit
 from .line_fix import LineFix, LineProfile, LineSettings, prepare_line, solve_line
 from .odometry import calibrate_scale
 from .stacked import stack_jacobian, stack_two_lines
 
-#: Reads per antenna line given to the two-ray fit (see _floor_refined).
-_FLOOR_FIT_READS = 400
+#: Reads per antenna line given to the two-ray fit (see _floor_request): the floor's ripple
+#: changes over decimetres of travel, 200 reads along a few metres sample it every 2-3 cm.
+_FLOOR_FIT_READS = 200
 
 
 class MrlParams(BaseModel):
@@ -173,12 +175,26 @@ def _best_pair(fixes: list[tuple[LineFix, ReadGroup]], params: MrlParams):
     return best
 
 
-def _floor_refined(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.ndarray):
-    """Joint two-ray fit of both lines' reads (see .floor), or None when it does not apply.
+class _FloorRequest(NamedTuple):
+    """The reads and the start of one tag's two-ray fit (see .floor_fit)."""
 
-    Only for per-channel profiles (a stitched pseudo-phase has lost the per-channel wavelength the
-    ripple depends on) with the antennas and the tag at least 0.1 m above the floor. At most
-    ``_FLOOR_FIT_READS`` reads per line (an even thinning) keep the numerical Jacobian cheap.
+    antenna_xyz_m: np.ndarray
+    theta_rad: np.ndarray
+    sigma_rad: np.ndarray
+    wavelength_m: np.ndarray
+    segment: np.ndarray
+    line: np.ndarray
+    start_m: np.ndarray
+    scan_direction: np.ndarray
+
+
+def _floor_request(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.ndarray) -> _FloorRequest | None:
+    """What the joint two-ray fit of both lines' reads needs, or None when it does not apply.
+
+    Only for profiles of true phases (a pseudo-phase stitched across channels has lost the
+    per-channel wavelength the ripple depends on) with the antennas and the tag at least 0.1 m
+    above the floor. At most ``_FLOOR_FIT_READS`` reads per line (an even thinning) keep the fit
+    cheap.
     """
     if params.floor_z_m is None or any(p.stitched for p in profiles):
         return None
@@ -189,20 +205,43 @@ def _floor_refined(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.
     keep = [slice(None, None, max(1, -(-p.read_s_m.size // _FLOOR_FIT_READS))) for p in profiles]
     segment = np.concatenate([p.read_segment[k] + 1_000_000 * i for i, (p, k) in enumerate(zip(profiles, keep))])
     _, segment = np.unique(segment, return_inverse=True)
-    fit = fit_two_ray(
+    return _FloorRequest(
         np.vstack([p.read_xyz_m[k] for p, k in zip(profiles, keep)]),
         np.concatenate([p.read_theta_rad[k] for p, k in zip(profiles, keep)]),
         np.concatenate([p.read_noise_rad[k] for p, k in zip(profiles, keep)]),
         np.concatenate([p.read_wavelength_m[k] for p, k in zip(profiles, keep)]),
         segment, np.concatenate([np.full(p.read_s_m[k].size, i) for i, (p, k) in enumerate(zip(profiles, keep))]),
-        position_m, params.floor_z_m, scan_direction=e_h,
+        np.asarray(position_m, dtype=float), np.asarray(e_h, dtype=float),
     )
-    if not fit.converged or not np.all(np.isfinite(fit.covariance_m2)):
-        return None
-    return fit
 
 
-def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> TagEstimate:
+def refine_on_floor(estimates: list[TagEstimate], requests: list[_FloorRequest],
+                    params: MrlParams) -> list[TagEstimate]:
+    """The 3D estimates moved to their joint two-ray fits (every tag in one vectorised fit).
+
+    A fit that did not converge, or whose covariance is not finite, leaves its estimate alone.
+    The fit's covariance knows only the phase noise; the stacked estimate's sigma also carries the
+    odometry scale and the channel spread, so the larger of the two is reported.
+    """
+    if not requests:
+        return list(estimates)
+    problems = stack_problems(*(list(field) for field in list(zip(*requests))[:6]))
+    fits = fit_two_ray_batch(problems, np.array([r.start_m for r in requests]),
+                             np.array([r.scan_direction for r in requests]), params.floor_z_m)
+    refined = []
+    for k, estimate in enumerate(estimates):
+        covariance_m2 = fits.covariance_m2[k]
+        if not fits.converged[k] or not np.all(np.isfinite(covariance_m2)):
+            refined.append(estimate)
+            continue
+        fit_sigma_m = np.sqrt(np.clip(np.diag(covariance_m2), 0.0, None) + params.sigma_floor_m**2)
+        refined.append(replace(estimate, position_m=fits.position_m[k],
+                               sigma_m=np.maximum(estimate.sigma_m, fit_sigma_m)))
+    return refined
+
+
+def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> tuple[TagEstimate, _FloorRequest | None]:
+    """Sec. 3.2's stacked estimate, and the request for its two-ray refinement (None: not applicable)."""
     (fa, ga), (fb, gb), pair, separation_m = best
     sa = fa.sweep
     e_h = pair.separation_m / separation_m
@@ -230,16 +269,10 @@ def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> TagEstimat
     local_cov_m2 += np.eye(3) * params.sigma_floor_m**2
     sigma_m = np.sqrt(np.clip(np.diag(axes @ local_cov_m2 @ axes.T), 0.0, None))
     quality = _quality(np.sqrt(np.diag(local_cov_m2)), params)
-    fit = _floor_refined(profiles or [], position_m, params, e_h)
-    if fit is not None:
-        position_m = fit.position_m
-        # The fit's covariance knows only the phase noise; the stacked estimate's sigma also carries
-        # the odometry scale and the channel spread, so the larger of the two is reported.
-        fit_sigma_m = np.sqrt(np.clip(np.diag(fit.covariance_m2), 0.0, None) + params.sigma_floor_m**2)
-        sigma_m = np.maximum(sigma_m, fit_sigma_m)
     if bool(stacked.clipped):
         quality = "poor"  # the two distances disagree by more than the lines' separation allows
-    return TagEstimate(epc, position_m, sigma_m, quality, fa.reads_used + fb.reads_used)
+    estimate = TagEstimate(epc, position_m, sigma_m, quality, fa.reads_used + fb.reads_used)
+    return estimate, _floor_request(profiles or [], position_m, params, e_h)
 
 
 def prepare_tag(data: PassData, groups: list[ReadGroup], params: MrlParams):
@@ -258,9 +291,13 @@ def prepare_tag(data: PassData, groups: list[ReadGroup], params: MrlParams):
     return profiles, reasons
 
 
-def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params: MrlParams,
-               scale: float = 1.0) -> TagEstimate | NotLocated:
-    """Locate one tag from its prepared profiles, with the pass's odometry scale."""
+def locate_stacked(epc: str, profiles: list[LineProfile], reasons: list[str], params: MrlParams,
+                   scale: float = 1.0) -> tuple[TagEstimate | NotLocated, _FloorRequest | None]:
+    """Locate one tag from its prepared profiles, with the pass's odometry scale, short of the floor fit.
+
+    Returns the paper's estimate (2D, or Sec. 3.2's stacked 3D) and, in 3D, what
+    :func:`refine_on_floor` needs to refine it (None when that does not apply).
+    """
     settings = params.line_settings()
     fixes: list[tuple[LineFix, ReadGroup]] = []
     profile_of: dict[int, LineProfile] = {}
@@ -273,16 +310,25 @@ def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params
             fixes.append((outcome, profile.group))
             profile_of[id(outcome)] = profile
     if not fixes:
-        return NotLocated(epc, "; ".join(dict.fromkeys(reasons)) or "no reads")
+        return NotLocated(epc, "; ".join(dict.fromkeys(reasons)) or "no reads"), None
     if params.mode != "2d":
         best = _best_pair(fixes, params)
         if best is not None:
             return _estimate_3d(best, epc, params, [profile_of[id(best[0][0])], profile_of[id(best[1][0])]])
         if params.mode == "3d":
             return NotLocated(epc, f"3D asked but the tag was located along only one antenna line "
-                                   f"(need two parallel sweeps at least {params.min_separation_m} m apart)")
+                                   f"(need two parallel sweeps at least {params.min_separation_m} m apart)"), None
     fix, group = min(fixes, key=lambda fg: fg[0].distance_var_m2)
-    return _estimate_2d(fix, group, epc, params)
+    return _estimate_2d(fix, group, epc, params), None
+
+
+def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params: MrlParams,
+               scale: float = 1.0) -> TagEstimate | NotLocated:
+    """Locate one tag from its prepared profiles, with the pass's odometry scale."""
+    outcome, request = locate_stacked(epc, profiles, reasons, params, scale)
+    if request is None:
+        return outcome
+    return refine_on_floor([outcome], [request], params)[0]
 
 
 def item_estimates(data: PassData, tags: dict[str, TagEstimate]) -> tuple[list[ItemEstimate], list[NotLocated]]:
@@ -334,16 +380,25 @@ class MrlLocalizer:
             scale = calibrate_scale([p for profiles, _ in prepared.values() for p in profiles],
                                     params.max_odometry_scale_error)
         self.odometry_scale_ = scale
-        located: dict[str, TagEstimate] = {}
+        estimates: list[TagEstimate] = []
+        pending: list[int] = []  # the estimates that wait for the floor fit
+        requests = []
         for done, epc in enumerate(epcs, start=1):
-            outcome = locate_tag(epc, *prepared[epc], params, scale)
+            outcome, request = locate_stacked(epc, *prepared[epc], params, scale)
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:
-                located[epc] = outcome
-                result.tags.append(outcome)
+                if request is not None:
+                    pending.append(len(estimates))
+                    requests.append(request)
+                estimates.append(outcome)
             if progress is not None:
                 progress(done, len(epcs))
+        # one vectorised two-ray fit for every 3D tag of the pass
+        for k, refined in zip(pending, refine_on_floor([estimates[k] for k in pending], requests, params)):
+            estimates[k] = refined
+        result.tags.extend(estimates)
+        located = {estimate.epc: estimate for estimate in estimates}
         result.items, missing_items = item_estimates(data, located)
         result.not_located.extend(missing_items)
         return result

@@ -11,8 +11,12 @@ Extensions beyond the paper, each behind a parameter so its effect can be measur
 Eq. 8 fitted on ``cos theta`` residuals, where phase noise is additive; the paper's ``cot`` fit
 shrinks ``d0`` under noise), ``verify_flip_on_horizontal`` (every flip state the heights allow is
 carried through Eq. 8 and the one whose pose best explains all array tags' horizontal point sets
-wins), and the significance guards of Algorithm 1 (``min_relative_slope_deviation``,
-``min_slope_sigmas``). Setting them to ``False``/0 gives the paper's method as written.
+wins), ``fit_tags="all"`` (Eq. 8 over every array tag of the item under the rigid layout, not
+only the target array's: the array facing the track anchors the pose when the target array faces
+away), ``tag_weighting="line_variance"`` (each tag's points in Eq. 8 scaled by the inverse variance
+of its own line's ``d0``, so profiles multipath bent count less) and the significance guards of
+Algorithm 1 (``min_relative_slope_deviation``, ``min_slope_sigmas``). Setting them to
+``False``/0/``"target"``/``"none"`` gives the paper's method as written.
 
 Documented fallbacks: a pass without a vertical or a horizontal sweep, an item without arrays, a flip
 state neither sweep decides, or no level array with two tags on the horizontal sweep give
@@ -52,6 +56,7 @@ from .arrays import (
 )
 from .centroid import item_rotation, object_centroid, quaternion_xyzw, up_axis_of, yaw_of
 from .sweeps import SweepSettings, TagLine, best_lines
+from .tag_weights import line_variance_weights
 
 #: No reported one-sigma uncertainty is smaller than this (the fits' own covariances ignore model error).
 MIN_SIGMA_M = 0.005
@@ -80,6 +85,10 @@ class ThreeDLocParams(BaseModel):
     )
     min_pair_spacing_m: float = Field(0.01, ge=0, description="smallest pair spacing; shorter pairs are noise")
     min_points: int = Field(10, ge=3, description="fewest AoA points for a tag's line")
+    max_foot_outside_sweep_m: float = Field(
+        1.0, ge=0, description="a line whose foot point x0 lies farther than this past either end of its sweep "
+        "is unusable (a flattened profile; inf: keep every line, as the paper)"
+    )
     refine_cos: bool = Field(
         True, description="refit Eq. 4/8 on cos(theta) residuals, where phase noise is additive (False: cot, as Eq. 6/8)"
     )
@@ -103,6 +112,16 @@ class ThreeDLocParams(BaseModel):
     loss_scale: float = Field(0.1, gt=0, description="residual (cos or cot) at which a robust loss starts to bend")
     case_margin_rad: float = Field(0.35, ge=0, le=np.pi / 2, description="widening of Fig. 6's case range")
     search_radius_m: float = Field(0.25, gt=0, description="X-Y search radius around the per-tag estimate")
+    fit_tags: Literal["target", "all"] = Field(
+        "all", description="tags in Eq. 8: the target array's (the paper) or every array tag of the item "
+        "heard on the sweep, placed by the rigid layout around the target array"
+    )
+    tag_weighting: Literal["none", "line_variance"] = Field(
+        "line_variance", description="scale each tag's points in Eq. 8 by the inverse variance of its own line's "
+        "distance d0 (none: every tag counts by its number of points)"
+    )
+    max_tag_weight_ratio: float = Field(100.0, ge=1, description="with line_variance, the largest ratio "
+                                        "between two tags' weights")
 
     def sweep_settings(self) -> SweepSettings:
         return SweepSettings(
@@ -117,6 +136,7 @@ class ThreeDLocParams(BaseModel):
             min_points=self.min_points,
             weighted_fit=self.weighted_fit,
             refine_cos=self.refine_cos,
+            max_foot_outside_m=self.max_foot_outside_sweep_m,
         )
 
 
@@ -339,25 +359,31 @@ class ThreeDLocLocalizer:
         side = boresight_side(sweep, vertical)
         if side is None:
             return "the antenna boresight is unknown, so the side of the sweep the item is on is unknown"
+        all_tags = [t for t in item.tags if t.array is not None and t.epc in h_lines
+                    and h_lines[t.epc].sweep is sweep]
+        # Eq. 8 on the target array (the paper), or on every array tag under the rigid layout: the
+        # array facing the track then anchors the pose even when the target array faces away.
+        fit_tags = [ts[i] for i in used] if p.fit_tags == "target" else all_tags
+        rel_fit = np.array([t.offset_m for t in fit_tags]) @ f.T - f @ array_offset
         per_tag_xy = np.array(
-            [tag_xyz_on_horizontal(h_lines[ts[i].epc], z_c + rel_all[i, 2], side)[:2] for i in used]
+            [tag_xyz_on_horizontal(h_lines[t.epc], z_c + rel_fit[k, 2], side)[:2] for k, t in enumerate(fit_tags)]
         )
-        x, y, weight, tag_index = self._stack_points([h_lines[ts[i].epc] for i in used], p)
+        position = {t.epc: k for k, t in enumerate(fit_tags)}
+        first, last = position[ts[used[0]].epc], position[ts[used[-1]].epc]
+        x, y, weight, tag_index = self._stack_points([h_lines[t.epc] for t in fit_tags], p)
         fit = fit_array(
-            x, y, tag_index, rel_all[used], z_c, per_tag_xy, sweep.start_m, sweep.direction,
-            first=0, last=len(used) - 1, case_margin_rad=p.case_margin_rad, search_radius_m=p.search_radius_m,
-            weight=weight if p.weighted_fit else None, cos_residuals=p.refine_cos,
+            x, y, tag_index, rel_fit, z_c, per_tag_xy, sweep.start_m, sweep.direction,
+            first=first, last=last, case_margin_rad=p.case_margin_rad, search_radius_m=p.search_radius_m,
+            weight=weight if (p.weighted_fit or p.tag_weighting != "none") else None, cos_residuals=p.refine_cos,
             loss=p.loss, f_scale=p.loss_scale,
         )
         rotation = item_rotation(up, fit.alpha_rad)
-        all_tags = [t for t in item.tags if t.array is not None and t.epc in h_lines
-                    and h_lines[t.epc].sweep is sweep]
         centroid = object_centroid(fit.center_xyz_m, array_offset, rotation)
         # Every array tag heard on this sweep, placed by the pose: the evidence for this flip state.
         xa, ya, wa, ia = self._stack_points([h_lines[t.epc] for t in all_tags], p)
         tag_xyz = centroid + np.array([t.offset_m for t in all_tags]) @ rotation.T
         r = profile_residuals(tag_xyz, xa, ya, ia, sweep.start_m, sweep.direction,
-                              np.sqrt(wa) if p.weighted_fit else 1.0, p.refine_cos)
+                              np.sqrt(wa) if (p.weighted_fit or p.tag_weighting != "none") else 1.0, p.refine_cos)
         return {"up": up, "rotation": rotation, "fit": fit, "array_offset": array_offset, "role": roles[target],
                 "n_used": len(used), "n_target": len(ts), "all_cost": float(np.mean(r * r))}
 
@@ -366,7 +392,11 @@ class ThreeDLocLocalizer:
         """The point sets of several tags as one ``(x, y, weight, tag index)``, ``y`` in Eq. 8's space."""
         x = np.concatenate([tl.x_m for tl in lines])
         y = np.concatenate([tl.cos_theta if p.refine_cos else tl.cot_theta for tl in lines])
-        w = np.concatenate([tl.weight for tl in lines])
+        per_tag = np.ones(len(lines))
+        if p.tag_weighting == "line_variance":
+            per_tag = line_variance_weights(np.array([tl.line.sigma_distance_m for tl in lines]),
+                                            p.max_tag_weight_ratio)
+        w = np.concatenate([tl.weight * k for tl, k in zip(lines, per_tag)])
         tag = np.concatenate([np.full(tl.x_m.shape[0], k) for k, tl in enumerate(lines)])
         finite = np.isfinite(y)
         return x[finite], y[finite], w[finite], tag[finite]

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from shelfscan.localize.api import ReadGroup, Sweep
@@ -27,6 +27,7 @@ class SweepSettings:
     min_points: int = 10
     weighted_fit: bool = True
     refine_cos: bool = True
+    max_foot_outside_m: float = 1.0
 
 
 @dataclass(frozen=True)
@@ -111,7 +112,19 @@ def tag_line(group: ReadGroup, sweep: Sweep, settings: SweepSettings) -> TagLine
     line = fit_cot_line(x[valid], cot[valid], w[valid]) if enough else fit_cot_line(x[:0], cot[:0])
     if settings.refine_cos and enough:
         line = refine_in_cos(x, cos, w, line)
+    if line.ok and not within_reach(line.foot_m, sweep.length_m, settings.max_foot_outside_m):
+        line = replace(line, foot_m=np.nan, distance_m=np.nan)
     return TagLine(group.epc, sweep, x, cos, w, line, n_reads, n_raw, removed)
+
+
+def within_reach(foot_m: float, sweep_length_m: float, max_outside_m: float) -> bool:
+    """Whether a foot point ``x0`` (Eq. 4) lies on the sweep or at most ``max_outside_m`` past an end.
+
+    Theorem 1 puts ``x0`` where the angle of arrival is 90 degrees; a line that multipath flattened
+    to a near-zero slope puts it hundreds of metres away, and one such height, averaged by Eq. 7,
+    moves the whole object. A sweep sees a tag's 90-degree point only near its own aperture.
+    """
+    return bool(-max_outside_m <= foot_m <= sweep_length_m + max_outside_m)
 
 
 def best_lines(

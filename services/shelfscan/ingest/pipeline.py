@@ -23,6 +23,7 @@ from shelfscan.config import get_settings
 from shelfscan.errors import ConflictError, InputError
 from shelfscan.ingest import csv as csv_source
 from shelfscan.ingest import mcap as mcap_source
+from shelfscan.ingest import parse_process
 from shelfscan.ingest.batch import Batch
 from shelfscan.ingest.mcap_records import MAGIC as MCAP_MAGIC
 from shelfscan.ingest.store import BackgroundWriter, ReadStore
@@ -140,14 +141,20 @@ def ingest_file(
     if duplicate is not None:
         return duplicate
 
-    chunk_reads = get_settings().ingest_chunk_reads
+    settings = get_settings()
+    chunk_reads = settings.ingest_chunk_reads
     metadata: dict[str, str] = {}
+    source: Callable[..., Iterator[Batch]]
     if kind == "mcap":
         transforms = mcap_source.read_transforms(path, name, poses_path, poses_name)
         metadata = transforms.pass_metadata
-        batches: Iterator[Batch] = mcap_source.iter_batches(path, name, transforms, chunk_reads)
+        source, args = mcap_source.iter_batches, (path, name, transforms, chunk_reads)
     else:
-        batches = csv_source.iter_batches(path, name, chunk_reads)
+        source, args = csv_source.iter_batches, (path, name, chunk_reads)
+    if parse_process.wanted(settings.ingest_parse_process, path.stat().st_size, settings.ingest_parse_process_min_bytes):
+        batches: Iterator[Batch] = parse_process.batches_in_child(source, args)
+    else:
+        batches = source(*args)
     pid = _check_id(pass_id or metadata.get("pass_id") or f"{_stem(name)}-{sha256[:8]}", "pass_id", MAX_PASS_ID_CHARS)
     rid = robot_id or metadata.get("robot_id") or None
     if rid is not None:
@@ -163,6 +170,10 @@ def ingest_file(
         if duplicate is not None:
             return duplicate
         raise ConflictError(f"{name}: pass {pid} already exists (ingested from a different file); choose another --pass-id") from None
+    finally:
+        close = getattr(batches, "close", None)
+        if close is not None:  # stops a parser process at once when storing failed
+            close()
 
 
 def _store(engine: Engine, batches: Iterator[Batch], *, name: str, sha256: str, pass_id: str, robot_id: str | None,

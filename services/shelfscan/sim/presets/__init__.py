@@ -43,7 +43,16 @@ PRESETS: dict[str, Preset] = {
             threedloc,
             "3DLoc Sec. V: tag-array box(es), vertical then horizontal sweep, free space",
         ),
-        _preset("3dloc-multipath", threedloc, "3DLoc Sec. V in a multipath room (floor, metal wall, poles)"),
+        _preset(
+            "3dloc-multipath",
+            threedloc,
+            "3DLoc Sec. V in a multipath room (floor, metal wall, poles) calibrated on the paper's hologram baseline",
+        ),
+        _preset(
+            "3dloc-metal-wall",
+            threedloc,
+            "3DLoc Sec. V in a harsh room: metal wall 0.5-0.9 m behind the boxes, a pole in front of them",
+        ),
         _preset(
             "aisle",
             shelving,

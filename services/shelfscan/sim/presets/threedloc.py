@@ -4,11 +4,18 @@ One Laird antenna on a motion controller moving at 15 cm/s: first a vertical swe
 (map ``z``), then a horizontal sweep (map ``x``); 920.625-924.375 MHz; boxes of 45 x 40 x 30 cm with
 three four-tag arrays at 9 cm spacing on three orthogonal faces (:mod:`.tag_array`), about 1.2 m
 from the track (Sec. V-C puts tags 1.2-1.6 m away, at 80 cm height like the antenna).
-``3dloc-multipath`` adds the floor, a metal wall behind the boxes, a side wall and two metal poles;
-``3dloc-free`` has none of them.
+The multipath rooms (:data:`ROOMS`) have the floor, a metal wall behind the boxes, a side wall past
+the end of the sweep and two metal poles; ``3dloc-free`` has none of them. ``3dloc-metal-wall`` is
+the harsh room: the metal wall 2 m from the track, 0.5-0.9 m behind the boxes, and one pole between
+the track and the boxes. ``3dloc-multipath`` is the paper's room as far as the paper lets us know
+it: the same reflectors, the poles standing at the wall, and the wall at the distance at which the
+``hologram`` baseline's target-array-centre error matches the paper's hologram (16.7 cm, Sec. V-D,
+Fig. 16); docs/simulator.md has the calibration and its measurements.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -21,7 +28,28 @@ from shelfscan.sim.scene import Face, Scene, TagSet, build_scene, epc_for
 
 DIMS_M = np.array([0.45, 0.40, 0.30])
 BOX_PITCH_M = 0.7
-_CODE = {"3dloc-free": 0x3D00, "3dloc-multipath": 0x3D01}
+_CODE = {"3dloc-free": 0x3D00, "3dloc-multipath": 0x3D01, "3dloc-metal-wall": 0x3D02}
+
+
+@dataclass(frozen=True)
+class Room:
+    """The reflectors around the track (map ``y = 0``) and the row of boxes (``y`` 1.1-1.5 m).
+
+    ``wall_y_m``: the metal wall behind the boxes (reflection ``config.metal_gamma``);
+    ``poles_m``: metal poles as ``(x from the middle of the sweep, y)``. The floor and a side wall
+    1 m past the end of the sweep are in every room.
+    """
+
+    wall_y_m: float
+    poles_m: tuple[tuple[float, float], ...]
+
+
+#: the multipath rooms by preset; ``3dloc-multipath``'s wall distance is the calibrated one
+#: (docs/simulator.md, "Calibrating 3dloc-multipath")
+ROOMS: dict[str, Room] = {
+    "3dloc-metal-wall": Room(wall_y_m=2.0, poles_m=((0.6, 0.8), (-0.7, 1.9))),
+    "3dloc-multipath": Room(wall_y_m=3.0, poles_m=((0.6, 2.9), (-0.7, 2.9))),
+}
 _UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
@@ -84,17 +112,18 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
     planes: list[tuple[np.ndarray, np.ndarray, float]] = []
     lines = None
     n = len(tags.epc)
-    if preset == "3dloc-multipath":
+    room = ROOMS.get(preset)
+    if room is not None:
         planes = [
             (np.zeros(3), np.array([0.0, 0.0, 1.0]), config.floor_gamma),
-            (np.array([0.0, 2.0, 0.0]), np.array([0.0, -1.0, 0.0]), config.metal_gamma),
+            (np.array([0.0, room.wall_y_m, 0.0]), np.array([0.0, -1.0, 0.0]), config.metal_gamma),
             (np.array([x1 + 1.0, 0.0, 0.0]), np.array([-1.0, 0.0, 0.0]), config.wall_gamma),
         ]
-        poles = np.array([[x_mid + 0.6, 0.8], [x_mid - 0.7, 1.9]])
+        poles = np.array(room.poles_m) + [x_mid, 0.0]
         lines = (
-            np.broadcast_to(poles, (n, 2, 2)).copy(),
-            np.broadcast_to([0.0, 2.0], (n, 2, 2)).copy(),
-            np.full((n, 2), 3.0 * config.scatterer_rho_m),
+            np.broadcast_to(poles, (n, len(poles), 2)).copy(),
+            np.broadcast_to([0.0, 2.0], (n, len(poles), 2)).copy(),
+            np.full((n, len(poles)), 3.0 * config.scatterer_rho_m),
         )
     layout = {
         "site_id": f"sim-{preset}",
