@@ -29,7 +29,7 @@ def test_mrl_3d_two_stacked_antennas_0_7_m_apart() -> None:
     assert np.all((tags[:, 2] > np.median(z[1]) + 0.34) & (tags[:, 2] < np.median(z[2]) + 1e-9))
 
 
-@pytest.mark.parametrize("preset", ["3dloc-free", "3dloc-multipath"])
+@pytest.mark.parametrize("preset", ["3dloc-free", "3dloc-multipath", "3dloc-metal-wall"])
 def test_3dloc_box_arrays_and_sweeps(preset: str) -> None:
     sim = simulate(preset, 2, n_boxes=3)
     items = sim.layout["items"]
@@ -108,3 +108,20 @@ def test_multipath_distorts_phase_and_rssi_together() -> None:
     dphase = np.angle(np.exp(1j * (a.reads["phase_rad"][ra][ia] - b.reads["phase_rad"][rb][ib])))
     drssi = a.reads["rssi_dbm"][ra][ia] - b.reads["rssi_dbm"][rb][ib]
     assert np.std(dphase) > 0.05 and np.std(drssi) > 0.5
+
+
+def test_3dloc_rooms_share_the_boxes_and_differ_in_their_reflectors() -> None:
+    a, b = simulate("3dloc-multipath", 3), simulate("3dloc-metal-wall", 3)
+    assert [i["position_m"] for i in a.truth["items"].values()] == [i["position_m"] for i in b.truth["items"].values()]
+    # the harsh room's wall and pole stand nearer the boxes: the reflections reach the tags stronger
+    def phase_spread(preset: str) -> float:
+        sim, clean = simulate(preset, 3, noiseless=True), simulate(preset, 3, noiseless=True, multipath=False)
+        # the same rounds, but fades drop different reads: compare each tag's reads at common times
+        d = []
+        for epc in sim.truth["tags"]:
+            ra, rb = sim.reads["epc"] == epc, clean.reads["epc"] == epc
+            _, ia, ib = np.intersect1d(sim.reads["t_s"][ra], clean.reads["t_s"][rb], return_indices=True)
+            d.append(np.angle(np.exp(1j * (sim.reads["phase_rad"][ra][ia] - clean.reads["phase_rad"][rb][ib]))))
+        return float(np.std(np.concatenate(d)))
+
+    assert phase_spread("3dloc-metal-wall") > phase_spread("3dloc-multipath") > 0.05

@@ -8,11 +8,11 @@ from dataclasses import dataclass
 
 import numpy as np
 from shelfscan.localize.api import NotLocated, Quality, ReadGroup, Sweep, TagEstimate
+from shelfscan.localize.search_region import SearchRegion, antenna_aperture, search_region
 
 from .likelihood import aggregate_reads, hologram_likelihood
 from .params import HologramParams
 from .peak import peak_covariance_m2, stencil_hessian
-from .region import SearchRegion, antenna_aperture, search_region
 from .search import coarse_to_fine
 from .segments import segments_from_lines, segments_from_sweeps, tabulated_objective
 

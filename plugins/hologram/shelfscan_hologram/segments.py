@@ -22,8 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from shelfscan.localize.api import Sweep
-
-from .region import SearchRegion
+from shelfscan.localize.search_region import SearchRegion
 
 
 @dataclass(frozen=True)

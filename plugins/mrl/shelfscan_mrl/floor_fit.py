@@ -111,6 +111,31 @@ def _relax(problems: FloorProblems, row_of: np.ndarray, origin_m: np.ndarray, ba
     return _Relaxed(*(np.concatenate(field) for field in zip(*parts)))
 
 
+def _segment_summer(segment_start: np.ndarray, n_columns: int):
+    """A function summing ``(P, n_columns, N)`` arrays over each row's segments into ``(P, n_columns, G)``.
+
+    One ``np.add.reduceat`` over the flattened array, at every (row, column, segment) start;
+    rows with fewer than ``G`` segments get zeros for the rest.
+    """
+    p, n = segment_start.shape
+    row, column = np.nonzero(segment_start)  # row-major: by row, then along the row
+    count = np.bincount(row, minlength=p)
+    n_segments = int(count.max())
+    rank = np.arange(row.size) - np.repeat(np.cumsum(count) - count, count)
+    block = row[:, None] * n_columns + np.arange(n_columns)  # (segments, n_columns): which (row, column)
+    starts = (block * n + column[:, None]).ravel()
+    order = np.argsort(starts)
+    starts = starts[order]
+    target = (block * n_segments + rank[:, None]).ravel()[order]
+
+    def summed(values: np.ndarray) -> np.ndarray:
+        out = np.zeros(p * n_columns * n_segments)
+        out[target] = np.add.reduceat(values.reshape(-1), starts)
+        return out.reshape(p, n_columns, n_segments)
+
+    return summed
+
+
 def _relax_block(problems: FloorProblems, origin_m: np.ndarray, basis: np.ndarray | None, params: np.ndarray,
                  floor_z_m: float, iterations: int, tolerance_m: float, max_step_m: float) -> _Relaxed:
     p, n = problems.theta_rad.shape
@@ -124,11 +149,10 @@ def _relax_block(problems: FloorProblems, origin_m: np.ndarray, basis: np.ndarra
     on_line = [(problems.line == line).astype(float) for line in range(n_lines)]
     # Profiling out each segment's free offset, with the residual as column 0 of the design:
     # sum_i w (c_i - mean_seg)(c_i - mean_seg)^T = sum_i w c_i c_i^T - sum_seg S S^T / W,
-    # S and W the weighted column sums and total weight of each segment, S by a product with the
-    # (read, segment) indicator. The profiled [cost, gradient; gradient, normal] comes in one piece.
-    segment = np.cumsum(problems.segment_start, axis=1) - 1
-    indicator = (segment[..., None] == np.arange(int(segment.max()) + 1)).astype(float)  # (P, N, G)
-    segment_weight = (weight[:, None, :] @ indicator)[:, 0]
+    # S and W the weighted column sums and total weight of each segment. The profiled
+    # [cost, gradient; gradient, normal] comes out in one piece.
+    segment_sums = _segment_summer(problems.segment_start, 1 + m)
+    segment_weight = _segment_summer(problems.segment_start, 1)(weight[:, None, :])[:, 0]
     inverse_weight = np.where(segment_weight > 0, 1.0 / np.where(segment_weight > 0, segment_weight, 1.0), 0.0)
     columns = np.empty((p, 1 + m, n))
 
@@ -155,7 +179,7 @@ def _relax_block(problems: FloorProblems, origin_m: np.ndarray, basis: np.ndarra
         for line in range(n_lines):
             np.multiply(d_gamma, on_line[line], out=columns[:, 1 + k + line])
         weighted = columns * weight[:, None, :]
-        sums = weighted @ indicator  # (P, 1 + m, G)
+        sums = segment_sums(weighted)  # (P, 1 + m, G)
         augmented = weighted @ columns.transpose(0, 2, 1) - (sums * inverse_weight[:, None, :]) @ sums.transpose(0, 2, 1)
         cost = augmented[:, 0, 0]
         better = (cost < best_cost) & ~converged

@@ -188,7 +188,8 @@ class _FloorRequest(NamedTuple):
     scan_direction: np.ndarray
 
 
-def _floor_request(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.ndarray) -> _FloorRequest | None:
+def _floor_request(profiles, position_m: np.ndarray, params: MrlParams,
+                   scan_direction: np.ndarray) -> _FloorRequest | None:
     """What the joint two-ray fit of both lines' reads needs, or None when it does not apply.
 
     Only for profiles of true phases (a pseudo-phase stitched across channels has lost the
@@ -211,7 +212,7 @@ def _floor_request(profiles, position_m: np.ndarray, params: MrlParams, e_h: np.
         np.concatenate([p.read_noise_rad[k] for p, k in zip(profiles, keep)]),
         np.concatenate([p.read_wavelength_m[k] for p, k in zip(profiles, keep)]),
         segment, np.concatenate([np.full(p.read_s_m[k].size, i) for i, (p, k) in enumerate(zip(profiles, keep))]),
-        np.asarray(position_m, dtype=float), np.asarray(e_h, dtype=float),
+        np.asarray(position_m, dtype=float), np.asarray(scan_direction, dtype=float),
     )
 
 
@@ -272,7 +273,10 @@ def _estimate_3d(best, epc: str, params: MrlParams, profiles=None) -> tuple[TagE
     if bool(stacked.clipped):
         quality = "poor"  # the two distances disagree by more than the lines' separation allows
     estimate = TagEstimate(epc, position_m, sigma_m, quality, fa.reads_used + fb.reads_used)
-    return estimate, _floor_request(profiles or [], position_m, params, e_h)
+    # the two-ray fit scans its starts along the direction in which this estimate is least certain
+    _, axes_yz = np.linalg.eigh(yz_cov_m2)
+    least_certain = axes_yz[0, 1] * side + axes_yz[1, 1] * e_h
+    return estimate, _floor_request(profiles or [], position_m, params, least_certain)
 
 
 def prepare_tag(data: PassData, groups: list[ReadGroup], params: MrlParams):

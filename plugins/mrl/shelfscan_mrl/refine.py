@@ -29,13 +29,6 @@ class Refined(NamedTuple):
     converged: bool
 
 
-def _segment_means(values: np.ndarray, weight: np.ndarray, first: np.ndarray, length: np.ndarray) -> np.ndarray:
-    """Weighted mean of each contiguous segment, repeated back onto its reads; ``values`` (n, c)."""
-    total = np.add.reduceat(weight, first)
-    sums = np.add.reduceat(values * weight[:, None], first, axis=0)
-    return np.repeat(sums / np.where(total > 0, total, 1.0)[:, None], length, axis=0)
-
-
 def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, wavelength_m: np.ndarray,
                 segment: np.ndarray, along_m: float, distance_m: float, iterations: int = 6) -> Refined:
     """Gauss-Newton fit of ``(x, rho)`` to the reads of one tag along one sweep.
@@ -48,8 +41,8 @@ def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, w
     along_m, distance_m : the starting point (the triad estimate).
     """
     first = np.flatnonzero(np.diff(segment, prepend=-1))
-    length = np.diff(np.append(first, segment.size))
     n_segments = first.size
+    index = np.repeat(np.arange(n_segments), np.diff(np.append(first, segment.size)))
     k_rad_per_m = 4.0 * np.pi / wavelength_m
     base_weight = 1.0 / sigma_rad**2
     weight = base_weight
@@ -57,19 +50,27 @@ def refine_line(s_m: np.ndarray, theta_rad: np.ndarray, sigma_rad: np.ndarray, w
     converged = False
     cost = np.inf
     normal = None
+    columns = np.empty((3, s_m.size))
     for _ in range(iterations):
         dx = s_m - x
         r_m = np.sqrt(dx**2 + rho**2)
-        # columns: residual, then d theta / d(x, rho) of the model, k * (-(s - x) / r, rho / r)
-        columns = np.column_stack([theta_rad - k_rad_per_m * r_m, -k_rad_per_m * dx / r_m, k_rad_per_m * rho / r_m])
-        # profiling out the per-segment offsets = removing each segment's weighted mean
-        columns -= _segment_means(columns, weight, first, length)
-        res, des = columns[:, 0], columns[:, 1:]
-        cost = float((weight * res**2).sum())
-        normal = des.T @ (des * weight[:, None])
-        gradient = des.T @ (weight * res)
-        # Huber weights for the next iteration, from this one's residuals
-        normalised = np.abs(res) / sigma_rad
+        k_over_r = k_rad_per_m / r_m
+        # rows: residual, then d theta / d(x, rho) of the model, k * (-(s - x) / r, rho / r)
+        np.subtract(theta_rad, k_rad_per_m * r_m, out=columns[0])
+        np.multiply(-dx, k_over_r, out=columns[1])
+        np.multiply(k_over_r, rho, out=columns[2])
+        # Profiling out the per-segment offsets (removing each segment's weighted mean) inside the
+        # normal equations: sum w (c - mean)(c - mean)^T = sum w c c^T - sum_seg S S^T / W, with S
+        # and W each segment's weighted sums; [cost, gradient; gradient, normal] in one piece.
+        weighted = columns * weight
+        sums = np.add.reduceat(weighted, first, axis=1)
+        total = np.add.reduceat(weight, first)
+        augmented = weighted @ columns.T - (sums / total) @ sums.T
+        cost = float(augmented[0, 0])
+        normal = augmented[1:, 1:]
+        gradient = augmented[1:, 0]
+        # Huber weights for the next iteration, from this one's profiled residuals
+        normalised = np.abs(columns[0] - (sums[0] / total)[index]) / sigma_rad
         weight = base_weight * np.where(normalised <= _HUBER_K, 1.0, _HUBER_K / np.maximum(normalised, 1e-12))
         try:
             step = np.linalg.solve(normal, gradient)

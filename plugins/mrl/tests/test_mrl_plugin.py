@@ -9,7 +9,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from mrl_synth import antenna_track, make_group, make_pass, make_sweep
 from shelfscan.localize.api import ItemLayout, PassData, TagLayout
-from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
+from shelfscan_mrl.plugin import MrlLocalizer, MrlParams, locate_tag, prepare_tag
 
 TAGS_2D = {"A": np.array([0.8, 0.9, 0.0]), "B": np.array([1.3, 0.6, 0.0]), "C": np.array([0.4, 1.4, 0.0])}
 TAGS_3D = {"A": np.array([0.8, 0.9, 0.35]), "B": np.array([1.3, 0.6, 0.7]), "C": np.array([1.0, 1.0, -0.1])}
@@ -105,6 +105,20 @@ def test_shifting_the_scene_and_its_floor_shifts_the_estimate():
                                       noise_rad=0.1, seed=5), floor_z_m=1.5))
     for epc in base:
         np.testing.assert_allclose(moved[epc], base[epc] + shift, atol=1e-5)
+
+
+def test_the_passes_one_batched_floor_fit_equals_fitting_each_tag_alone():
+    lifted = [s + np.array([0, 0, 0.6]) for s in STACK]  # antennas 0.6 and 1.3 m above the floor
+    tags = {k: v + np.array([0, 0, 0.6]) for k, v in TAGS_3D.items()}
+    data = make_pass(tags, lifted, noise_rad=0.1, seed=5)
+    params = MrlParams()
+    batched = _positions(MrlLocalizer().localize(data, params))
+    groups = {epc: [g for g in data.groups if g.epc == epc] for epc in tags}
+    for epc, position in batched.items():
+        alone = locate_tag(epc, *prepare_tag(data, groups[epc], params), params)
+        np.testing.assert_allclose(position, alone.position_m, atol=1e-9)
+    without = _positions(_run(data, floor_z_m=None))
+    assert any(np.linalg.norm(batched[epc] - without[epc]) > 1e-6 for epc in batched)  # the fit did run
 
 
 def test_reordering_the_reads_changes_nothing():

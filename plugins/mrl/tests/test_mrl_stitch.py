@@ -3,6 +3,7 @@
 import numpy as np
 from mrl_synth import antenna_track, make_group, make_sweep
 from shelfscan.localize.api import PassData
+from shelfscan_mrl.line_fix import LineSettings, prepare_line
 from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
 from shelfscan_mrl.stitch import stitch_dwells
 
@@ -36,3 +37,12 @@ def test_hopping_reader_is_located_by_stitching_and_not_per_channel():
     assert np.all(np.abs(tag.position_m - TAG_M)[:2] < 0.03)
     per_channel = MrlLocalizer().localize(data, MrlParams(hopping="per_channel"))
     assert not per_channel.tags and per_channel.not_located
+
+
+def test_only_a_profile_across_channels_is_a_stitched_pseudo_phase():
+    settings = LineSettings(hopping="stitch")
+    t_s, xyz, hopping = _hopping_group()
+    assert prepare_line(hopping, make_sweep(t_s, xyz), settings).stitched
+    # one channel: "stitching" joins nothing, the phases stay true phases (the floor fit may use them)
+    single = make_group("A", TAG_M, t_s, xyz, channels_hz=(920.625e6,))
+    assert not prepare_line(single, make_sweep(t_s, xyz), settings).stitched

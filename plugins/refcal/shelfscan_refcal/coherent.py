@@ -23,10 +23,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from shelfscan.localize.search_region import SearchRegion as Frame
+from shelfscan.localize.search_region import antenna_aperture, search_region
 
 from .reads import TagReads
-
-MAP_UP = np.array([0.0, 0.0, 1.0])
 
 
 @dataclass(frozen=True)
@@ -99,98 +99,23 @@ def coherence(model: Model, points_m: np.ndarray, chunk: int = 2_000_000) -> np.
     return out
 
 
-@dataclass(frozen=True)
-class Frame:
-    """``map = origin + local @ axes``; ``axes`` (d, 3): along track, [height,] depth (boresight side)."""
+def search_frame(reads: TagReads, *, min_3d_aperture_m: float, min_range_m: float, max_range_m: float,
+                 along_margin_m: float, cross_margin_m: float) -> tuple[Frame, float]:
+    """The search box for a tag (the core's, as the hologram's), and the along-track aperture (m) of its reads.
 
-    origin_m: np.ndarray
-    axes: np.ndarray
-    lower_m: np.ndarray
-    upper_m: np.ndarray
-    unresolved_axis: np.ndarray | None
-
-    @property
-    def dims(self) -> int:
-        return int(self.axes.shape[0])
-
-    def to_map(self, local_m: np.ndarray) -> np.ndarray:
-        return self.origin_m + np.asarray(local_m, float).reshape(-1, self.dims) @ self.axes
+    3D when the antenna positions spread at least ``min_3d_aperture_m`` across the track.
+    """
+    aperture = antenna_aperture(reads.xyz_m, reads.antenna)
+    dims = 3 if aperture.extent_m[1] >= min_3d_aperture_m else 2
+    frame = search_region(reads.xyz_m, reads.boresight, antenna=reads.antenna, dims=dims, min_range_m=min_range_m,
+                          max_range_m=max_range_m, along_margin_m=along_margin_m, cross_margin_m=cross_margin_m)
+    return frame, float(aperture.extent_m[0])
 
 
 def _principal(xyz: np.ndarray) -> tuple[np.ndarray, float]:
     c = xyz - xyz.mean(axis=0)
     _, _, vt = np.linalg.svd(c, full_matrices=False)
     return vt[0], float(np.ptp(c @ vt[0]))
-
-
-def _sweep_up(u: np.ndarray, boresight: np.ndarray) -> np.ndarray:
-    """``Sweep.up``: the unit vector perpendicular to ``u`` closest to map +z (vertical ``u``: horizontal, ``up x u`` on the boresight side)."""
-    if abs(u @ MAP_UP) < np.cos(np.deg2rad(20.0)):
-        up = MAP_UP - (MAP_UP @ u) * u
-        return up / np.linalg.norm(up)
-    b = boresight if np.all(np.isfinite(boresight)) else np.array([1.0, 0.0, 0.0])
-    b = b - (b @ MAP_UP) * MAP_UP
-    if np.linalg.norm(b) < 1e-9:
-        b = np.array([1.0, 0.0, 0.0])
-    up = np.cross(u, b)
-    up -= (up @ MAP_UP) * MAP_UP
-    up /= np.linalg.norm(up)
-    return up if np.cross(up, u) @ b >= 0 else -up
-
-
-def search_frame(reads: TagReads, *, min_3d_aperture_m: float, min_range_m: float, max_range_m: float,
-                 along_margin_m: float, cross_margin_m: float) -> tuple[Frame, float]:
-    """The search box for a tag, and the along-track aperture (m) of its reads.
-
-    The first axis is the principal axis of the antenna that moved furthest (so two stacked
-    antennas keep the track as first axis); 3D when the positions spread at least
-    ``min_3d_aperture_m`` across it.
-    """
-    xyz = reads.xyz_m
-    best, u1 = -1.0, np.array([1.0, 0.0, 0.0])
-    for a in np.unique(reads.antenna):
-        own = xyz[reads.antenna == a]
-        if own.shape[0] >= 2:
-            u, ext = _principal(own)
-            if ext > best:
-                best, u1 = ext, u
-    if u1 @ np.array([1.0, 1e-3, 1e-6]) < 0:  # a deterministic sign
-        u1 = -u1
-    mean = xyz.mean(axis=0)
-    c = xyz - mean
-    along = c @ u1
-    across = c - np.outer(along, u1)
-    _, sv, vt = np.linalg.svd(across, full_matrices=False)
-    u2 = vt[0] - (vt[0] @ u1) * u1
-    spread = float(np.ptp(across @ u2)) if np.linalg.norm(u2) > 1e-9 else 0.0
-    bore = reads.boresight
-    up = _sweep_up(u1, bore)
-    side = np.cross(up, u1)
-    has_bore = np.all(np.isfinite(bore))
-    if spread >= min_3d_aperture_m:
-        u2 = u2 / np.linalg.norm(u2)
-        if u2 @ up < 0:
-            u2 = -u2
-        n = np.cross(u1, u2)
-        ref = bore if has_bore and abs(n @ bore) > 1e-6 else side
-        if n @ ref < 0:
-            n = -n
-        axes = np.stack([u1, u2, n])
-        unresolved = None
-    else:
-        n = side if not has_bore or side @ bore >= 0 else -side
-        axes = np.stack([u1, n])
-        unresolved = up
-    local = c @ axes.T
-    d = axes.shape[0]
-    lower, upper = np.empty(d), np.empty(d)
-    lower[0], upper[0] = local[:, 0].min() - along_margin_m, local[:, 0].max() + along_margin_m
-    if d == 3:
-        lower[1], upper[1] = local[:, 1].min() - cross_margin_m, local[:, 1].max() + cross_margin_m
-    lower[-1], upper[-1] = local[:, -1].max() + min_range_m, local[:, -1].min() + max_range_m
-    if upper[-1] <= lower[-1]:
-        upper[-1] = lower[-1] + (max_range_m - min_range_m)
-    return Frame(mean, axes, lower, upper, unresolved), float(np.ptp(along))
 
 
 def _grid(lower: np.ndarray, upper: np.ndarray, steps: np.ndarray) -> list[np.ndarray]:

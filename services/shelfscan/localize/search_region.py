@@ -9,6 +9,9 @@ span a plane (two antennas at different heights, or a vertical sweep beside a ho
 position is resolved in 3D up to the mirror image across that plane, and the boresight picks the
 side. The depth range (``min_range_m`` .. ``max_range_m`` from the trajectory, on the boresight
 side) stands for the read range of a UHF antenna.
+
+Grid-search localizers (``hologram``, ``refcal``) share it, so that every plugin searches the
+same box for the same reads.
 """
 
 from __future__ import annotations
@@ -17,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from shelfscan.localize.sweeps import sweep_up
+
 MAP_UP = np.array([0.0, 0.0, 1.0])
-#: a direction within 20 degrees of map z counts as vertical (as ``Sweep.kind``)
-VERTICAL_COS = np.cos(np.deg2rad(20.0))
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,8 @@ def antenna_aperture(antenna_xyz_m: np.ndarray, antenna: np.ndarray | None = Non
         extent = float(np.ptp(own @ vt[0]))
         if extent > best_extent:
             best_extent, u1 = extent, vt[0]
+    if u1 @ np.array([1.0, 1e-3, 1e-6]) < 0:  # SVD's sign is arbitrary; the frame should not be
+        u1 = -u1
     centred = xyz - mean
     across = centred - np.outer(centred @ u1, u1)
     _, _, vt = np.linalg.svd(across, full_matrices=False)
@@ -93,36 +98,6 @@ def antenna_aperture(antenna_xyz_m: np.ndarray, antenna: np.ndarray | None = Non
     axes = np.stack([u1, u2, np.cross(u1, u2)])
     proj = centred @ axes.T
     return Aperture(mean_m=mean, axes=axes, extent_m=proj.max(axis=0) - proj.min(axis=0))
-
-
-def sweep_up(direction: np.ndarray, boresight: np.ndarray | None) -> np.ndarray:
-    """The sweep's ``up`` axis, as ``shelfscan.localize.api.Sweep`` defines it.
-
-    The unit vector perpendicular to ``direction`` closest to map ``+z``; for a vertical
-    direction, the horizontal unit vector perpendicular to both direction and boresight, oriented
-    so that ``up x direction`` points to the boresight side (any horizontal perpendicular when
-    the boresight is unknown).
-    """
-    u = np.asarray(direction, dtype=np.float64)
-    if abs(u @ MAP_UP) < VERTICAL_COS:
-        up = MAP_UP - (MAP_UP @ u) * u
-        return up / np.linalg.norm(up)
-    b = _horizontal(boresight)
-    if b is None:
-        b = _horizontal(np.array([1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 1.0, 0.0]))
-    up = np.cross(u, b)
-    up = up - (up @ MAP_UP) * MAP_UP
-    up /= np.linalg.norm(up)
-    # up x direction must point along the boresight: flip if it does not
-    return up if np.cross(up, u) @ b >= 0 else -up
-
-
-def _horizontal(v: np.ndarray | None) -> np.ndarray | None:
-    if v is None or not np.all(np.isfinite(v)):
-        return None
-    h = np.asarray(v, dtype=np.float64) - (np.asarray(v) @ MAP_UP) * MAP_UP
-    n = np.linalg.norm(h)
-    return h / n if n > 1e-9 else None
 
 
 def search_region(
@@ -159,7 +134,7 @@ def search_region(
     ap = antenna_aperture(antenna_xyz_m, antenna)
     u1 = ap.axes[0]
     b = None if boresight is None or not np.all(np.isfinite(boresight)) else np.asarray(boresight, dtype=np.float64)
-    up = sweep_up(u1, b)
+    up = sweep_up(u1, np.full(3, np.nan) if b is None else b)
     default_side = np.cross(up, u1)
     if dims == 2:
         depth_axis = default_side
@@ -168,7 +143,7 @@ def search_region(
         axes = np.stack([u1, depth_axis])
         unresolved = up
     else:
-        u2 = ap.axes[1]
+        u2 = ap.axes[1] if ap.axes[1] @ up >= 0 else -ap.axes[1]
         normal = np.cross(u1, u2)
         ref = b if b is not None and abs(normal @ b) > 1e-6 else default_side
         if normal @ ref < 0:
