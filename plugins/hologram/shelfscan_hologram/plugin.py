@@ -5,9 +5,9 @@ from __future__ import annotations
 from typing import ClassVar
 
 from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress, TagEstimate
+from shelfscan.localize.items import item_from_tags
 
 from . import __version__
-from .items import item_estimate
 from .locate import locate_tag
 from .params import HologramParams
 
@@ -16,7 +16,8 @@ class HologramLocalizer:
     """Per tag, the maximum of the coherent per-(antenna, channel) hologram over a search box.
 
     Tags are located independently (reference tags are not located); items from their tags,
-    without orientation. See ``likelihood`` for the model and ``region`` for what is 2D and 3D.
+    without orientation. See ``likelihood`` for the model and ``shelfscan.localize.search_region`` for what
+    is 2D and 3D.
     """
 
     name: ClassVar[str] = "hologram"
@@ -52,7 +53,7 @@ class HologramLocalizer:
             item = data.items[item_id]
             if not any(t.epc in by_epc for t in item.tags):
                 continue  # not read in this pass: nothing to say
-            outcome = item_estimate(item, located)
+            outcome = item_from_tags(item, located)
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:

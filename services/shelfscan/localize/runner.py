@@ -24,14 +24,14 @@ from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from shelfscan.errors import InputError, NotFoundError
-from shelfscan.localize.api import ItemEstimate, LocalizationResult, PassData, TagEstimate
+from shelfscan.localize.api import ItemEstimate, LocalizationResult, PassData
+from shelfscan.localize.items import item_from_tags
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import LoadedPlugin, PluginRegistry, installed, params_hash, validate_params
 
 AUTO = "auto"
 #: what ``auto`` runs, in turn, on the tags still not located
 AUTO_CHAIN = ("mrl", "hologram")
-_QUALITY_ORDER = {"good": 0, "fair": 1, "poor": 2}
 
 
 @dataclass
@@ -120,27 +120,14 @@ def _located_keys(run: PluginRun, data: PassData) -> set[str]:
 def derive_item_estimates(data: PassData, result: LocalizationResult) -> list[ItemEstimate]:
     """Item positions for items whose tags were located but that the plugin said nothing about.
 
-    Without an orientation a tag's offset cannot be rotated into ``map``, so the item is put at the
-    mean of its located tags and each offset's length is added to the uncertainty as a uniform
-    spread (``|offset|^2 / 3`` per axis). A single tag with no offset gives the tag's own estimate.
+    Placed as :func:`shelfscan.localize.items.item_from_tags` places them (no orientation).
     """
     # an item the plugin itself declared not located is left so (``auto`` may retry it elsewhere)
     have = {i.item_id for i in result.items} | {nl.key for nl in result.not_located if nl.kind == "item"}
-    by_item: dict[str, list[TagEstimate]] = {}
-    for t in result.tags:
-        item_id = data.tag_items.get(t.epc)
-        if item_id is not None and item_id not in have:
-            by_item.setdefault(item_id, []).append(t)
-    derived = []
-    for item_id, tags in sorted(by_item.items()):
-        layout = {t.epc: t for t in data.items[item_id].tags}
-        p = np.array([t.position_m for t in tags], dtype=float)
-        s2 = np.array([t.sigma_m for t in tags], dtype=float) ** 2
-        r2 = np.array([float(np.sum(layout[t.epc].offset_m ** 2)) for t in tags])
-        sigma = np.sqrt(s2.mean(axis=0) / len(tags) + r2.mean() / 3.0)
-        quality = max((t.quality for t in tags), key=_QUALITY_ORDER.__getitem__)
-        derived.append(ItemEstimate(item_id=item_id, position_m=p.mean(axis=0), sigma_m=sigma, quality=quality))
-    return derived
+    located = {t.epc: t for t in result.tags}
+    wanted = sorted({data.tag_items[epc] for epc in located if epc in data.tag_items} - have)
+    derived = [item_from_tags(data.items[item_id], located) for item_id in wanted]
+    return [d for d in derived if isinstance(d, ItemEstimate)]
 
 
 def localize_pass_data(

@@ -1,5 +1,9 @@
 """Item positions from located tags, for a method that estimates no orientation.
 
+Plugins that locate tags one by one (``mrl``, ``hologram``) and the runner, for items a plugin
+said nothing about, all place items this way, so an item's sigma means the same whichever of
+them placed it.
+
 A tag sits at ``c + R @ o_t`` (formats.md section 4), so the mean of an item's located tags is
 ``c + R @ mean(o_t)``: it is the centroid exactly when the offsets average to zero, and in any
 case it is off by ``|mean(o_t)|`` at most, whatever the unknown rotation ``R``. That bound is
@@ -18,7 +22,7 @@ _RANK: dict[Quality, int] = {"good": 0, "fair": 1, "poor": 2}
 CENTROID_BIAS_POOR_M = 0.05
 
 
-def item_estimate(item: ItemLayout, located: Mapping[str, TagEstimate]) -> ItemEstimate | NotLocated:
+def item_from_tags(item: ItemLayout, located: Mapping[str, TagEstimate]) -> ItemEstimate | NotLocated:
     """The item's centroid from whichever of its tags were located."""
     tags = [t for t in item.tags if t.epc in located]
     if not tags:

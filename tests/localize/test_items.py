@@ -1,0 +1,53 @@
+"""Items placed from their located tags without an orientation: the mean, and an honest sigma."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from shelfscan.localize.api import ItemLayout, NotLocated, TagEstimate, TagLayout
+from shelfscan.localize.items import item_from_tags
+
+
+def _item(offsets: list[tuple[float, float, float]]) -> ItemLayout:
+    tags = tuple(TagLayout(f"E{k}", "BOX", np.array(o, dtype=float), None, None, None) for k, o in enumerate(offsets))
+    return ItemLayout("BOX", None, None, None, tags)
+
+
+def _tag(k: int, position, sigma: float = 0.02, quality="good") -> TagEstimate:
+    return TagEstimate(f"E{k}", np.array(position, dtype=float), np.full(3, sigma), quality)
+
+
+def test_symmetric_tags_give_the_centroid_and_the_sigma_of_a_mean():
+    item = _item([(0.2, 0, 0), (-0.2, 0, 0)])
+    located = {"E0": _tag(0, (1.2, 2.0, 0.5)), "E1": _tag(1, (0.8, 2.0, 0.5), sigma=0.04)}
+    est = item_from_tags(item, located)
+    np.testing.assert_allclose(est.position_m, (1.0, 2.0, 0.5))
+    np.testing.assert_allclose(est.sigma_m, np.sqrt(0.02**2 + 0.04**2) / 2)  # offsets cancel: no bias
+    assert est.quality == "good"
+
+
+def test_one_tag_off_centre_adds_its_offset_and_is_poor_when_far():
+    item = _item([(0.0, 0.15, 0.0), (0.0, -0.15, 0.0)])
+    est = item_from_tags(item, {"E0": _tag(0, (1.0, 1.0, 1.0))})
+    np.testing.assert_allclose(est.position_m, (1.0, 1.0, 1.0))
+    np.testing.assert_allclose(est.sigma_m, np.hypot(0.02, 0.15))
+    assert est.quality == "poor"
+    near = item_from_tags(_item([(0.0, 0.03, 0.0)]), {"E0": _tag(0, (1.0, 1.0, 1.0), quality="fair")})
+    assert near.quality == "fair"  # within 5 cm: the tag's own quality
+
+
+def test_no_located_tag_is_not_located():
+    out = item_from_tags(_item([(0, 0, 0)]), {"E9": _tag(9, (0, 0, 0))})
+    assert isinstance(out, NotLocated) and out.kind == "item"
+
+
+@pytest.mark.parametrize("rotation_deg", [0.0, 90.0, 217.0])
+def test_the_sigma_bounds_the_error_whatever_the_rotation(rotation_deg):
+    a = np.deg2rad(rotation_deg)
+    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    offsets = [(0.225, -0.135, 0.0), (0.225, -0.045, 0.0), (0.225, 0.045, 0.0)]
+    centre = np.array([3.0, 1.0, 0.8])
+    located = {f"E{k}": _tag(k, centre + r @ np.array(o), sigma=0.0) for k, o in enumerate(offsets)}
+    est = item_from_tags(_item(offsets), located)
+    assert np.linalg.norm(est.position_m - centre) <= np.linalg.norm(est.sigma_m[:1]) + 1e-12
