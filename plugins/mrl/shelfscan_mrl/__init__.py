@@ -13,8 +13,9 @@ Mobile RFID-Augmented Robots*, IEEE TMC 20(4), 2021 ("the paper"). Modules, one 
 
 Beyond the paper (each documented where it lives): :mod:`.noise` (per-read phase noise from the
 profile), :mod:`.stitch` (dwells of a hopping reader joined into one range profile),
-:mod:`.refine` (least-squares polish of each line fix from all reads), :mod:`.floor` (3D: a
-joint fit with the floor's reflection in the phase model), :mod:`.odometry` (odometry
+:mod:`.refine` (least-squares polish of each line fix from all reads), :mod:`.floor` (3D: the
+two-ray phase model of the floor's reflection), :mod:`.floor_fit` (its joint, multi-start fit to
+both lines' phases, vectorised over the tags of a pass), :mod:`.odometry` (odometry
 distance-scale self-calibration; off by default).
 """
 

@@ -12,9 +12,11 @@ least certain (the height, for antennas stacked vertically): the floor's ripple 
 ~15-25 cm of tag height, and ``z = (rho_1^2 - rho_2^2 + h^2) / 2 h`` amplifies each line's
 ripple-biased distance so the stacked start can be tens of centimetres off. So the fit is
 multi-start (:func:`fit_two_ray_batch`): a scan of starting points along that direction, each
-relaxed with the scan coordinate held fixed, on a thinned set of reads; then the best few local
-minima of that profile are polished with every parameter free on all reads, and the lowest cost
-wins.
+relaxed with the scan coordinate held fixed, on a thinned set of reads; the best few local minima
+of that profile and the stacked estimate itself are polished with every parameter free; a distant
+minimum wins only when it fits clearly better than the local one (without a reflection to fit,
+``gamma`` and the position trade off and distant minima fit about as well as the truth); the
+winner is polished on all reads.
 """
 
 from __future__ import annotations
@@ -47,18 +49,20 @@ class FloorProblems(NamedTuple):
                              self.wavelength_m[index], self.line[index], self.segment_start[index], self.n_lines)
 
     def thinned(self, stride: int) -> FloorProblems:
-        """Every ``stride``-th read of each row; a segment whose first read is dropped starts at its next kept read."""
+        """Every ``stride``-th read of each row (a segment whose first read is dropped starts at its next one)."""
         if stride <= 1:
             return self
         seg = np.cumsum(self.segment_start, axis=1)[:, ::stride]
         start = np.ones_like(seg, dtype=bool)
         start[:, 1:] = seg[:, 1:] != seg[:, :-1]
-        return FloorProblems(self.antenna_xyz_m[:, ::stride], self.theta_rad[:, ::stride], self.weight[:, ::stride],
-                             self.wavelength_m[:, ::stride], self.line[:, ::stride], start, self.n_lines)
+        keep = np.s_[:, ::stride]
+        return FloorProblems(self.antenna_xyz_m[keep], self.theta_rad[keep], self.weight[keep],
+                             self.wavelength_m[keep], self.line[keep], start, self.n_lines)
 
 
 def stack_problems(antenna_xyz_m: list[np.ndarray], theta_rad: list[np.ndarray], sigma_rad: list[np.ndarray],
-                   wavelength_m: list[np.ndarray], segment: list[np.ndarray], line: list[np.ndarray]) -> FloorProblems:
+                   wavelength_m: list[np.ndarray], segment: list[np.ndarray],
+                   line: list[np.ndarray]) -> FloorProblems:
     """One problem per list entry: per-read arrays of one tag (``segment`` non-decreasing, contiguous).
 
     Rows are padded with copies of their last read at zero weight (in the last segment, so no
@@ -89,25 +93,27 @@ class _Relaxed(NamedTuple):
 
 
 def _relax(problems: FloorProblems, row_of: np.ndarray, origin_m: np.ndarray, basis: np.ndarray | None,
-           params: np.ndarray, floor_z_m: float, iterations: int, tolerance_m: float = 1e-4,
+           params: np.ndarray, floor_z_m: float, iterations: int, tolerance_m: float = 5e-4,
            max_step_m: float = 0.1, block_reads: int = 8192) -> _Relaxed:
     """Levenberg-Marquardt on ``T = origin + basis @ u`` and the lines' ``gamma``, for every row.
 
     Row ``r`` fits the reads of problem ``row_of[r]`` (several starts may share one problem's
-    reads); ``origin_m`` (P, 3); ``basis`` (P, 3, k) with orthonormal columns, or None for the map axes
-    (``k = 3``); ``params`` (P, k + n_lines) the start. A step that raises the cost is taken back
+    reads); ``origin_m`` (P, 3); ``basis`` (P, 3, k) with orthonormal columns, or None for the map
+    axes (``k = 3``); ``params`` (P, k + n_lines) the start. A step that raises the cost is taken back
     and retried with a larger damping (Marquardt's ``lambda diag(N)``); position steps are bounded
     to ``max_step_m`` and ``gamma`` steps to 0.2. Converged: the accepted point's next position
-    step is below ``tolerance_m``. Rows go through in blocks of about ``block_reads`` reads (small
-    temporaries stay in cache), and a block stops when all its rows have converged.
+    step is below ``tolerance_m`` (0.5 mm, a fraction of the fit's sigma). Rows go through in
+    blocks of about ``block_reads`` reads (small temporaries stay in cache), and a block stops when
+    all its rows have converged.
     """
     p, n = row_of.size, problems.theta_rad.shape[1]
     per_block = max(1, block_reads // n)
     parts = []
     for lo in range(0, p, per_block):
         rows = slice(lo, min(p, lo + per_block))
-        parts.append(_relax_block(problems.rows(row_of[rows]), origin_m[rows], None if basis is None else basis[rows],
-                                  params[rows], floor_z_m, iterations, tolerance_m, max_step_m))
+        block_basis = None if basis is None else basis[rows]
+        parts.append(_relax_block(problems.rows(row_of[rows]), origin_m[rows], block_basis, params[rows], floor_z_m,
+                                  iterations, tolerance_m, max_step_m))
     return _Relaxed(*(np.concatenate(field) for field in zip(*parts)))
 
 
@@ -180,7 +186,8 @@ def _relax_block(problems: FloorProblems, origin_m: np.ndarray, basis: np.ndarra
             np.multiply(d_gamma, on_line[line], out=columns[:, 1 + k + line])
         weighted = columns * weight[:, None, :]
         sums = segment_sums(weighted)  # (P, 1 + m, G)
-        augmented = weighted @ columns.transpose(0, 2, 1) - (sums * inverse_weight[:, None, :]) @ sums.transpose(0, 2, 1)
+        augmented = (weighted @ columns.transpose(0, 2, 1)
+                     - (sums * inverse_weight[:, None, :]) @ sums.transpose(0, 2, 1))
         cost = augmented[:, 0, 0]
         better = (cost < best_cost) & ~converged
         best_cost = np.where(better, cost, best_cost)
@@ -236,15 +243,21 @@ class FloorSearch:
     """How hard :func:`fit_two_ray_batch` looks for the lowest minimum (costs grow with each)."""
 
     #: starting points: offsets from the stacked estimate along the scan direction. Neighbouring
-    #: minima are 15-25 cm apart and a basin is about +-5 cm wide, so 4 cm steps land in every one;
-    #: +-0.48 m covers the stacked estimate's errors on the mrl-3d preset but for about 1 %.
-    scan_offsets_m: tuple[float, ...] = tuple(np.round(np.arange(-0.48, 0.481, 0.04), 3))
-    scan_stride: int = 4  # the scan sees every scan_stride-th read
+    #: minima are 15-25 cm apart and a basin is about +-5 cm wide, so 6 cm steps land in every one;
+    #: +-0.48 m covers the stacked estimate's errors on the mrl-3d preset but for about 2 %.
+    scan_offsets_m: tuple[float, ...] = tuple(np.round(np.arange(-0.48, 0.481, 0.06), 3))
+    scan_stride: int = 8  # the scan sees every scan_stride-th read (25 per line of 200)
     scan_iterations: int = 3  # relaxation of each scan point, its scan coordinate held fixed
-    candidates: int = 2  # lowest local minima of the scan profile polished with all parameters free
+    candidates: int = 3  # lowest local minima of the scan profile polished with all parameters free
     candidate_stride: int = 2
     candidate_iterations: int = 5
-    final_iterations: int = 8  # the best candidate, on every read
+    final_iterations: int = 8  # the chosen candidate, on every read
+    #: The local fit from the stacked estimate itself is always a candidate, and a scan candidate
+    #: replaces it only when it lowers the cost by this much (chi^2 units, times the reduced chi^2
+    #: when that is above 1). Without a floor reflection (gamma ~ 0) minima 10-25 cm away with a
+    #: large fitted gamma fit about as well as the truth (within ~4 on 200 reads); on the mrl-3d
+    #: preset a scan candidate that is right beats a wrong local fit by 15 or more.
+    home_margin: float = 9.0
 
 
 def fit_two_ray_batch(problems: FloorProblems, start_m: np.ndarray, scan_direction: np.ndarray, floor_z_m: float,
@@ -267,26 +280,37 @@ def fit_two_ray_batch(problems: FloorProblems, start_m: np.ndarray, scan_directi
     scan = _relax(problems.thinned(search.scan_stride), np.repeat(np.arange(t), s), origin_m, basis,
                   np.zeros((t * s, 2 + n_lines)), floor_z_m, search.scan_iterations)
 
-    m = search.candidates
-    chosen = (np.arange(t)[:, None] * s + profile_minima(scan.cost.reshape(t, s), m)).ravel()
+    # candidate 0 of each tag: the stacked estimate itself (gamma 0); then the scan's best minima
+    m = search.candidates + 1
+    chosen = (np.arange(t)[:, None] * s + profile_minima(scan.cost.reshape(t, s), m - 1)).ravel()
     scan_position_m = origin_m[chosen] + np.einsum("pik,pk->pi", basis[chosen], scan.params[chosen, :2])
-    candidates = np.concatenate([scan_position_m, scan.params[chosen, 2:]], axis=1)
-    polished = _relax(problems.thinned(search.candidate_stride), np.repeat(np.arange(t), m), np.zeros((t * m, 3)),
-                      None, candidates, floor_z_m, search.candidate_iterations)
-    best = np.arange(t) * m + np.argmin(polished.cost.reshape(t, m), axis=1)
+    home = np.concatenate([start_m, np.zeros((t, n_lines))], axis=1)[:, None, :]
+    found = np.concatenate([scan_position_m, scan.params[chosen, 2:]], axis=1).reshape(t, m - 1, 3 + n_lines)
+    candidates = np.concatenate([home, found], axis=1).reshape(t * m, 3 + n_lines)
+    thinned = problems.thinned(search.candidate_stride)
+    polished = _relax(thinned, np.repeat(np.arange(t), m), np.zeros((t * m, 3)), None, candidates, floor_z_m,
+                      search.candidate_iterations)
+    cost = polished.cost.reshape(t, m)
+    other = 1 + np.argmin(cost[:, 1:], axis=1)
+    margin = search.home_margin * np.maximum(1.0, cost[:, 0] / _dof(thinned))
+    pick = np.where(cost[np.arange(t), other] < cost[:, 0] - margin, other, 0)
 
-    final = _relax(problems, np.arange(t), np.zeros((t, 3)), None, polished.params[best], floor_z_m,
-                   search.final_iterations)
+    final = _relax(problems, np.arange(t), np.zeros((t, 3)), None, polished.params[np.arange(t) * m + pick],
+                   floor_z_m, search.final_iterations)
     with np.errstate(invalid="ignore"):
         try:
             covariance = np.linalg.inv(final.normal)[:, :3, :3]
         except np.linalg.LinAlgError:
             covariance = np.array([_safe_inverse(a)[:3, :3] for a in final.normal])
-    n_reads = (problems.weight > 0).sum(axis=1)
-    dof = np.maximum(n_reads - problems.segment_start.sum(axis=1) - (3 + n_lines), 1)
-    scale = np.maximum(1.0, final.cost / dof)
+    scale = np.maximum(1.0, final.cost / _dof(problems))
     return FloorFits(final.params[:, :3], covariance * scale[:, None, None], final.params[:, 3:], final.cost,
                      final.converged)
+
+
+def _dof(problems: FloorProblems) -> np.ndarray:
+    """Degrees of freedom of each row's fit: reads less segment offsets, position and gammas."""
+    n_reads = (problems.weight > 0).sum(axis=1)
+    return np.maximum(n_reads - problems.segment_start.sum(axis=1) - (3 + problems.n_lines), 1)
 
 
 def _safe_inverse(matrix: np.ndarray) -> np.ndarray:

@@ -226,7 +226,9 @@ def refine_on_floor(estimates: list[TagEstimate], requests: list[_FloorRequest],
     """
     if not requests:
         return list(estimates)
-    problems = stack_problems(*(list(field) for field in list(zip(*requests))[:6]))
+    problems = stack_problems([r.antenna_xyz_m for r in requests], [r.theta_rad for r in requests],
+                              [r.sigma_rad for r in requests], [r.wavelength_m for r in requests],
+                              [r.segment for r in requests], [r.line for r in requests])
     fits = fit_two_ray_batch(problems, np.array([r.start_m for r in requests]),
                              np.array([r.scan_direction for r in requests]), params.floor_z_m)
     refined = []

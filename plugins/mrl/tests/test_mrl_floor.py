@@ -82,6 +82,26 @@ def test_multi_start_finds_the_true_minimum_where_a_single_start_settles_in_a_ne
     assert multi.cost[0] < 0.5 * single.cost[0]
 
 
+def test_without_a_reflection_a_distant_minimum_must_fit_clearly_better_to_be_taken():
+    # free space, a 2 m sweep, five hopped channels: gamma and the position trade off, and minima
+    # several cm away (with a fitted gamma of ~0.1) fit about as well as the truth
+    n, channels_hz = 200, np.array([902.75e6, 910.25e6, 915.75e6, 921.25e6, 926.75e6])
+    tag = np.array([1.13, 1.09, 0.67])
+    line, channel = np.repeat([0, 1], n), np.tile(np.repeat(np.arange(5), n // 5), 2)
+    s = np.tile(np.linspace(0.0, 2.0, n).reshape(n // 5, 5).T.ravel(), 2)  # reads in channel order
+    xyz = np.column_stack([s, np.zeros(2 * n), np.where(line == 0, 0.5, 1.2)])
+    lam = 299_792_458.0 / channels_hz[channel]
+    segment = line * 5 + channel
+    rng = np.random.default_rng(47)
+    theta = (two_ray_phase_rad(xyz, tag, lam, np.zeros(2 * n), 0.0) + rng.uniform(-50, 50, 10)[segment]
+             + rng.normal(0, 0.1, 2 * n))
+    reads = (xyz, theta, np.full(2 * n, 0.1), lam, segment, line)
+    greedy = _fit(reads, tag, FloorSearch(home_margin=0.0))
+    assert np.abs(greedy.position_m[0] - tag).max() > 0.05
+    kept = _fit(reads, tag)
+    assert np.abs(kept.position_m[0] - tag).max() < 0.02
+
+
 def test_fit_ignores_each_segments_offset():
     tag = np.array([1.1, 1.3, 0.95])
     start = tag + np.array([0.01, 0.03, -0.05])
