@@ -24,6 +24,7 @@ from shelfscan.localize.api import (
     ReadGroup,
     TagEstimate,
 )
+from shelfscan.localize.items import item_from_tags
 
 from . import __version__
 from .floor_fit import fit_two_ray_batch, stack_problems
@@ -337,34 +338,6 @@ def locate_tag(epc: str, profiles: list[LineProfile], reasons: list[str], params
     return refine_on_floor([outcome], [request], params)[0]
 
 
-def item_estimates(data: PassData, tags: dict[str, TagEstimate]) -> tuple[list[ItemEstimate], list[NotLocated]]:
-    """Item positions from located tags, kept simple: the mean of the item's located tags.
-
-    With one tag at the item's centroid (``offset_m`` zero) the item is where its tag is. When a
-    located tag sits off the centroid and MRL knows nothing about orientation, the centroid may be
-    anywhere within the offset of that tag, so each axis' sigma gets half the item's dimension added
-    in quadrature (or the largest tag offset, when ``dims_m`` is unknown) - an orientation-free bound,
-    not a fit.
-    """
-    located, missing = [], []
-    for item_id, layout in sorted(data.items.items()):
-        found = [tags[t.epc] for t in layout.tags if t.epc in tags]
-        if not found:
-            missing.append(NotLocated(item_id, "none of the item's tags was located", kind="item"))
-            continue
-        position_m = np.mean([t.position_m for t in found], axis=0)
-        # The mean of n tag estimates: its variance is the mean variance over n.
-        var_m2 = np.mean([t.sigma_m**2 for t in found], axis=0) / len(found)
-        offsets_m = np.array([t.offset_m for t in layout.tags if t.epc in tags], dtype=float)
-        if np.any(np.abs(offsets_m) > 0):
-            half_m = (np.asarray(layout.dims_m, dtype=float) / 2.0 if layout.dims_m is not None
-                      else np.full(3, np.abs(offsets_m).max()))
-            var_m2 = var_m2 + half_m**2
-        worst = max(("good", "fair", "poor").index(t.quality) for t in found)
-        located.append(ItemEstimate(item_id, position_m, np.sqrt(var_m2), ("good", "fair", "poor")[worst]))
-    return located, missing
-
-
 class MrlLocalizer:
     """MRL phase triads: 2D from one antenna line, 3D from two parallel lines."""
 
@@ -405,6 +378,10 @@ class MrlLocalizer:
             estimates[k] = refined
         result.tags.extend(estimates)
         located = {estimate.epc: estimate for estimate in estimates}
-        result.items, missing_items = item_estimates(data, located)
-        result.not_located.extend(missing_items)
+        for _, layout in sorted(data.items.items()):
+            item = item_from_tags(layout, located)
+            if isinstance(item, ItemEstimate):
+                result.items.append(item)
+            else:
+                result.not_located.append(item)
         return result
