@@ -81,9 +81,7 @@ def _batch():
     return Batch({"t_s": np.zeros(3)}, ["E2"], np.zeros(3, dtype=np.int64))
 
 
-def _die(pid_file: str):
-    with open(pid_file, "w") as fh:
-        fh.write(str(os.getpid()))
+def _die():
     yield _batch()
     os.kill(os.getpid(), signal.SIGKILL)
     yield _batch()
@@ -99,9 +97,8 @@ def _gone(pid: int) -> bool:
         return fh.read().split(") ", 1)[1][0] == "Z"
 
 
-def test_a_child_that_dies_is_an_error_not_a_short_pass(tmp_path):
-    pid_file = tmp_path / "pid"
-    batches = parse_process.batches_in_child(_die, (str(pid_file),))
+def test_a_child_that_dies_is_an_error_not_a_short_pass():
+    batches = parse_process.batches_in_child(_die, ())
     assert len(next(batches)) == 3
     with pytest.raises(RuntimeError, match="ended unexpectedly"):
         next(batches)
