@@ -372,10 +372,12 @@ class MrlLocalizer:
                     requests.append(request)
                 estimates.append(outcome)
             if progress is not None:
-                progress(done, len(epcs))
+                progress(done, len(epcs) + 1)  # the floor fit below is the last step
         # one vectorised two-ray fit for every 3D tag of the pass
         for k, refined in zip(pending, refine_on_floor([estimates[k] for k in pending], requests, params)):
             estimates[k] = refined
+        if progress is not None:
+            progress(len(epcs) + 1, len(epcs) + 1)
         result.tags.extend(estimates)
         located = {estimate.epc: estimate for estimate in estimates}
         for _, layout in sorted(data.items.items()):

@@ -121,6 +121,15 @@ def test_the_passes_one_batched_floor_fit_equals_fitting_each_tag_alone():
     assert any(np.linalg.norm(batched[epc] - without[epc]) > 1e-6 for epc in batched)  # the fit did run
 
 
+def test_progress_counts_every_tag_then_the_floor_fit_and_ends_complete():
+    lifted = [s + np.array([0, 0, 0.6]) for s in STACK]
+    data = make_pass({k: v + np.array([0, 0, 0.6]) for k, v in TAGS_3D.items()}, lifted, noise_rad=0.1, seed=5)
+    calls = []
+    MrlLocalizer().localize(data, MrlParams(), progress=lambda done, total: calls.append((done, total)))
+    total = len(TAGS_3D) + 1
+    assert calls == [(k, total) for k in range(1, total + 1)]
+
+
 def test_reordering_the_reads_changes_nothing():
     data = make_pass(TAGS_3D, STACK, noise_rad=0.1, seed=7)
     rng = np.random.default_rng(0)
