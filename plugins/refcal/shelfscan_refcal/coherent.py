@@ -47,8 +47,10 @@ class Model:
         return int(self.base_rad.size - self.n_groups)
 
 
-def build_model(reads: TagReads, psi_rad: np.ndarray, cal_weight: np.ndarray, multiplier: int) -> Model:
-    """Groups for (L1): one per antenna for calibrated reads, one per (antenna, channel) otherwise.
+def build_model(reads: TagReads, psi_rad: np.ndarray, cal_weight: np.ndarray, multiplier: int,
+                tie_antennas: bool = False) -> Model:
+    """Groups for (L1): one per antenna for calibrated reads (one for all antennas with ``tie_antennas``,
+    when the calibration fixed the antennas' relative gauge), one per (antenna, channel) otherwise.
 
     A calibrated read's weight is scaled by the calibration's weight; singleton groups are dropped.
     """
@@ -56,7 +58,7 @@ def build_model(reads: TagReads, psi_rad: np.ndarray, cal_weight: np.ndarray, mu
     cw = cal_weight[a, c]
     calibrated = cw > 0
     n_ch = psi_rad.shape[1]
-    key = np.where(calibrated, a, psi_rad.shape[0] + a * n_ch + c)
+    key = np.where(calibrated, 0 if tie_antennas else a, psi_rad.shape[0] + a * n_ch + c)
     _, g, counts = np.unique(key, return_inverse=True, return_counts=True)
     keep = counts[g] >= 2
     _, g2 = np.unique(g[keep], return_inverse=True)

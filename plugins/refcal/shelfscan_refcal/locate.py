@@ -31,7 +31,7 @@ def locate_tag(reads: TagReads, offsets: Offsets, multiplier: int, params: Refca
     if aperture_m < params.min_aperture_m:
         return NotLocated(epc, f"the antenna moved only {aperture_m:.3f} m while reading this tag (needs "
                                f"{params.min_aperture_m} m): a stationary antenna cannot locate it")
-    model = build_model(reads, offsets.psi_rad, offsets.weight, multiplier)
+    model = build_model(reads, offsets.psi_rad, offsets.weight, multiplier, params.tie_antennas)
     if model.usable_reads < params.min_reads:
         calibrated = int(np.sum(offsets.weight[reads.antenna, reads.channel] > 0))
         if calibrated == 0:

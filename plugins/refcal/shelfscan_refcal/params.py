@@ -30,6 +30,20 @@ class RefcalParams(BaseModel):
         "instead of per channel: also absorbs slow odometry drift common to the tags in view",
     )
     visit_gap_s: float = Field(2.0, gt=0, description="a longer gap between reads of one carrier starts a new visit")
+    drift_correction: bool = Field(
+        False,
+        description="correct the reported trajectory by a smooth odometry drift (scale along, heading drift across) "
+        "fitted to the reference tags (trajectory.py); off by default: on aisle the reference tags' residuals are "
+        "multipath-dominated and do not see the few cm of drift (README)",
+    )
+    drift_max_rms_offset_m: float = Field(0.3, gt=0, description="drift correction only on one straight drive: "
+                                          "antenna positions within this RMS of a line")
+    tie_antennas: bool = Field(
+        False,
+        description="calibrate all antennas jointly (one offset per reference tag shared by the antennas), so that "
+        "a tag's calibrated reads through every antenna share one phase: the stacked antennas' vertical aperture "
+        "becomes coherent (experimental)",
+    )
     self_calibration: bool = Field(
         True,
         description="estimate the per-channel reader offsets from the target tags themselves for channels no "

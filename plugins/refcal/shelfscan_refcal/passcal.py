@@ -37,6 +37,8 @@ def reference_offsets(references: Sequence[tuple[TagReads, np.ndarray]], n_anten
                       multiplier: int, params: RefcalParams) -> Offsets:
     """Offsets from reference tags alone (source 1), then (C4) for the channels they missed (source 3)."""
     out = Offsets.empty(n_antennas, frequency_hz.size)
+    if params.tie_antennas:
+        return _tied_reference_offsets(references, n_antennas, frequency_hz, multiplier, params)
     for a in range(n_antennas):
         stacked = _stack([(r, p, 1.0) for r, p in references], a, multiplier)
         if stacked is None or stacked[0].size < params.min_reference_reads:
@@ -47,6 +49,29 @@ def reference_offsets(references: Sequence[tuple[TagReads, np.ndarray]], n_anten
         out.psi_rad[a, seen] = psi[seen]
         out.weight[a, seen] = 1.0
         out.source[a, seen] = 1
+    return fill_linear(out, frequency_hz, multiplier, params.max_cable_delay_s, params.linear_fill_min_coherence)
+
+
+def _tied_reference_offsets(references: Sequence[tuple[TagReads, np.ndarray]], n_antennas: int,
+                            frequency_hz: np.ndarray, multiplier: int, params: RefcalParams) -> Offsets:
+    """(C1) over all antennas at once, cells ``(a, c)`` and one ``beta`` per reference tag shared by the antennas.
+
+    This fixes the antennas' gauge constants relative to each other (the per-antenna constant of
+    (C1) becomes one per pass), so a tag's reads through different antennas can share one phase.
+    """
+    n_ch = frequency_hz.size
+    out = Offsets.empty(n_antennas, n_ch)
+    z, w, cell, src = [], [], [], []
+    for a in range(n_antennas):
+        stacked = _stack([(r, p, 1.0) for r, p in references], a, multiplier)
+        if stacked is None or stacked[0].size < params.min_reference_reads:
+            continue
+        z.append(stacked[0]); w.append(stacked[1]); cell.append(a * n_ch + stacked[2]); src.append(stacked[3])
+    if z:
+        psi, n_src, _ = solve_channel_offsets(np.concatenate(z), np.concatenate(w), np.concatenate(cell),
+                                              np.concatenate(src), n_antennas * n_ch)
+        psi, seen = psi.reshape(n_antennas, n_ch), (n_src > 0).reshape(n_antennas, n_ch)
+        out.psi_rad[seen], out.weight[seen], out.source[seen] = psi[seen], 1.0, 1
     return fill_linear(out, frequency_hz, multiplier, params.max_cable_delay_s, params.linear_fill_min_coherence)
 
 

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import numpy as np
@@ -14,6 +15,7 @@ from .locate import Located, locate_tag
 from .params import RefcalParams
 from .passcal import reference_consistency, reference_offsets, self_calibrated
 from .reads import ChannelMap, TagReads, pi_jump_fraction, tag_reads
+from .trajectory import drift_m, drive_frame, fit_drift, stack_references
 
 
 class RefcalLocalizer:
@@ -54,6 +56,8 @@ class RefcalLocalizer:
         reads = {e: tag_reads(e, by_epc.get(e, []), antenna_index, channel_index) for e in epcs}
         references = [(tag_reads(r.epc, by_epc[r.epc], antenna_index, channel_index), np.asarray(r.position_m, float))
                       for r in data.reference_tags if r.epc in by_epc]
+        if params.drift_correction and references:
+            reads, references = self._drift_corrected(reads, references, params)
         everything = list(reads.values()) + [r for r, _ in references]
         if params.pi_ambiguity == "auto":
             multiplier = 2 if pi_jump_fraction(everything) > params.flip_fraction else 1
@@ -89,6 +93,25 @@ class RefcalLocalizer:
             if progress is not None:
                 progress(done, len(epcs))
         return result
+
+    @staticmethod
+    def _drift_corrected(reads: dict[str, TagReads], references: list, params: RefcalParams):
+        """Every read's antenna position corrected by (D2) fitted to the reference tags (``trajectory``)."""
+        stacked = stack_references(references)
+        frame = drive_frame(np.vstack([r.xyz_m for r in reads.values() if r.n] + [stacked.xyz_m]),
+                            params.drift_max_rms_offset_m)
+        if frame is None:
+            return reads, references
+        # doubled phases whatever pi_ambiguity says: a flip must not pass for drift
+        fit = fit_drift(stacked, frame, 2, order_along=1, order_across=2)
+
+        def fix(r: TagReads) -> TagReads:
+            if not r.n:
+                return r
+            delta = drift_m(frame, frame.along_m(r.xyz_m), fit.coef_m, 1, 2)
+            return dataclasses.replace(r, xyz_m=r.xyz_m - delta)
+
+        return {e: fix(r) for e, r in reads.items()}, [(fix(r), p) for r, p in references]
 
     @staticmethod
     def _locate_all(reads: dict[str, TagReads], offsets: Offsets, multiplier: int,

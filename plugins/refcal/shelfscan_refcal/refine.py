@@ -9,7 +9,13 @@ Unknowns: the local position ``x`` (2 or 3 coordinates of the search frame) and 
 minimised with ``scipy.optimize.least_squares`` and a ``soft_l1`` loss (outlier reads: multipath
 fades, residual pi flips). The covariance is ``s^2 (J^T J)^-1`` with ``J`` from (F2) at the optimum
 and ``s^2`` the residuals' mean square (Gauss-Newton, Kay Sec. 15.3), of which the position block
-is mapped to ``map``.
+is mapped to ``map``. That covariance holds for independent residuals; multipath bends the phase
+of neighbouring reads alike, so it is inflated by the effective-sample-size factor of an AR(1)
+sequence with the lag-one correlation ``rho`` of each group's time-ordered residuals,
+
+    cov <- cov (1 + rho) / (1 - rho),   rho = sum_i e_i e_{i+1} / sum_i e_i^2  (same group)        (F3)
+
+(Bayley & Hammersley 1946; von Storch & Zwiers, *Statistical Analysis in Climate Research*, Eq. 17.14).
 """
 
 from __future__ import annotations
@@ -30,6 +36,18 @@ class Fit:
     coherence: float
     rms_rad: float
     local_m: np.ndarray
+    inflation: float = 1.0  # (F3)'s factor applied to the covariance
+
+
+def correlation_inflation(residual: np.ndarray, group: np.ndarray, max_rho: float = 0.98) -> float:
+    """(F3): ``(1 + rho) / (1 - rho)`` from consecutive residuals of one group (reads in time order per group)."""
+    r = np.asarray(residual, float)
+    same = np.diff(np.asarray(group)) == 0
+    den = float(np.sum(r ** 2))
+    if den <= 0 or not same.any():
+        return 1.0
+    rho = float(np.clip(np.sum((r[:-1] * r[1:])[same]) / den, 0.0, max_rho))
+    return (1.0 + rho) / (1.0 - rho)
 
 
 def _group_phases(model: Model, p: np.ndarray) -> np.ndarray:
@@ -74,8 +92,9 @@ def refine(model: Model, frame: Frame, start_local_m: np.ndarray, *, robust_scal
         cov_all = s2 * np.linalg.pinv(J.T @ J)
     except np.linalg.LinAlgError:
         cov_all = np.full((J.shape[1], J.shape[1]), np.inf)
-    cov_local = cov_all[:d_loc, :d_loc]
+    inflation = correlation_inflation(r, model.group)
+    cov_local = inflation * cov_all[:d_loc, :d_loc]
     cov_map = frame.axes.T @ cov_local @ frame.axes
     if frame.unresolved_axis is not None:
         cov_map = cov_map + unresolved_sigma_m ** 2 * np.outer(frame.unresolved_axis, frame.unresolved_axis)
-    return Fit(p, cov_map, float(coherence(model, p[None, :])[0]), float(np.sqrt(s2)), sol.x[:d_loc])
+    return Fit(p, cov_map, float(coherence(model, p[None, :])[0]), float(np.sqrt(s2)), sol.x[:d_loc], inflation)
