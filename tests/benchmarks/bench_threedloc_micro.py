@@ -124,12 +124,14 @@ def main(argv: list[str] | None = None) -> int:
         [f"--seeds={args.seeds}", f"--boxes={args.boxes}"])
     plugin = ThreeDLocLocalizer()
     configs = {
-        "suppression on (w = 15 cm)": ThreeDLocParams(),
-        "suppression off": ThreeDLocParams(suppression=False),
-        "suppression on, Eq. 8 as the paper (target array, no tag weights)": ThreeDLocParams(
-            fit_tags="target", tag_weighting="none"),
+        "suppression on (w = 15 cm), rigid phase refinement": ThreeDLocParams(),
+        "suppression off, rigid phase refinement": ThreeDLocParams(suppression=False),
+        "suppression on, Eq. 8's pose (refine=none)": ThreeDLocParams(refine="none"),
+        "suppression on, Eq. 8 as the paper (target array, no tag weights, refine=none)": ThreeDLocParams(
+            fit_tags="target", tag_weighting="none", refine="none"),
     }
-    window_configs = {w: ThreeDLocParams(window_m=w) for w in WINDOWS_M}
+    # Fig. 12 is about Algorithm 1's window: measured on Eq. 8's pose, before the refinement.
+    window_configs = {w: ThreeDLocParams(window_m=w, refine="none") for w in WINDOWS_M}
     rows_a, rows_b = [], []
     t0 = time.time()
     for preset in PRESETS:
@@ -178,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
         "|---|---|---|---|---|---|---|---|---|",
         *rows_a,
         "",
-        "(b) Window size of Algorithm 1 on the multipath presets (paper Fig. 12)",
+        "(b) Window size of Algorithm 1 on the multipath presets (paper Fig. 12), on Eq. 8's pose (refine=none)",
         "",
         "| preset | window (cm) | per tag, all | located | centroid | array centre | up axis | yaw |",
         "|---|---|---|---|---|---|---|---|",

@@ -15,8 +15,11 @@ wins), ``fit_tags="all"`` (Eq. 8 over every array tag of the item under the rigi
 only the target array's: the array facing the track anchors the pose when the target array faces
 away), ``tag_weighting="line_variance"`` (each tag's points in Eq. 8 scaled by the inverse variance
 of its own line's ``d0``, so profiles multipath bent count less) and the significance guards of
-Algorithm 1 (``min_relative_slope_deviation``, ``min_slope_sigmas``). Setting them to
-``False``/0/``"target"``/``"none"`` gives the paper's method as written.
+Algorithm 1 (``min_relative_slope_deviation``, ``min_slope_sigmas``), and ``refine="rigid_phase"``
+(after Eq. 8, the pose is refined by the coherent phase likelihood of all array tags' raw reads
+under the rigid layout, which also decides the flip states the heights leave open;
+``rigid_refine``). Setting them to ``False``/0/``"target"``/``"none"`` gives the paper's method as
+written.
 
 Documented fallbacks: a pass without a vertical or a horizontal sweep, an item without arrays, a flip
 state neither sweep decides, or no level array with two tags on the horizontal sweep give
@@ -55,6 +58,7 @@ from .arrays import (
     flip_matrix,
 )
 from .centroid import item_rotation, object_centroid, quaternion_xyzw, up_axis_of, yaw_of
+from .rigid_refine import RefinedPose, grid_peaks, item_rigid_reads, pose_frame, refine_item_pose
 from .sweeps import SweepSettings, TagLine, best_lines
 from .tag_weights import line_variance_weights
 
@@ -122,6 +126,32 @@ class ThreeDLocParams(BaseModel):
     )
     max_tag_weight_ratio: float = Field(100.0, ge=1, description="with line_variance, the largest ratio "
                                         "between two tags' weights")
+    refine: Literal["none", "rigid_phase"] = Field(
+        "rigid_phase", description="after Eq. 8: rigid_phase refines the pose by the coherent phase likelihood "
+        "of all array tags' reads under the rigid layout (rigid_refine.py, ours); it also decides the flip "
+        "states the heights leave open (none: the paper's pose)"
+    )
+    polarization_sign: Literal[-1, 0, 1] = Field(
+        1, description="rigid_phase: the round-trip polarisation phase 2 psi of each linear tag under the "
+        "circularly polarised antenna, from the layout's dipole axes (R5): +1 or -1 by the antenna's "
+        "handedness (+1 as the simulator's), 0 leaves it out"
+    )
+    refine_tilt: bool = Field(False, description="rigid_phase also fits two small tilts (6 pose parameters, not 4)")
+    refine_radius_m: float = Field(0.2, gt=0, description="rigid_phase: horizontal search half-width around the "
+                                   "Eq. 8 pose")
+    refine_height_m: float = Field(0.04, ge=0, description="rigid_phase: vertical search half-width")
+    refine_step_m: float = Field(0.03, gt=0, le=0.05, description="rigid_phase: grid spacing in translation "
+                                 "(below lambda/8: the likelihood repeats every lambda/2 in range)")
+    refine_yaw_range_deg: float = Field(180.0, ge=0, le=180, description="rigid_phase: yaw search half-width "
+                                        "(180: every heading; Eq. 8's rotation angle is often off by tens of degrees)")
+    refine_yaw_step_deg: float = Field(10.0, gt=0, description="rigid_phase: grid spacing in yaw")
+    refine_tilt_deg: float = Field(4.0, ge=0, description="rigid_phase with refine_tilt: tilt search half-width")
+    refine_coarse_read_step: int = Field(8, ge=1, description="rigid_phase: the grid uses every n-th read")
+    refine_min_sigma_m: float = Field(MIN_SIGMA_M, gt=0, description="rigid_phase: floor of the reported sigma")
+    flip_tie_likelihood: float = Field(
+        0.005, ge=0, description="rigid_phase: flip states whose refined likelihoods differ by less than this "
+        "are a tie (the item is not located)"
+    )
 
     def sweep_settings(self) -> SweepSettings:
         return SweepSettings(
@@ -206,7 +236,7 @@ class ThreeDLocLocalizer:
         item_ids = sorted(data.items)
         for k, item_id in enumerate(item_ids):
             item = data.items[item_id]
-            outcome = self._locate_item(item, vertical, horizontal, v_lines, h_lines, p)
+            outcome = self._locate_item(item, vertical, horizontal, v_lines, h_lines, p, data.groups)
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:
@@ -238,6 +268,7 @@ class ThreeDLocLocalizer:
         v_lines: dict[str, TagLine],
         h_lines: dict[str, TagLine],
         p: ThreeDLocParams,
+        groups: tuple = (),
     ) -> NotLocated | tuple[ItemEstimate, np.ndarray]:
         def fail(reason: str) -> NotLocated:
             return NotLocated(item.item_id, reason, kind="item")
@@ -287,28 +318,40 @@ class ThreeDLocLocalizer:
             (poses if not isinstance(pose, str) else reasons).append(pose)
         if not poses:
             return fail(reasons[0])
-        # The flip states the heights allow are told apart by how well each pose explains every tag's
-        # horizontal point set, not only the target array's (an extension of Sec. IV-C-1).
-        costs = np.array([pose["all_cost"] for pose in poses])
-        best = int(np.argmin(costs))
-        pose = poses[best]
-        if len(poses) > 1:
-            runner_up = np.min(np.delete(costs, best))
-            if runner_up < p.flip_tie_ratio * costs[best]:
-                return fail(
-                    f"neither the heights nor the horizontal sweep decide the flip state: up {pose['up']} "
-                    f"and {poses[int(np.argsort(costs)[1])]['up']} fit about equally"
-                )
-        rotation, fit = pose["rotation"], pose["fit"]
-        position = object_centroid(fit.center_xyz_m, pose["array_offset"], rotation)
+        if p.refine == "rigid_phase":
+            refined = self._refine_poses(tags, poses, groups, p)
+            if isinstance(refined, str):
+                return fail(refined)
+            pose, best_refined = refined
+            rotation = best_refined.rotation
+            position = best_refined.centroid_m
+            cov = best_refined.centroid_cov_m2
+            sigma = np.sqrt(np.diag(cov)) if np.all(np.isfinite(cov)) else np.full(3, np.nan)
+            sigma = np.where(np.isfinite(sigma), np.maximum(sigma, p.refine_min_sigma_m), 1.0)
+            fit = pose["fit"]
+        else:
+            # The flip states the heights allow are told apart by how well each pose explains every
+            # tag's horizontal point set, not only the target array's (an extension of Sec. IV-C-1).
+            costs = np.array([pose["all_cost"] for pose in poses])
+            best = int(np.argmin(costs))
+            pose = poses[best]
+            if len(poses) > 1:
+                runner_up = np.min(np.delete(costs, best))
+                if runner_up < p.flip_tie_ratio * costs[best]:
+                    return fail(
+                        f"neither the heights nor the horizontal sweep decide the flip state: up {pose['up']} "
+                        f"and {poses[int(np.argsort(costs)[1])]['up']} fit about equally"
+                    )
+            rotation, fit = pose["rotation"], pose["fit"]
+            position = object_centroid(fit.center_xyz_m, pose["array_offset"], rotation)
 
-        lever = np.linalg.norm((rotation @ pose["array_offset"])[:2])
-        sigma_xy = np.sqrt(fit.sigma_xy_m**2 + (lever * fit.sigma_alpha_rad) ** 2)
-        r_z = z_hat - position[2] - (offsets @ rotation.T)[:, 2]
-        r_z = r_z[np.abs(r_z) < p.height_outlier_m]
-        sigma_z = float(np.std(r_z) / np.sqrt(len(r_z))) if len(r_z) > 1 else np.nan
-        sigma = np.array([*sigma_xy, sigma_z])
-        sigma = np.where(np.isfinite(sigma), np.maximum(sigma, MIN_SIGMA_M), 1.0)
+            lever = np.linalg.norm((rotation @ pose["array_offset"])[:2])
+            sigma_xy = np.sqrt(fit.sigma_xy_m**2 + (lever * fit.sigma_alpha_rad) ** 2)
+            r_z = z_hat - position[2] - (offsets @ rotation.T)[:, 2]
+            r_z = r_z[np.abs(r_z) < p.height_outlier_m]
+            sigma_z = float(np.std(r_z) / np.sqrt(len(r_z))) if len(r_z) > 1 else np.nan
+            sigma = np.array([*sigma_xy, sigma_z])
+            sigma = np.where(np.isfinite(sigma), np.maximum(sigma, MIN_SIGMA_M), 1.0)
         quality = "good"
         if pose["n_used"] < pose["n_target"] or len(candidates) > 1 or pose["role"] != "side":
             quality = "fair"
@@ -316,6 +359,54 @@ class ThreeDLocLocalizer:
             quality = "poor"
         orientation = Orientation(quaternion_xyzw(rotation), yaw_of(rotation), up_axis_of(rotation))
         return ItemEstimate(item.item_id, position, sigma, quality, orientation), rotation
+
+    def _refine_poses(self, tags: list, poses: list[dict], groups: tuple,
+                      p: ThreeDLocParams) -> tuple[dict, RefinedPose] | str:
+        """Refine every flip state's Eq. 8 pose by the rigid phase likelihood (R3); keep the most likely.
+
+        The flip states the heights leave open are told apart by the same likelihood: a wrong flip
+        puts the tags on the wrong faces, and no yaw makes all of their phases agree.
+        """
+        reads = item_rigid_reads(groups, [t.epc for t in tags])
+        if reads.n == 0:
+            return "no phase reads of the item's array tags"
+        offsets = np.array([t.offset_m for t in tags])
+        axes = np.array([np.zeros(3) if t.axis is None else np.asarray(t.axis, dtype=float) for t in tags])
+        yaw = np.radians(p.refine_yaw_range_deg)
+        yaw_step = np.radians(p.refine_yaw_step_deg)
+        if p.refine_yaw_range_deg >= 180.0:
+            yaw = np.pi - yaw_step  # the full circle without counting +-pi twice
+        # Heights from the vertical sweep are good to a few cm (and tilts small): the grid spans
+        # the horizontal position and yaw only, the local searches all parameters within bounds.
+        half = [p.refine_radius_m, p.refine_radius_m, 0.0, yaw]
+        step = [p.refine_step_m, p.refine_step_m, p.refine_step_m, yaw_step]
+        bound = [p.refine_radius_m + 0.5 * p.refine_step_m] * 2 + [p.refine_height_m, np.pi]
+        if p.refine_tilt:
+            half += [0.0, 0.0]
+            step += [np.radians(1.0)] * 2
+            bound += [np.radians(p.refine_tilt_deg)] * 2
+        half, step, bound = np.array(half), np.array(step), np.array(bound)
+        frames, peaks, peak_values = [], [], []
+        for pose in poses:
+            start = object_centroid(pose["fit"].center_xyz_m, pose["array_offset"], pose["rotation"])
+            frame = pose_frame(start, pose["rotation"], offsets, axes)
+            pts, vals = grid_peaks(frame.pivot_m, frame.rel_m, reads, half, step, p.refine_coarse_read_step)
+            frames.append(frame)
+            peaks.append(pts)
+            peak_values.append(float(vals.max()) if vals.size else 0.0)
+        # The local searches cost most: only the two flip states the grid likes best get them.
+        keep = list(np.argsort(peak_values)[::-1][:2])
+        poses = [poses[k] for k in keep]
+        refined = [refine_item_pose(frames[k], reads, half, step, float(p.polarization_sign), starts=peaks[k],
+                                    bound_width=bound)
+                   for k in keep]
+        values = np.array([r.likelihood for r in refined])
+        order = np.argsort(values)[::-1]
+        if len(poses) > 1 and values[order[0]] - values[order[1]] < p.flip_tie_likelihood:
+            return (f"neither the heights nor the phase likelihood decide the flip state: up "
+                    f"{poses[order[0]]['up']} and {poses[order[1]]['up']} reach L = {values[order[0]]:.3f} "
+                    f"and {values[order[1]]:.3f}")
+        return poses[order[0]], refined[order[0]]
 
     def _pose_for_flip(
         self,

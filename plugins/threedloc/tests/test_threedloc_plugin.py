@@ -14,8 +14,12 @@ from plugins.threedloc.tests.threedloc_synth import make_pass
 UP_AXES = ("+x", "-x", "+y", "-y", "+z", "-z")
 
 
+#: threedloc_synth's phases follow Eq. 1 without the polarisation phase, so (R5) stays out here.
+SYNTH = {"polarization_sign": 0}
+
+
 def _run(data, **params):
-    return ThreeDLocLocalizer().localize(data, ThreeDLocParams(**params))
+    return ThreeDLocLocalizer().localize(data, ThreeDLocParams(**{**SYNTH, **params}))
 
 
 def _rotation_error_deg(q_xyzw, truth):

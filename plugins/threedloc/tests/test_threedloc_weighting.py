@@ -27,7 +27,8 @@ def _noisy_on_horizontal(data: PassData, epcs: set[str], sigma_rad: float, seed:
 
 
 def _centroid_error_m(data, truth, **params) -> float:
-    (item,) = ThreeDLocLocalizer().localize(data, ThreeDLocParams(**params)).items
+    # These are Eq. 8's extensions: measured on Eq. 8's pose, before any rigid phase refinement.
+    (item,) = ThreeDLocLocalizer().localize(data, ThreeDLocParams(**{"refine": "none", **params})).items
     return float(np.linalg.norm(item.position_m - truth["position_m"]))
 
 
