@@ -3,7 +3,9 @@
     /work/main/.venv/bin/python plugins/mrl/bench_speed.py [N_TAGS] [READS_PER_TAG] [PARAM=VALUE ...]
 
 Builds a two-antenna synthetic pass (the tests' generator), then times ``localize`` end to end,
-best of three runs. The target in the issue is at least 500,000 reads/s.
+best of three runs. The target in the issue is at least 500,000 reads/s. Beside it, the
+``hologram`` plugin (found through the plugin registry, when installed) is timed once on the
+first ``HOLOGRAM_TAGS`` tags of the same pass, which is enough for a rate and keeps the run short.
 """
 
 from __future__ import annotations
@@ -11,6 +13,7 @@ from __future__ import annotations
 import os
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")  # one core
@@ -20,7 +23,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent / "tests"))
 from mrl_synth import make_pass
+from shelfscan.localize.registry import installed
 from shelfscan_mrl.plugin import MrlLocalizer, MrlParams
+
+HOLOGRAM_TAGS = 10
 
 
 def main(n_tags: int = 200, reads_per_tag: int = 4000, **params: object) -> None:
@@ -44,6 +50,18 @@ def main(n_tags: int = 200, reads_per_tag: int = 4000, **params: object) -> None
         best_wall_s = min(best_wall_s, time.perf_counter() - wall)
     print(f"{n_reads} reads, {n_tags} tags, {len(result.tags)} located: best CPU {best_cpu_s:.3f} s "
           f"= {n_reads / best_cpu_s:,.0f} reads/s (wall {best_wall_s:.3f} s = {n_reads / best_wall_s:,.0f} reads/s)")
+    registry = installed()
+    if "hologram" in registry.plugins:
+        hologram = registry.get("hologram").cls()
+        some = set(sorted(tags)[:HOLOGRAM_TAGS])
+        subset = replace(data, groups=tuple(g for g in data.groups if g.epc in some))
+        subset_reads = sum(g.n for g in subset.groups)
+        cpu = time.process_time()
+        hologram.localize(subset, hologram.Params())
+        holo_cpu_s = time.process_time() - cpu
+        holo_rate = subset_reads / holo_cpu_s
+        print(f"hologram on {len(some)} of those tags ({subset_reads} reads): CPU {holo_cpu_s:.2f} s = "
+              f"{holo_rate:,.0f} reads/s; mrl / hologram = {n_reads / best_cpu_s / holo_rate:,.0f}")
 
 
 if __name__ == "__main__":
