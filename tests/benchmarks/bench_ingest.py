@@ -181,9 +181,8 @@ def _migrate(url: str) -> None:
 
 def _psql_ceiling(url: str, workdir: Path) -> dict:
     """``psql \\copy`` of the rows ingestion stored, from CSV, into the emptied table."""
-    from sqlalchemy.engine import make_url
-
     from shelfscan.ingest.pg_copy import COLUMNS
+    from sqlalchemy.engine import make_url
 
     u = make_url(url)
     psql = ["psql", "-X", "-q", "-h", u.host or "127.0.0.1", "-p", str(u.port or 5432), "-U", u.username or "postgres", u.database]

@@ -8,15 +8,15 @@ import time
 
 import numpy as np
 import pytest
-from sqlalchemy import func, select
-from sqlalchemy.orm import Session
-
 from shelfscan.config import get_settings
 from shelfscan.errors import InputError
 from shelfscan.ingest import parse_process
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.passes.models import Pass
 from shelfscan.passes.reads import load_reads
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
 from tests.ingest.passes import csv_lines, read_fields, write_csv, write_pass
 
 

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from shelfscan.localize.api import ItemLayout, NotLocated, TagEstimate, TagLayout
 from shelfscan.localize.items import item_from_tags
 

@@ -1,9 +1,9 @@
 """The search machinery on functions with known maxima: grid search, curvature, per-sweep tables."""
 
 import numpy as np
+from shelfscan.localize.search_region import search_region
 from shelfscan_hologram.likelihood import aggregate_reads, hologram_likelihood
 from shelfscan_hologram.peak import peak_covariance_m2, stencil_hessian
-from shelfscan.localize.search_region import search_region
 from shelfscan_hologram.search import box_grid, coarse_to_fine
 from shelfscan_hologram.segments import segments_from_lines, tabulated_objective
 

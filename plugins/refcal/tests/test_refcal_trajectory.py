@@ -1,12 +1,11 @@
 """The trajectory correction (D1)-(D3) recovers a known odometry error from noiseless reference-tag reads."""
 
 import numpy as np
+from refcal_synth import hopping_pass
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan_refcal.reads import ChannelMap, tag_reads
 from shelfscan_refcal.refine import correlation_inflation
 from shelfscan_refcal.trajectory import drift_m, drive_frame, fit_drift, stack_references
-
-from refcal_synth import hopping_pass
 
 
 def _references(reads, layout):

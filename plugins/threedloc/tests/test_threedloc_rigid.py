@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-from shelfscan_threedloc.arrays import flip_matrix
 from shelfscan_threedloc.array_fit import rot_z
+from shelfscan_threedloc.arrays import flip_matrix
 from shelfscan_threedloc.plugin import ThreeDLocLocalizer, ThreeDLocParams
 from shelfscan_threedloc.rigid_refine import (
     item_rigid_reads,

@@ -15,6 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 
 import numpy as np
+
 from shelfscan.localize.api import ItemEstimate, ItemLayout, NotLocated, Quality, TagEstimate
 
 _RANK: dict[Quality, int] = {"good": 0, "fair": 1, "poor": 2}
