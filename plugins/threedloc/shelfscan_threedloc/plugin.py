@@ -58,7 +58,15 @@ from .arrays import (
     flip_matrix,
 )
 from .centroid import item_rotation, object_centroid, quaternion_xyzw, up_axis_of, yaw_of
-from .rigid_refine import RefinedPose, grid_peaks, item_rigid_reads, pose_frame, refine_item_pose
+from .rigid_refine import (
+    RefinedPose,
+    grid_peaks,
+    item_rigid_reads,
+    nearest_lobe,
+    pose_frame,
+    refine_item_pose,
+    track_direction_xy,
+)
 from .sweeps import SweepSettings, TagLine, best_lines
 from .tag_weights import line_variance_weights
 
@@ -148,6 +156,16 @@ class ThreeDLocParams(BaseModel):
     refine_tilt_deg: float = Field(4.0, ge=0, description="rigid_phase with refine_tilt: tilt search half-width")
     refine_coarse_read_step: int = Field(8, ge=1, description="rigid_phase: the grid uses every n-th read")
     refine_min_sigma_m: float = Field(MIN_SIGMA_M, gt=0, description="rigid_phase: floor of the reported sigma")
+    refine_all_flips: bool = Field(
+        True, description="rigid_phase with verify_flip_on_horizontal: all six flip states are refined, not only "
+        "those within flip_candidate_ratio on the heights, and the phase likelihood decides (ours)")
+    refine_depth_search_m: float = Field(
+        0.6, ge=0, description="rigid_phase: also search the likelihood's lobes up to this far nearer the track "
+        "than the refined pose (grids every refine_radius_m), and keep the nearest lobe within "
+        "refine_depth_lobe_tolerance of the best ((R7), ours: a wall's images lie deeper than the box); 0 is off")
+    refine_depth_lobe_tolerance: float = Field(
+        0.03, ge=0, description="rigid_phase with refine_depth_search_m: a nearer lobe whose likelihood is within "
+        "this of the best is preferred")
     flip_tie_likelihood: float = Field(
         0.005, ge=0, description="rigid_phase: flip states whose refined likelihoods differ by less than this "
         "are a tie (the item is not located)"
@@ -311,9 +329,15 @@ class ThreeDLocLocalizer:
         for members in by_array.values():
             members.sort(key=lambda t: (t.index if t.index is not None else 0, t.epc))
 
+        tried = candidates
+        if p.refine == "rigid_phase" and p.verify_flip_on_horizontal and p.refine_all_flips:
+            # Multipath bends the vertical profiles enough that the true flip state can fall outside
+            # flip_candidate_ratio; the rigid likelihood tells all six apart (a wrong one puts tags on
+            # the wrong faces).
+            tried = [UP_AXES[k] for k in order]
         poses = []
         reasons = []
-        for up in candidates:
+        for up in tried:
             pose = self._pose_for_flip(item, by_array, up, heard, z_hat, vertical, v_lines, h_lines, p)
             (poses if not isinstance(pose, str) else reasons).append(pose)
         if not poses:
@@ -406,7 +430,30 @@ class ThreeDLocLocalizer:
             return (f"neither the heights nor the phase likelihood decide the flip state: up "
                     f"{poses[order[0]]['up']} and {poses[order[1]]['up']} reach L = {values[order[0]]:.3f} "
                     f"and {values[order[1]]:.3f}")
-        return poses[order[0]], refined[order[0]]
+        best = refined[order[0]]
+        if p.refine_depth_search_m > 0:
+            best = self._nearest_depth_lobe(best, offsets, axes, reads, half, step, bound, p)
+        return poses[order[0]], best
+
+    @staticmethod
+    def _nearest_depth_lobe(best: RefinedPose, offsets: np.ndarray, axes: np.ndarray, reads, half: np.ndarray,
+                            step: np.ndarray, bound: np.ndarray, p: ThreeDLocParams) -> RefinedPose:
+        """(R7): grids nearer the track than ``best``, refined; the nearest lobe within the tolerance wins."""
+        toward = track_direction_xy(best.centroid_m, reads.antenna_xyz_m)
+        if not np.any(toward):
+            return best
+        # A wall's image keeps the box's orientation: these grids span yaw only two steps either way.
+        half = half.copy()
+        half[3] = min(half[3], 2.0 * step[3])
+        lobes = [best]
+        for shift_m in np.arange(p.refine_radius_m, p.refine_depth_search_m + 1e-9, p.refine_radius_m):
+            frame = pose_frame(best.centroid_m + shift_m * toward, best.rotation, offsets, axes)
+            pts, _ = grid_peaks(frame.pivot_m, frame.rel_m, reads, half, step, p.refine_coarse_read_step)
+            lobes.append(refine_item_pose(frame, reads, half, step, float(p.polarization_sign), starts=pts,
+                                          bound_width=bound))
+        depth_m = np.array([-float(r.centroid_m @ toward) for r in lobes])
+        values = np.array([r.likelihood for r in lobes])
+        return lobes[nearest_lobe(depth_m, values, p.refine_depth_lobe_tolerance)]
 
     def _pose_for_flip(
         self,

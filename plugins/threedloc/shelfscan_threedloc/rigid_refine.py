@@ -34,6 +34,11 @@ groups, the AR(1) variance inflation
     Cov(theta) <- Cov(theta) * (1 + rho) / (1 - rho)                                   (R6)
 
 turns (R4) into the reported covariance (ours; in free space ``rho ~ 0`` and (R4) stands).
+
+A wall behind the box puts coherent images of it deeper than the box (a reflected path is longer),
+and under multipath an image's lobe of (R3) can beat the box's own by a few hundredths; the
+nearest-lobe rule (R7) of :func:`nearest_lobe` takes the lobe nearest the track among those within
+a tolerance of the best (ours).
 """
 
 from __future__ import annotations
@@ -537,3 +542,37 @@ def item_rigid_reads(groups, tag_epcs: list[str]) -> RigidReads:
         np.concatenate([g.phase_rad for g in mine]),
         antenna_up(np.concatenate([g.boresight_xyz for g in mine])),
     )
+
+
+def track_direction_xy(pivot_m: np.ndarray, antenna_xyz_m: np.ndarray) -> np.ndarray:
+    """Unit horizontal vector from ``pivot_m`` towards the nearest antenna position, shape ``(3,)`` (ours).
+
+    The depth axis of the nearest-lobe rule (R7): a box's distance from the track is its position
+    along minus this vector. Zero when no antenna is horizontally apart from the pivot.
+    """
+    a = np.asarray(antenna_xyz_m, dtype=float).reshape(-1, 3)
+    v = a - np.asarray(pivot_m, dtype=float)
+    v[:, 2] = 0.0
+    if v.shape[0] == 0:
+        return np.zeros(3)
+    nearest = v[int(np.argmin(np.linalg.norm(v, axis=1)))]
+    norm = float(np.linalg.norm(nearest))
+    return nearest / norm if norm > 1e-9 else np.zeros(3)
+
+
+def nearest_lobe(depth_m: np.ndarray, likelihood: np.ndarray, tolerance: float) -> int:
+    """Index of the lobe nearest the track among those within ``tolerance`` of the best likelihood (ours).
+
+    A wall behind the box adds coherent images of it *farther* from the track: a reflected path is
+    longer than the direct one, so an image lies deeper than the box, never nearer. Among the
+    local maxima ``k`` of (R3) with ``L_k >= max L - tolerance`` the shallowest one is taken:
+
+        k_hat = argmin_k { depth_k : L_k >= max_j L_j - tolerance }                    (R7)
+
+    ``depth_m`` (K,): each lobe's distance from the track; ``likelihood`` (K,): its ``L`` of (R3).
+    """
+    depth_m = np.asarray(depth_m, dtype=float)
+    likelihood = np.asarray(likelihood, dtype=float)
+    ok = likelihood >= np.max(likelihood) - float(tolerance)
+    candidates = np.flatnonzero(ok)
+    return int(candidates[np.argmin(depth_m[candidates])])

@@ -114,3 +114,34 @@ def test_polarization_phase_is_zero_for_an_aligned_dipole_and_pi_for_a_crossed_o
     assert np.cos(across_neg[0]) == pytest.approx(-1.0)
     unknown = polarization_phase_rad(np.zeros(4), pivot, rel, np.zeros((1, 3)), reads, 1.0)
     assert unknown[0] == 0.0
+
+
+def test_nearest_lobe_takes_the_shallowest_lobe_within_the_tolerance():
+    from shelfscan_threedloc.rigid_refine import nearest_lobe
+
+    depth_m = np.array([1.6, 1.3, 1.0, 1.9])
+    likelihood = np.array([0.85, 0.83, 0.70, 0.84])
+    assert nearest_lobe(depth_m, likelihood, 0.03) == 1  # 1.0 m is far below the best L
+    assert nearest_lobe(depth_m, likelihood, 0.0) == 0  # no tolerance: the most likely lobe
+    assert nearest_lobe(depth_m, likelihood, 0.2) == 2
+    order = np.array([3, 1, 0, 2])
+    assert order[nearest_lobe(depth_m[order], likelihood[order], 0.03)] == 1  # the order does not matter
+
+
+def test_track_direction_points_from_the_box_to_the_nearest_antenna_horizontally():
+    from shelfscan_threedloc.rigid_refine import track_direction_xy
+
+    antennas = np.column_stack([np.linspace(-1.0, 1.0, 21), np.zeros(21), np.full(21, 1.2)])
+    np.testing.assert_allclose(track_direction_xy(np.array([0.3, 1.4, 0.5]), antennas), [0.0, -1.0, 0.0],
+                               atol=1e-12)
+    np.testing.assert_allclose(track_direction_xy(np.array([0.3, -0.8, 0.5]), antennas), [0.0, 1.0, 0.0],
+                               atol=1e-12)
+    assert not np.any(track_direction_xy(np.array([0.0, 0.0, 0.0]), np.zeros((0, 3))))
+
+
+def test_depth_lobe_search_keeps_the_true_pose_when_nothing_nearer_fits():
+    data, truth = make_pass("+y", -1.3, noise_rad=0.1, seed=2)
+    params = ThreeDLocParams(polarization_sign=0, refine_depth_search_m=0.4)
+    (item,) = ThreeDLocLocalizer().localize(data, params).items
+    assert np.linalg.norm(item.position_m - truth["position_m"]) < 0.01
+    assert item.orientation.up_axis == "+y"
