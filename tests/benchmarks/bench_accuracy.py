@@ -1,7 +1,7 @@
 """Accuracy of every installed localization plugin on the simulator presets and on real reads.
 
     .venv/bin/python tests/benchmarks/bench_accuracy.py [--plugins mrl,hologram,3dloc]
-        [--presets mrl-2d,...] [--seeds N] [--boxes N] [--quick] [--no-write] [--blocks objects,...]
+        [--presets mrl-2d,...] [--seeds N] [--boxes N] [--first-seed N] [--quick] [--no-write] [--blocks objects,...]
 
 For each preset and seed it simulates a pass, builds the plugin input exactly as the service does
 (``shelfscan.localize.prepare.build_pass_data``), runs each plugin through the service's runner
@@ -339,6 +339,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                         "mrl-3d 3, aisle 1, others 2)")
     parser.add_argument("--boxes", type=int, default=20,
                         help="3DLoc presets: boxes in random orientations, one pass each (default 20)")
+    parser.add_argument("--first-seed", type=int, default=1,
+                        help="first simulator seed (default 1); e.g. 21 with --boxes 20 scores seeds the default run never sees")
     parser.add_argument("--quick", action="store_true", help="1 seed, 5 boxes, 2 AdaRF experiments")
     parser.add_argument("--no-write", action="store_true", help="print the tables, leave the docs alone")
     parser.add_argument("--blocks", default=",".join(BLOCKS),
@@ -365,7 +367,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     results: dict[str, dict[str, Score]] = {}
     for preset in presets:
         n = boxes if preset in OBJECT_PRESETS else seeds if seeds is not None else DEFAULT_SEEDS.get(preset, 2)
-        results[preset] = bench_preset(preset, range(1, n + 1), plugins, registry, {})
+        results[preset] = bench_preset(preset, range(args.first_seed, args.first_seed + n), plugins, registry, {})
     adarf = bench_adarf(plugins, registry, 2 if args.quick else None) if "adarf" in blocks_wanted else None
     elapsed = time.perf_counter() - started
 
