@@ -140,8 +140,9 @@ def locate_tag(
     else:
         dims = 3 if params.dims == "3d" else 2
     region = search_region(
-        usable.antenna_xyz_m, usable.boresight, antenna=usable.antenna, dims=dims, min_range_m=params.min_range_m,
-        max_range_m=params.max_range_m, along_margin_m=params.along_margin_m, cross_margin_m=params.cross_margin_m,
+        usable.antenna_xyz_m, usable.boresight, antenna=usable.antenna, aperture=aperture, dims=dims,
+        min_range_m=params.min_range_m, max_range_m=params.max_range_m, along_margin_m=params.along_margin_m,
+        cross_margin_m=params.cross_margin_m,
     )
     coarse_step_m = params.coarse_step_3d_m if dims == 3 else params.coarse_step_m
     # the peak is narrowest along the track, far wider across it (depth resolution is poor)

@@ -109,8 +109,9 @@ def search_frame(reads: TagReads, *, min_3d_aperture_m: float, min_range_m: floa
     """
     aperture = antenna_aperture(reads.xyz_m, reads.antenna)
     dims = 3 if aperture.extent_m[1] >= min_3d_aperture_m else 2
-    frame = search_region(reads.xyz_m, reads.boresight, antenna=reads.antenna, dims=dims, min_range_m=min_range_m,
-                          max_range_m=max_range_m, along_margin_m=along_margin_m, cross_margin_m=cross_margin_m)
+    frame = search_region(reads.xyz_m, reads.boresight, antenna=reads.antenna, aperture=aperture, dims=dims,
+                          min_range_m=min_range_m, max_range_m=max_range_m, along_margin_m=along_margin_m,
+                          cross_margin_m=cross_margin_m)
     return frame, float(aperture.extent_m[0])
 
 

@@ -105,6 +105,7 @@ def search_region(
     boresight: np.ndarray | None,
     *,
     antenna: np.ndarray | None = None,
+    aperture: Aperture | None = None,
     dims: int,
     min_range_m: float,
     max_range_m: float,
@@ -119,6 +120,9 @@ def search_region(
         Antenna positions of the tag's reads.
     antenna : (n,) int, optional
         Which antenna each position belongs to (see :func:`antenna_aperture`).
+    aperture : Aperture, optional
+        ``antenna_aperture(antenna_xyz_m, antenna)``, when the caller has it already (it decides
+        ``dims`` from it), so the SVDs are not done twice.
     boresight : (3,) float or None
         Mean antenna boresight; picks the side of the trajectory. Unknown (None or NaN): the side
         ``up x direction`` (2D) or the plane normal closest to it (3D); in 2D both sides give the
@@ -131,7 +135,7 @@ def search_region(
     cross_margin_m : float
         3D only: how far beyond the antennas' span on the second in-plane axis (height) to look.
     """
-    ap = antenna_aperture(antenna_xyz_m, antenna)
+    ap = aperture if aperture is not None else antenna_aperture(antenna_xyz_m, antenna)
     u1 = ap.axes[0]
     b = None if boresight is None or not np.all(np.isfinite(boresight)) else np.asarray(boresight, dtype=np.float64)
     up = sweep_up(u1, np.full(3, np.nan) if b is None else b)
