@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from shelfscan.localize.api import ItemLayout, NotLocated, TagEstimate, TagLayout
-from shelfscan.localize.items import item_from_tags
+from shelfscan.localize.items import item_from_tags, items_from_tags
 
 
 def _item(offsets: list[tuple[float, float, float]]) -> ItemLayout:
@@ -50,3 +50,12 @@ def test_the_sigma_bounds_the_error_whatever_the_rotation(rotation_deg):
     located = {f"E{k}": _tag(k, centre + r @ np.array(o), sigma=0.0) for k, o in enumerate(offsets)}
     est = item_from_tags(_item(offsets), located)
     assert np.linalg.norm(est.position_m - centre) <= np.linalg.norm(est.sigma_m[:1]) + 1e-12
+
+
+def test_items_from_tags_splits_placed_and_not_located_in_order():
+    first, second, third = (ItemLayout(i, None, None, None, (TagLayout(f"E-{i}", i, np.zeros(3), None, None, None),))
+                            for i in ("A", "B", "C"))
+    located = {"E-A": _tag(0, (1.0, 0.0, 0.0)), "E-C": _tag(2, (3.0, 0.0, 0.0))}
+    placed, missing = items_from_tags([third, second, first], located)
+    assert [p.item_id for p in placed] == ["C", "A"]
+    assert [(m.key, m.kind) for m in missing] == [("B", "item")]

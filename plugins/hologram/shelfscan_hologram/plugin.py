@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress, TagEstimate
-from shelfscan.localize.items import item_from_tags
+from shelfscan.localize.items import items_from_tags
 
 from . import __version__
 from .locate import locate_tag
@@ -49,13 +49,9 @@ class HologramLocalizer:
                 result.tags.append(outcome)
             if progress is not None:
                 progress(done, len(epcs))
-        for item_id in sorted(data.items):
-            item = data.items[item_id]
-            if not any(t.epc in by_epc for t in item.tags):
-                continue  # not read in this pass: nothing to say
-            outcome = item_from_tags(item, located)
-            if isinstance(outcome, NotLocated):
-                result.not_located.append(outcome)
-            else:
-                result.items.append(outcome)
+        # an item none of whose tags was read in this pass: nothing to say
+        read = (data.items[i] for i in sorted(data.items) if any(t.epc in by_epc for t in data.items[i].tags))
+        items, missing = items_from_tags(read, located)
+        result.items.extend(items)
+        result.not_located.extend(missing)
         return result

@@ -15,7 +15,6 @@ from typing import Literal, NamedTuple
 import numpy as np
 from pydantic import BaseModel, Field
 from shelfscan.localize.api import (
-    ItemEstimate,
     LocalizationResult,
     NotLocated,
     PassData,
@@ -24,7 +23,7 @@ from shelfscan.localize.api import (
     ReadGroup,
     TagEstimate,
 )
-from shelfscan.localize.items import item_from_tags
+from shelfscan.localize.items import items_from_tags
 
 from . import __version__
 from .floor_fit import fit_two_ray_batch, stack_problems
@@ -380,10 +379,7 @@ class MrlLocalizer:
             progress(len(epcs) + 1, len(epcs) + 1)
         result.tags.extend(estimates)
         located = {estimate.epc: estimate for estimate in estimates}
-        for _, layout in sorted(data.items.items()):
-            item = item_from_tags(layout, located)
-            if isinstance(item, ItemEstimate):
-                result.items.append(item)
-            else:
-                result.not_located.append(item)
+        items, missing = items_from_tags((layout for _, layout in sorted(data.items.items())), located)
+        result.items.extend(items)
+        result.not_located.extend(missing)
         return result

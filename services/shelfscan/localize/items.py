@@ -12,7 +12,7 @@ added to the sigma. A single-tag item is placed at its tag (the same bound: ``|o
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -37,3 +37,18 @@ def item_from_tags(item: ItemLayout, located: Mapping[str, TagEstimate]) -> Item
     worst = max((e.quality for e in est), key=_RANK.__getitem__)
     quality: Quality = "poor" if bias_m > CENTROID_BIAS_POOR_M else worst
     return ItemEstimate(item_id=item.item_id, position_m=position, sigma_m=sigma, quality=quality)
+
+
+def items_from_tags(
+    items: Iterable[ItemLayout], located: Mapping[str, TagEstimate]
+) -> tuple[list[ItemEstimate], list[NotLocated]]:
+    """:func:`item_from_tags` for each item, split into estimates and "not located", in the given order."""
+    placed: list[ItemEstimate] = []
+    missing: list[NotLocated] = []
+    for item in items:
+        outcome = item_from_tags(item, located)
+        if isinstance(outcome, NotLocated):
+            missing.append(outcome)
+        else:
+            placed.append(outcome)
+    return placed, missing

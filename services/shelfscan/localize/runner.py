@@ -25,7 +25,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.errors import InputError, NotFoundError
 from shelfscan.localize.api import ItemEstimate, LocalizationResult, PassData
-from shelfscan.localize.items import item_from_tags
+from shelfscan.localize.items import items_from_tags
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import LoadedPlugin, PluginRegistry, installed, params_hash, validate_params
 
@@ -126,8 +126,7 @@ def derive_item_estimates(data: PassData, result: LocalizationResult) -> list[It
     have = {i.item_id for i in result.items} | {nl.key for nl in result.not_located if nl.kind == "item"}
     located = {t.epc: t for t in result.tags}
     wanted = sorted({data.tag_items[epc] for epc in located if epc in data.tag_items} - have)
-    derived = [item_from_tags(data.items[item_id], located) for item_id in wanted]
-    return [d for d in derived if isinstance(d, ItemEstimate)]
+    return items_from_tags((data.items[item_id] for item_id in wanted), located)[0]
 
 
 def localize_pass_data(
