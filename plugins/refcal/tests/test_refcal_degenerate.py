@@ -1,7 +1,7 @@
 """Degenerate input gets an honest NotLocated with a reason, never an exception or a guess."""
 
 import numpy as np
-from shelfscan.localize.api import PassData, ReadGroup, empty_group
+from shelfscan.localize.api import PassData, empty_group
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.passes.table import take
 from shelfscan_refcal.plugin import RefcalLocalizer
