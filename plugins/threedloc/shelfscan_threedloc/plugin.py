@@ -448,9 +448,9 @@ class ThreeDLocLocalizer:
         lobes = [best]
         for shift_m in np.arange(p.refine_radius_m, p.refine_depth_search_m + 1e-9, p.refine_radius_m):
             frame = pose_frame(best.centroid_m + shift_m * toward, best.rotation, offsets, axes)
-            pts, _ = grid_peaks(frame.pivot_m, frame.rel_m, reads, half, step, p.refine_coarse_read_step)
-            lobes.append(refine_item_pose(frame, reads, half, step, float(p.polarization_sign), starts=pts,
-                                          bound_width=bound))
+            # no starts given: refine_item_pose runs the grid itself
+            lobes.append(refine_item_pose(frame, reads, half, step, float(p.polarization_sign),
+                                          coarse_read_step=p.refine_coarse_read_step, bound_width=bound))
         depth_m = np.array([-float(r.centroid_m @ toward) for r in lobes])
         values = np.array([r.likelihood for r in lobes])
         return lobes[nearest_lobe(depth_m, values, p.refine_depth_lobe_tolerance)]
