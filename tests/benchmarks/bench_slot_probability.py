@@ -44,6 +44,7 @@ from _report import replace_block
 from _seeds import parse_seeds
 from accuracy_data import adarf_passes
 from shelfscan.config import Settings
+from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import installed
@@ -68,6 +69,8 @@ class Scores:
     sources: Counter = field(default_factory=Counter)
     #: (truly misplaced, status) of the one-pass decision
     decisions: Counter = field(default_factory=Counter)
+    #: (seed, plugin, the pass's fitted error model)
+    models: list = field(default_factory=list)
 
     def add(self, probabilities: dict[str, float], p_none: float, true_slot: str) -> None:
         p = float(probabilities.get(true_slot, 0.0))
@@ -88,17 +91,38 @@ def site_of(slots: list[dict]) -> SiteSlots:
     )
 
 
-def per_pass(site: SiteSlots, item, assigned: int | None) -> tuple[dict[str, float], float, str]:  # type: ignore[no-untyped-def]
+def per_pass(  # type: ignore[no-untyped-def]
+    site: SiteSlots, item, assigned: int | None, model: ErrorModel = IDENTITY
+) -> tuple[dict[str, float], float, str]:
     if item.slot_probabilities is not None:
         given = {str(k): float(v) for k, v in item.slot_probabilities.items()}
         return given, max(0.0, 1.0 - sum(given.values())), "plugin"
     probabilities, p_none = derive_pass_probabilities(
-        site, np.asarray(item.position_m, float), np.asarray(item.sigma_m, float), assigned
+        site, np.asarray(item.position_m, float), np.asarray(item.sigma_m, float), assigned, model
     )
     return probabilities, p_none, "core"
 
 
-def bench_aisle(seeds: list[int], settings: Settings) -> Scores:
+def pass_model(site: SiteSlots, items, assigned_of: dict, index: dict) -> ErrorModel:  # type: ignore[no-untyped-def]
+    """The run's error model as the service fits it (``inventory.pass_error_models``): on the
+    items whose probabilities the core derives, against their assigned slots."""
+    rows = [
+        (it, index[assigned_of[it.item_id]])
+        for it in items
+        if it.slot_probabilities is None and index.get(assigned_of.get(it.item_id)) is not None
+    ]
+    if not rows:
+        return IDENTITY
+    slot = np.array([k for _, k in rows])
+    return fit_error_model(
+        np.array([it.position_m for it, _ in rows], float),
+        np.array([it.sigma_m for it, _ in rows], float),
+        site.min_m[slot],
+        site.max_m[slot],
+    )
+
+
+def bench_aisle(seeds: list[int], settings: Settings, error_models: bool = True) -> Scores:
     scores = Scores()
     registry = installed()
     for i, seed in enumerate(seeds):
@@ -111,12 +135,14 @@ def bench_aisle(seeds: list[int], settings: Settings) -> Scores:
         assigned_of = {it["item_id"]: it.get("slot_id") for it in sim.layout["items"]}
         misplaced = set(sim.truth["misplaced"])
         for run in outcome.runs:
+            model = pass_model(site, run.result.items, assigned_of, index) if error_models else IDENTITY
+            scores.models.append((seed, run.plugin.name, model))
             for item in run.result.items:
                 true_slot = sim.truth["items"].get(item.item_id, {}).get("slot_id")
                 if true_slot is None:
                     continue
                 assigned = index.get(assigned_of.get(item.item_id))
-                probabilities, p_none, source = per_pass(site, item, assigned)
+                probabilities, p_none, source = per_pass(site, item, assigned, model)
                 scores.add(probabilities, p_none, true_slot)
                 scores.sources[source] += 1
                 evidence = PassEvidence(
@@ -124,6 +150,7 @@ def bench_aisle(seeds: list[int], settings: Settings) -> Scores:
                     np.asarray(item.sigma_m, float),
                     probabilities if source == "plugin" else None,
                     p_none if source == "plugin" else None,
+                    model,
                 )
                 decision = decide_slot(
                     site,
@@ -223,17 +250,48 @@ def decision_table(s: Scores) -> list[str]:
     return lines
 
 
+def models_table(s: Scores) -> list[str]:
+    """The error models the aisle passes got (``inventory.error_model``), per plugin."""
+    if not s.models:
+        return []
+    out = [
+        "Error models fitted on the aisle passes (per pass and plugin: sigma scale s, share of lost "
+        "estimates eps, their spread t; identity where not fitted):",
+        "",
+        "| plugin | passes | s median (range) | eps median (range) | t median x / y / z (m) | items per fit |",
+        "|---|---|---|---|---|---|",
+    ]
+    for plugin in sorted({p for _, p, _ in s.models}):
+        ms = [m for _, p, m in s.models if p == plugin]
+        sc = np.array([m.sigma_scale for m in ms])
+        ep = np.array([m.p_outlier for m in ms])
+        ts = np.array([m.outlier_sigma_m for m in ms if m.p_outlier > 0]).reshape(-1, 3)
+        n = np.array([m.n_items for m in ms])
+        out.append(
+            f"| {plugin} | {len(ms)} | {np.median(sc):.2f} ({sc.min():.2f}-{sc.max():.2f}) | "
+            f"{np.median(ep):.2f} ({ep.min():.2f}-{ep.max():.2f}) | "
+            + (" / ".join(f"{v:.2f}" for v in np.median(ts, axis=0)) if ts.size else "-")
+            + f" | {int(np.median(n))} |"
+        )
+    return out
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--seeds", default="1-5", help="aisle seeds, e.g. 1-20 or 21-40")
     parser.add_argument("--label", default=None, help="docs block label (default: the seed range)")
     parser.add_argument("--no-adarf", action="store_true", help="skip the real AdaRF passes")
     parser.add_argument("--write", action="store_true", help="store the tables in docs/slot-decision.md")
+    parser.add_argument(
+        "--no-error-model",
+        action="store_true",
+        help="score the plugins' sigmas as they are, without the pass's fitted error model",
+    )
     args = parser.parse_args(argv)
     seeds = parse_seeds(args.seeds)
     settings = Settings()
     started = time.perf_counter()
-    aisle = bench_aisle(seeds, settings)
+    aisle = bench_aisle(seeds, settings, error_models=not args.no_error_model)
     adarf_dir = os.environ.get("SHELFSCAN_ADARF_DIR")
     adarf = None if args.no_adarf else bench_adarf(Path(adarf_dir) if adarf_dir else None)
     argv_text = " ".join(sys.argv[1:] if argv is None else argv)
@@ -267,6 +325,8 @@ def main(argv: list[str] | None = None) -> None:
         f"{settings.misplaced_below_p} / {settings.in_place_above_p}), item estimates by truth:",
         "",
         *decision_table(aisle),
+        "",
+        *models_table(aisle),
     ]
     body = "\n".join(lines)
     print(body)

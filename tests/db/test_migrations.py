@@ -4,10 +4,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from shelfscan.db.engine import create
-from shelfscan.db.migrate import current_revision, head_revision, upgrade
+from shelfscan.db.migrate import alembic_config, current_revision, head_revision, upgrade
 from shelfscan.models import Base
 from sqlalchemy import Engine, create_engine, inspect, text
 from sqlalchemy.engine import make_url
@@ -102,3 +103,35 @@ def test_slot_probabilities_upgrade_keeps_positions_and_leaves_their_decision_op
             text("SELECT misplaced, confidence, status, slot_probabilities FROM item_positions")
         ).one()
     assert (bool(row[0]), row[1], row[2], row[3]) == (True, 0.99, None, None)
+
+
+def test_error_model_upgrade_keeps_estimates_and_reads_them_as_the_plugins_word(empty_engine):
+    upgrade(empty_engine, "0003_pass_calibration")
+    with empty_engine.begin() as c:
+        c.execute(text("INSERT INTO sites (id, site_id, updated_at) VALUES (1, 'S', CURRENT_TIMESTAMP)"))
+        c.execute(text("INSERT INTO items (id, site_pk, item_id) VALUES (1, 1, 'I')"))
+        c.execute(
+            text(
+                "INSERT INTO passes (id, pass_id, source_sha256, source_name, source_format, reads_stored,"
+                " reads_rejected, rejected_reasons, tags_seen, status, created_at)"
+                " VALUES (1, 'P', 'sha', 'f.csv', 'csv', 0, 0, '{}', 0, 'stored', CURRENT_TIMESTAMP)"
+            )
+        )
+        c.execute(
+            text(
+                "INSERT INTO item_estimates (pass_pk, plugin, plugin_version, params_hash, item_pk, x_m, y_m,"
+                " z_m, sigma_x_m, sigma_y_m, sigma_z_m, quality, tags_used, created_at)"
+                " VALUES (1, 'hologram', '1', 'h', 1, 1, 2, 3, 0.1, 0.2, 0.3, 'fair', 1, CURRENT_TIMESTAMP)"
+            )
+        )
+    upgrade(empty_engine, "0004_estimate_error_model")
+    with empty_engine.connect() as c:
+        row = c.execute(
+            text("SELECT x_m, sigma_z_m, sigma_scale, p_outlier, outlier_sigma_z_m FROM item_estimates")
+        ).one()
+    assert tuple(row) == (1.0, 0.3, None, None, None)
+    command.downgrade(alembic_config(empty_engine), "0003_pass_calibration")
+    columns = {c["name"] for c in inspect(empty_engine).get_columns("item_estimates")}
+    assert not {"sigma_scale", "p_outlier", "outlier_sigma_x_m"} & columns
+    with empty_engine.connect() as c:
+        assert c.execute(text("SELECT count(*) FROM item_estimates")).scalar_one() == 1

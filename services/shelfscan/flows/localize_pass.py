@@ -20,6 +20,7 @@ from sqlalchemy.orm import Session
 from shelfscan.errors import InputError
 from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
+from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.calibration import summary
 from shelfscan.localize.prepare import build_pass_data
@@ -94,12 +95,15 @@ def run_localization(
                     it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
                 },
             )
+        # how far each plugin's sigmas held on this pass, before any slot decision uses them
+        error_models = fit_pass_error_models(session, pass_pk)
         # the fetch-location answer must change in the same transaction as the estimates behind it
         items_positioned = refresh_positions(session, pass_pk=pass_pk)
     return {
         "pass_id": pass_id,
         **outcome.summary(),
         "items_positioned": items_positioned,
+        "error_models": {plugin: model.as_dict() for plugin, model in error_models.items()},
         "calibration": summary(data.calibration) if data.calibration is not None else None,
     }
 

@@ -21,8 +21,9 @@ from shelfscan.db.base import utcnow
 from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate
 from shelfscan.inventory import geometry
-from shelfscan.inventory.fusion import best_per_key, fuse, variance_m2
+from shelfscan.inventory.fusion import best_per_key, fuse
 from shelfscan.inventory.models import ItemPosition
+from shelfscan.inventory.pass_error_models import stored_model
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.inventory.slot_fusion import MISPLACED
 from shelfscan.inventory.slot_table import load_slots
@@ -124,6 +125,7 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site) -> list[di
             np.array([est.x_m, est.y_m, est.z_m]),
             np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]),
             assigned,
+            stored_model(est),
         )
         out.append(
             {
@@ -166,13 +168,16 @@ def _position_row(
     settings: Settings,
     now: datetime,
 ) -> dict[str, Any]:
-    # One estimate per pass: the most certain one (plugins run on the same reads are not independent).
+    # One estimate per pass: the most certain one (plugins run on the same reads are not independent),
+    # by the spread its pass's error model says its errors really had.
     chosen = list(
-        best_per_key(group, key=lambda eo: eo[0].pass_pk, rank=lambda eo: -variance_m2(eo[0])).values()
+        best_per_key(
+            group, key=lambda eo: eo[0].pass_pk, rank=lambda eo: -float(np.sum(_sigma_m(eo[0]) ** 2))
+        ).values()
     )
     chosen.sort(key=lambda eo: (eo[1], eo[0].pass_pk))
     pos = np.array([[e.x_m, e.y_m, e.z_m] for e, _ in chosen])
-    sig = np.array([[e.sigma_x_m, e.sigma_y_m, e.sigma_z_m] for e, _ in chosen])
+    sig = np.array([_sigma_m(e) for e, _ in chosen])
     t_s = np.array([o.timestamp() if o else 0.0 for _, o in chosen])
     window_s = settings.fusion_window_h * 3600.0
     fused = fuse(pos, sig, t_s, window_s=window_s, k=settings.fusion_consistency_k)
@@ -245,12 +250,20 @@ def _position_row(
     }
 
 
+def _sigma_m(est: ItemEstimate) -> np.ndarray:
+    """The estimate's sigma as its pass's error model says its errors spread (the mixture's
+    standard deviation): what the fused position reports."""
+    return stored_model(est).total_sigma_m(np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]))
+
+
 def _evidence(est: ItemEstimate) -> PassEvidence:
-    """A stored estimate as slot evidence: the plugin's probabilities, or its Gaussian."""
+    """A stored estimate as slot evidence: the plugin's probabilities, or its Gaussian under its
+    pass's error model."""
     plugin_given = est.slot_probabilities_source == "plugin"
     return PassEvidence(
         position_m=np.array([est.x_m, est.y_m, est.z_m]),
         sigma_m=np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]),
         probabilities=est.slot_probabilities if plugin_given else None,
         p_no_slot=est.p_no_slot if plugin_given else None,
+        error_model=stored_model(est),
     )

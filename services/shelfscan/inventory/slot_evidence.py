@@ -2,8 +2,9 @@
 over them (the plugin's probabilities, or the core's from the position and sigma), the fused
 posterior and the outcome with its reason in words.
 
-The numerics are ``slot_probability`` (one pass, from a Gaussian) and ``slot_fusion`` (passes and
-the prior); this module only gathers the hypotheses and the words.
+The numerics are ``slot_probability`` (one pass, from a Gaussian), ``error_model`` (how far the
+pass's sigmas hold) and ``slot_fusion`` (passes and the prior); this module only gathers the
+hypotheses and the words.
 """
 
 from __future__ import annotations
@@ -15,7 +16,8 @@ from functools import cached_property
 import numpy as np
 from scipy.spatial import cKDTree
 
-from shelfscan.inventory import slot_fusion, slot_probability
+from shelfscan.inventory import error_model, slot_fusion, slot_probability
+from shelfscan.inventory.error_model import IDENTITY, ErrorModel
 
 #: Slots kept in a stored posterior besides the assigned one: those at least this probable.
 KEEP_P = 1e-6
@@ -91,6 +93,8 @@ class PassEvidence:
     #: From the plugin (slot id -> P, with ``p_no_slot`` the remainder); None: derive from the Gaussian.
     probabilities: Mapping[str, float] | None = None
     p_no_slot: float | None = None
+    #: How far this pass's sigmas hold (fitted on the pass's items); applies to the Gaussian only.
+    error_model: ErrorModel = IDENTITY
 
 
 @dataclass(frozen=True)
@@ -107,16 +111,22 @@ class SlotDecision:
 
 
 def derive_pass_probabilities(
-    site: SiteSlots, position_m: np.ndarray, sigma_m: np.ndarray, assigned: int | None
+    site: SiteSlots,
+    position_m: np.ndarray,
+    sigma_m: np.ndarray,
+    assigned: int | None,
+    model: ErrorModel = IDENTITY,
 ) -> tuple[dict[str, float], float]:
     """The core's per-pass slot probabilities for one estimate: over its candidates and the
-    assigned slot, with P(elsewhere) as the remainder (``slot_probability.slot_probabilities``),
-    rounded for storage (:func:`significant`)."""
-    idx = site.candidates(position_m, sigma_m)[0]
+    assigned slot, with P(elsewhere) as the remainder (``slot_probability.normalize_log`` of
+    ``error_model.slot_log_likelihoods``), rounded for storage (:func:`significant`)."""
+    idx = site.candidates(position_m, model.widest_sigma_m(sigma_m))[0]
     if assigned is not None and assigned not in idx:
         idx = np.sort(np.append(idx, assigned))
-    p, p_e = slot_probability.slot_probabilities(
-        position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3
+    p, p_e = slot_probability.normalize_log(
+        *error_model.slot_log_likelihoods(
+            position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3, model
+        )
     )
     return {site.slot_id[j]: significant(p[0, k]) for k, j in enumerate(idx)}, significant(p_e[0])
 
@@ -143,7 +153,8 @@ def decide_slot(
     hyp: set[int] = set() if assigned is None else {assigned}
     if derived:
         for idx in site.candidates(
-            np.array([p.position_m for p in derived]), np.array([p.sigma_m for p in derived])
+            np.array([p.position_m for p in derived]),
+            np.array([p.error_model.widest_sigma_m(p.sigma_m) for p in derived]),
         ):
             hyp.update(int(i) for i in idx)
     for p in passes:
@@ -154,8 +165,8 @@ def decide_slot(
     rows = []
     for p in passes:
         if p.probabilities is None:
-            log_l, log_e = slot_probability.slot_log_likelihoods(
-                p.position_m, p.sigma_m, site.min_m[order], site.max_m[order], site.volume_m3
+            log_l, log_e = error_model.slot_log_likelihoods(
+                p.position_m, p.sigma_m, site.min_m[order], site.max_m[order], site.volume_m3, p.error_model
             )
             rows.append(np.append(log_l[0], log_e[0]))
         else:

@@ -35,7 +35,7 @@ CANDIDATE_N_SIGMA = 6.0
 MIN_SIGMA_M = 1e-6
 
 
-def _log_interval_mass(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def log_interval_mass(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """``log(Phi(b) - Phi(a))`` for ``a <= b``, accurate far in either tail.
 
     An interval in the upper tail is mirrored into the lower one (``Phi(b) - Phi(a) =
@@ -63,7 +63,7 @@ def log_box_mass(
     sigma = np.maximum(np.asarray(sigma_m, dtype=float).reshape(-1, 1, 3), MIN_SIGMA_M)
     lo = np.asarray(box_min_m, dtype=float).reshape(1, -1, 3)
     hi = np.asarray(box_max_m, dtype=float).reshape(1, -1, 3)
-    return _log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma).sum(axis=2)
+    return log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma).sum(axis=2)
 
 
 def box_volume_m3(box_min_m: np.ndarray, box_max_m: np.ndarray) -> np.ndarray:

@@ -1,0 +1,191 @@
+"""How far one pass's sigmas can be trusted: a localizer's error model, fitted on the pass's own
+items against the plan.
+
+A plugin's sigma is a local statement (the curvature of its likelihood at the peak). Where
+multipath bends the phases alike for many reads, or the search settles on the wrong lobe, the
+error is larger than the sigma says, and a slot decision taken on that sigma is confidently wrong.
+Most items of a pass stand in their assigned slots (the site's misplacement prior says how many
+do not), so the pass itself shows how large the localizer's errors really were. The model (ours;
+empirical Bayes, one fit per pass and plugin):
+
+- the estimate ``mu`` of an item that stands in its slot box ``B`` (its centroid uniform in the
+  box) is either *held*, ``mu ~ N(x, diag((s sigma)^2))``, with probability ``1 - eps``, or *lost*
+  (a wrong lobe, an image path taken for the direct one), ``mu ~ N(x, diag((s sigma)^2 + t^2))``
+  with a spread ``t`` per axis (a straight track resolves along it far better than across),
+  with probability ``eps``;
+- every item of the pass is taken to stand in its assigned slot. The few that do not only widen
+  the fitted errors, which makes the decisions more cautious. The other choice, a misplaced
+  component in the fit, cannot be told apart from the localizer's own tails on one pass and lets
+  the fit explain those tails away as misplacements: a flag for every estimate the localizer lost.
+  A false flag sends someone to a shelf for nothing and teaches them to ignore the report; a
+  cautious "needs a look" is settled by the next pass.
+
+With the mass of a box under a Gaussian, ``M(B; mu, Sigma)`` (``slot_probability.log_box_mass``),
+the likelihood of item ``i`` is::
+
+    L_i(s, eps, t) = [(1 - eps) M(B_i; mu_i, s sigma_i) + eps M(B_i; mu_i, sqrt(s^2 sigma_i^2 + t^2))] / V_i   (E1)
+
+``(s, eps, t_x, t_y, t_z)`` maximise ``sum_i log L_i`` over a fixed grid (:data:`SCALES`,
+:data:`OUTLIER_SHARES`, :data:`OUTLIER_SIGMAS_M`); the grid spans what a localizer could do, from
+sigmas four times too pessimistic to sixteen times too optimistic and lost spreads from 0.1 m to
+3 m, and is not chosen from any data set.
+A pass with fewer than :data:`MIN_ITEMS` items in assigned slots keeps the plugin's word (the
+identity model).
+
+The fitted model then scores every slot of every estimate of the pass the same way
+(:func:`slot_log_likelihoods`): the slot's likelihood is the mixture of its held and lost masses.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from shelfscan.inventory import slot_probability
+
+SCALES = 2.0 ** (np.arange(-8, 17) / 4.0)
+OUTLIER_SHARES = np.array([0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9])
+OUTLIER_SIGMAS_M = np.array([0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
+#: fewer items in assigned slots than this and the fit says too little to overrule the plugin
+MIN_ITEMS = 30
+#: the fit uses at most this many items, evenly spread over the pass (enough for five numbers)
+MAX_FIT_ITEMS = 600
+
+
+@dataclass(frozen=True)
+class ErrorModel:
+    """``s``, ``eps`` and the per-axis ``t`` of (E1); the identity (the plugin's sigma as it is) by default."""
+
+    sigma_scale: float = 1.0
+    p_outlier: float = 0.0
+    outlier_sigma_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    #: items the fit used (0: not fitted)
+    n_items: int = 0
+
+    def held_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
+        return self.sigma_scale * np.asarray(sigma_m, dtype=float)
+
+    def lost_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
+        held = self.held_sigma_m(sigma_m)
+        return np.sqrt(held**2 + np.asarray(self.outlier_sigma_m, dtype=float) ** 2)
+
+    def widest_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
+        """The sigma that bounds both components: for finding candidate slots."""
+        return self.lost_sigma_m(sigma_m) if self.p_outlier > 0 else self.held_sigma_m(sigma_m)
+
+    def total_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
+        """The mixture's standard deviation per axis, ``sqrt((s sigma)^2 + eps t^2)``: what a
+        position reports as its sigma."""
+        held = self.held_sigma_m(sigma_m)
+        return np.sqrt(held**2 + self.p_outlier * np.asarray(self.outlier_sigma_m, dtype=float) ** 2)
+
+    def as_dict(self) -> dict[str, float | int | list[float]]:
+        return {
+            "sigma_scale": self.sigma_scale,
+            "p_outlier": self.p_outlier,
+            "outlier_sigma_m": list(self.outlier_sigma_m),
+            "items": self.n_items,
+        }
+
+
+IDENTITY = ErrorModel()
+
+
+def _log_axis_density(
+    position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
+) -> np.ndarray:
+    """Per item and axis, ``log`` of its own box's interval mass over the interval's length: ``(n, 3)``.
+
+    Summed over the axes this is ``log(M(B_i; mu_i, sigma_i) / V_i)``: the axes factorise.
+    """
+    lo = np.asarray(box_min_m, dtype=float)
+    hi = np.asarray(box_max_m, dtype=float)
+    sigma = np.maximum(np.asarray(sigma_m, dtype=float), slot_probability.MIN_SIGMA_M)
+    mu = np.asarray(position_m, dtype=float)
+    log_mass = slot_probability.log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma)
+    return log_mass - np.log(np.maximum(hi - lo, 1e-12))
+
+
+def fit_error_model(
+    position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
+) -> ErrorModel:
+    """``(s, eps, t_x, t_y, t_z)`` maximising ``sum_i log L_i`` of (E1) over the grid.
+
+    Parameters
+    ----------
+    position_m, sigma_m : (n, 3)
+        The pass's item estimates and the plugin's per-axis sigmas.
+    box_min_m, box_max_m : (n, 3)
+        Each item's assigned slot box.
+    """
+    mu = np.asarray(position_m, dtype=float).reshape(-1, 3)
+    n = mu.shape[0]
+    if n < MIN_ITEMS:
+        return IDENTITY
+    take = np.unique(np.linspace(0, n - 1, min(n, MAX_FIT_ITEMS)).round().astype(np.int64))
+    mu = mu[take]
+    sigma = np.asarray(sigma_m, dtype=float).reshape(-1, 3)[take]
+    lo = np.asarray(box_min_m, dtype=float).reshape(-1, 3)[take]
+    hi = np.asarray(box_max_m, dtype=float).reshape(-1, 3)[take]
+    n_s, n_t, n_e = SCALES.size, OUTLIER_SIGMAS_M.size, OUTLIER_SHARES.size
+    n = mu.shape[0]
+    held = np.stack([_log_axis_density(mu, s * sigma, lo, hi).sum(axis=1) for s in SCALES])  # (S, n)
+    # per axis and (s, t): (S, T, n, 3); a lost estimate's log density is the sum over axes
+    axis = np.stack(
+        [
+            np.stack(
+                [_log_axis_density(mu, np.sqrt((s * sigma) ** 2 + t**2), lo, hi) for t in OUTLIER_SIGMAS_M]
+            )
+            for s in SCALES
+        ]
+    )
+    best = (-np.inf, 0, 0, (0, 0, 0))
+    with np.errstate(divide="ignore"):
+        log_eps = np.log(OUTLIER_SHARES)[:, None, None, None]
+        log_keep = np.log1p(-OUTLIER_SHARES)[:, None, None, None]
+    for si in range(n_s):
+        # (T, T, T, n): every combination of the three axes' spreads
+        lost = (
+            axis[si, :, None, None, :, 0] + axis[si, None, :, None, :, 1] + axis[si, None, None, :, :, 2]
+        ).reshape(1, n_t**3, n)
+        for ei in range(n_e):
+            mixed = np.logaddexp(log_keep[ei, 0] + held[si][None, None, :], log_eps[ei, 0] + lost)
+            total = mixed.sum(axis=-1)[0]  # (E1) summed over items
+            k = int(np.argmax(total))
+            if total[k] > best[0]:
+                best = (float(total[k]), si, ei, np.unravel_index(k, (n_t, n_t, n_t)))
+    _, si, ei, ti = best
+    p_outlier = float(OUTLIER_SHARES[ei])
+    t = tuple(float(OUTLIER_SIGMAS_M[j]) for j in ti) if p_outlier > 0 else (0.0, 0.0, 0.0)
+    return ErrorModel(
+        sigma_scale=float(SCALES[si]),
+        p_outlier=p_outlier,
+        outlier_sigma_m=t,
+        n_items=int(position_m.shape[0]),
+    )
+
+
+def slot_log_likelihoods(
+    position_m: np.ndarray,
+    sigma_m: np.ndarray,
+    box_min_m: np.ndarray,
+    box_max_m: np.ndarray,
+    site_volume_m3: float,
+    model: ErrorModel = IDENTITY,
+) -> tuple[np.ndarray, np.ndarray]:
+    """``slot_probability.slot_log_likelihoods`` under ``model``: per slot and for "elsewhere",
+    ``(1 - eps) L_held + eps L_lost`` (module docstring)."""
+    held = slot_probability.slot_log_likelihoods(
+        position_m, model.held_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
+    )
+    if model.p_outlier <= 0:
+        return held
+    lost = slot_probability.slot_log_likelihoods(
+        position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
+    )
+    w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
+    return (
+        np.logaddexp(w_held + held[0], w_lost + lost[0]),
+        np.logaddexp(w_held + held[1], w_lost + lost[1]),
+    )

@@ -1,0 +1,141 @@
+"""A pass's error model through the database: fitted on the stored estimates, kept on them, and
+used by the positions and slot decisions refreshed from them (on the configured backend)."""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+
+import numpy as np
+import pytest
+import shelfscan.models  # noqa: F401
+from shelfscan.db.engine import create, session_scope
+from shelfscan.estimates.models import ItemEstimate as ItemRow
+from shelfscan.estimates.service import replace_results
+from shelfscan.inventory.models import ItemPosition
+from shelfscan.inventory.pass_error_models import fit_pass_error_models
+from shelfscan.inventory.positions import refresh_positions
+from shelfscan.localize.api import ItemEstimate
+from shelfscan.passes.models import Pass
+from shelfscan.sites.models import Item, Site, Slot
+from sqlalchemy import select
+
+BAYS, LEVELS = 10, 4
+SIZE_M = np.array([1.0, 0.5, 0.45])
+N_ITEMS = 120
+CLAIMED_SIGMA_M = np.array([0.03, 0.05, 0.04])
+
+
+@pytest.fixture
+def stored(db_url):  # type: ignore[no-untyped-def]
+    """A rack of 40 slots, 120 items in their slots, one pass whose ``hologram`` estimates are off
+    by 3x their claimed sigma, and a 30 % share lost by about half a metre per axis; of the last two
+    items, one is seen one bay (1 m) from its slot, the other four bays, both with a small sigma. A
+    second plugin gives its own slot probabilities."""
+    rng = np.random.default_rng(7)
+    engine = create(db_url)
+    with session_scope(engine) as s:
+        site = Site(site_id="EM-site")
+        s.add(site)
+        s.flush()
+        slots = []
+        for b in range(BAYS):
+            for lv in range(LEVELS):
+                lo = np.array([b, 0.0, lv]) * SIZE_M
+                hi = lo + SIZE_M
+                slots.append(
+                    Slot(
+                        site_pk=site.id,
+                        slot_id=f"EM-{b}-{lv}",
+                        min_x_m=lo[0],
+                        min_y_m=lo[1],
+                        min_z_m=lo[2],
+                        max_x_m=hi[0],
+                        max_y_m=hi[1],
+                        max_z_m=hi[2],
+                    )
+                )
+        s.add_all(slots)
+        s.flush()
+        which = rng.integers(0, len(slots), N_ITEMS)
+        which[-2:] = 2 * LEVELS + 1  # bay 2, level 1: four bays of rack on its right
+        items = [
+            Item(site_pk=site.id, item_id=f"EM-{i:03d}", slot_pk=slots[k].id) for i, k in enumerate(which)
+        ]
+        s.add_all(items)
+        s.flush()
+        p = Pass(
+            pass_id="EM-P1",
+            source_sha256="e" * 64,
+            source_name="em.csv",
+            source_format="csv",
+            started_at=datetime(2026, 12, 13, 2, 0, tzinfo=UTC),
+        )
+        s.add(p)
+        s.flush()
+        estimates = []
+        for i, k in enumerate(which):
+            lo = np.array([slots[k].min_x_m, slots[k].min_y_m, slots[k].min_z_m])
+            x = lo + rng.uniform(size=3) * SIZE_M
+            mu = x + rng.normal(size=3) * 3.0 * CLAIMED_SIGMA_M
+            if rng.uniform() < 0.3:
+                mu = mu + rng.normal(size=3) * 0.5
+            if i >= N_ITEMS - 2:
+                mu = lo + SIZE_M / 2 + np.array([1.0 if i == N_ITEMS - 1 else 4.0, 0.0, 0.0])
+            estimates.append(ItemEstimate(items[i].item_id, mu, CLAIMED_SIGMA_M.copy(), "fair"))
+        common = dict(pass_pk=p.id, plugin_version="1", params_hash="h", tags=[])
+        replace_results(s, plugin="hologram", items=estimates, **common)
+        own = [
+            ItemEstimate(
+                items[0].item_id,
+                estimates[0].position_m,
+                CLAIMED_SIGMA_M,
+                "fair",
+                slot_probabilities={slots[0].slot_id: 0.9},
+            )
+        ]
+        replace_results(s, plugin="shelfml", items=own, **common)
+        models = fit_pass_error_models(s, p.id)
+        refresh_positions(s, pass_pk=p.id)
+        pass_pk = p.id
+    yield engine, pass_pk, models, (items[-1].id, items[-2].id)
+    engine.dispose()
+
+
+def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> None:  # type: ignore[no-untyped-def]
+    engine, pass_pk, models, _ = stored
+    assert set(models) == {"hologram"}  # shelfml gave its own probabilities: its word stands
+    m = models["hologram"]
+    assert m.n_items == N_ITEMS
+    assert 2.0 <= m.sigma_scale <= 4.8
+    assert 0.1 <= m.p_outlier <= 0.5
+    with session_scope(engine) as s:
+        rows = s.scalars(select(ItemRow).where(ItemRow.pass_pk == pass_pk)).all()
+        holo = [r for r in rows if r.plugin == "hologram"]
+        assert len(holo) == N_ITEMS
+        stored_models = {
+            (r.sigma_scale, r.p_outlier, (r.outlier_sigma_x_m, r.outlier_sigma_y_m, r.outlier_sigma_z_m))
+            for r in holo
+        }
+        assert stored_models == {(m.sigma_scale, m.p_outlier, m.outlier_sigma_m)}
+        assert [r.sigma_scale for r in rows if r.plugin == "shelfml"] == [None]
+
+
+def test_positions_report_the_sigma_that_held_and_only_estimates_beyond_the_lost_spread_are_flagged(
+    stored,
+) -> None:  # type: ignore[no-untyped-def]
+    engine, _, models, (next_bay_pk, four_bays_pk) = stored
+    m = models["hologram"]
+    with session_scope(engine) as s:
+        near = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == next_bay_pk))
+        far = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == four_bays_pk))
+        # the mixture's spread, sqrt((s sigma)^2 + eps t^2): the lost estimates' share included
+        expected = np.sqrt(
+            (m.sigma_scale * CLAIMED_SIGMA_M) ** 2 + m.p_outlier * np.square(m.outlier_sigma_m)
+        )
+        np.testing.assert_allclose([near.sigma_x_m, near.sigma_y_m, near.sigma_z_m], expected, rtol=1e-9)
+        # one bay off at a claimed 3 cm: the plugin alone flags it with confidence 1.0, but on this
+        # pass a lost estimate lands that far often
+        assert near.status == "uncertain"
+        assert 0.05 <= near.p_assigned <= 0.95
+        # four bays off is beyond what lost estimates of this pass do
+        assert far.status == "misplaced"
