@@ -28,10 +28,12 @@ def upgrade() -> None:
         batch_op.add_column(sa.Column("outlier_sigma_x_m", sa.Float(), nullable=True))
         batch_op.add_column(sa.Column("outlier_sigma_y_m", sa.Float(), nullable=True))
         batch_op.add_column(sa.Column("outlier_sigma_z_m", sa.Float(), nullable=True))
+        batch_op.add_column(sa.Column("outlier_dof", sa.Float(), nullable=True))
 
 
 def downgrade() -> None:
     with op.batch_alter_table("item_estimates", schema=None) as batch_op:
+        batch_op.drop_column("outlier_dof")
         batch_op.drop_column("outlier_sigma_z_m")
         batch_op.drop_column("outlier_sigma_y_m")
         batch_op.drop_column("outlier_sigma_x_m")

@@ -94,3 +94,15 @@ def test_a_confident_estimate_far_from_its_slot_is_not_a_confident_flag_when_los
     model = ErrorModel(sigma_scale=1.0, p_outlier=0.3, outlier_sigma_m=(1.0, 1.0, 1.0), n_items=300)
     careful = decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=model)] * n_passes, **kwargs)
     assert careful.status == expected
+
+
+def test_a_position_reports_the_mixtures_spread() -> None:
+    sigma = np.array([0.1, 0.2, 0.3])
+    gaussian = ErrorModel(sigma_scale=2.0, p_outlier=0.25, outlier_sigma_m=(0.4, 0.0, 1.2))
+    # Gaussian lost component: sqrt((s sigma)^2 + eps t^2)
+    np.testing.assert_allclose(gaussian.total_sigma_m(sigma), np.sqrt([0.04 + 0.04, 0.16, 0.36 + 0.36]))
+    heavy = ErrorModel(sigma_scale=2.0, p_outlier=0.25, outlier_sigma_m=(0.4, 0.0, 1.2), outlier_dof=4.0)
+    # t with 4 degrees of freedom: twice a Gaussian's variance at the same scale sqrt((s sigma)^2 + t^2);
+    # (1 - eps) (s sigma)^2 + eps 2 ((s sigma)^2 + t^2)
+    np.testing.assert_allclose(heavy.total_sigma_m(sigma), np.sqrt([0.03 + 0.10, 0.12 + 0.08, 0.27 + 0.90]))
+    assert IDENTITY.total_sigma_m(sigma).tolist() == sigma.tolist()

@@ -29,7 +29,7 @@ CLAIMED_SIGMA_M = np.array([0.03, 0.05, 0.04])
 def stored(db_url):  # type: ignore[no-untyped-def]
     """A rack of 40 slots, 120 items in their slots, one pass whose ``hologram`` estimates are off
     by 3x their claimed sigma, and a 30 % share lost by about half a metre per axis; of the last two
-    items, one is seen one bay (1 m) from its slot, the other four bays, both with a small sigma. A
+    items, one is seen one bay (1 m) from its slot, the other six bays, both with a small sigma. A
     second plugin gives its own slot probabilities."""
     rng = np.random.default_rng(7)
     engine = create(db_url)
@@ -57,7 +57,7 @@ def stored(db_url):  # type: ignore[no-untyped-def]
         s.add_all(slots)
         s.flush()
         which = rng.integers(0, len(slots), N_ITEMS)
-        which[-2:] = 2 * LEVELS + 1  # bay 2, level 1: four bays of rack on its right
+        which[-2:] = 2 * LEVELS + 1  # bay 2, level 1: seven bays of rack on its right
         items = [
             Item(site_pk=site.id, item_id=f"EM-{i:03d}", slot_pk=slots[k].id) for i, k in enumerate(which)
         ]
@@ -80,7 +80,7 @@ def stored(db_url):  # type: ignore[no-untyped-def]
             if rng.uniform() < 0.3:
                 mu = mu + rng.normal(size=3) * 0.5
             if i >= N_ITEMS - 2:
-                mu = lo + SIZE_M / 2 + np.array([1.0 if i == N_ITEMS - 1 else 4.0, 0.0, 0.0])
+                mu = lo + SIZE_M / 2 + np.array([1.0 if i == N_ITEMS - 1 else 6.0, 0.0, 0.0])
             estimates.append(ItemEstimate(items[i].item_id, mu, CLAIMED_SIGMA_M.copy(), "fair"))
         common = dict(pass_pk=p.id, plugin_version="1", params_hash="h", tags=[])
         replace_results(s, plugin="hologram", items=estimates, **common)
@@ -123,19 +123,18 @@ def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> Non
 def test_positions_report_the_sigma_that_held_and_only_estimates_beyond_the_lost_spread_are_flagged(
     stored,
 ) -> None:  # type: ignore[no-untyped-def]
-    engine, _, models, (next_bay_pk, four_bays_pk) = stored
+    engine, _, models, (next_bay_pk, six_bays_pk) = stored
     m = models["hologram"]
     with session_scope(engine) as s:
         near = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == next_bay_pk))
-        far = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == four_bays_pk))
-        # the mixture's spread, sqrt((s sigma)^2 + eps t^2): the lost estimates' share included
-        expected = np.sqrt(
-            (m.sigma_scale * CLAIMED_SIGMA_M) ** 2 + m.p_outlier * np.square(m.outlier_sigma_m)
-        )
+        far = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == six_bays_pk))
+        # the mixture's spread, the lost estimates' share included, not the plugin's 3-5 cm
+        expected = m.total_sigma_m(CLAIMED_SIGMA_M)
         np.testing.assert_allclose([near.sigma_x_m, near.sigma_y_m, near.sigma_z_m], expected, rtol=1e-9)
+        assert np.all(expected > 2 * CLAIMED_SIGMA_M)
         # one bay off at a claimed 3 cm: the plugin alone flags it with confidence 1.0, but on this
         # pass a lost estimate lands that far often
         assert near.status == "uncertain"
         assert 0.05 <= near.p_assigned <= 0.95
-        # four bays off is beyond what lost estimates of this pass do
+        # six bays off is beyond what lost estimates of this pass do
         assert far.status == "misplaced"

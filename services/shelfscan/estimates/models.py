@@ -71,11 +71,13 @@ class ItemEstimate(Base):
     slot_probabilities_source: Mapped[str | None] = mapped_column(String(8))
     #: How far this pass's sigmas held, fitted on the pass's items against their assigned slots
     #: (``inventory.error_model``): the sigma scale ``s``, the share ``eps`` of lost estimates
-    #: and their extra spread ``t`` per axis. Null: not fitted, the plugin's sigma as it is.
+    #: their extra spread ``t`` per axis and their tails' degrees of freedom (null: Gaussian).
+    #: ``sigma_scale`` null: not fitted, the plugin's sigma as it is.
     sigma_scale: Mapped[float | None] = mapped_column(Float)
     p_outlier: Mapped[float | None] = mapped_column(Float)
     outlier_sigma_x_m: Mapped[float | None] = mapped_column(Float)
     outlier_sigma_y_m: Mapped[float | None] = mapped_column(Float)
     outlier_sigma_z_m: Mapped[float | None] = mapped_column(Float)
+    outlier_dof: Mapped[float | None] = mapped_column(Float)
     observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

@@ -10,9 +10,10 @@ empirical Bayes, one fit per pass and plugin):
 
 - the estimate ``mu`` of an item that stands in its slot box ``B`` (its centroid uniform in the
   box) is either *held*, ``mu ~ N(x, diag((s sigma)^2))``, with probability ``1 - eps``, or *lost*
-  (a wrong lobe, an image path taken for the direct one), ``mu ~ N(x, diag((s sigma)^2 + t^2))``
-  with a spread ``t`` per axis (a straight track resolves along it far better than across),
-  with probability ``eps``;
+  (a wrong lobe, an image path taken for the direct one), with probability ``eps``: per axis
+  Student's t with ``nu`` degrees of freedom and scale ``sqrt((s sigma)^2 + t^2)``, ``t`` per axis
+  (a straight track resolves along it far better than across; ``nu`` lets the tails be as heavy
+  as a localizer's lost estimates are: a Gaussian where ``nu`` is None);
 - every item of the pass is taken to stand in its assigned slot. The few that do not only widen
   the fitted errors, which makes the decisions more cautious. The other choice, a misplaced
   component in the fit, cannot be told apart from the localizer's own tails on one pass and lets
@@ -23,9 +24,9 @@ empirical Bayes, one fit per pass and plugin):
 With the mass of a box under a Gaussian, ``M(B; mu, Sigma)`` (``slot_probability.log_box_mass``),
 the likelihood of item ``i`` is::
 
-    L_i(s, eps, t) = [(1 - eps) M(B_i; mu_i, s sigma_i) + eps M(B_i; mu_i, sqrt(s^2 sigma_i^2 + t^2))] / V_i   (E1)
+    L_i = [(1 - eps) M(B_i; mu_i, s sigma_i) + eps M_nu(B_i; mu_i, sqrt(s^2 sigma_i^2 + t^2))] / V_i   (E1)
 
-``(s, eps, t_x, t_y, t_z)`` maximise ``sum_i log L_i`` over a fixed grid (:data:`SCALES`,
+(``M_nu`` the box's mass under the per-axis t). ``(s, eps, t_x, t_y, t_z, nu)`` maximise ``sum_i log L_i`` over a fixed grid (:data:`SCALES`,
 :data:`OUTLIER_SHARES`, :data:`OUTLIER_SIGMAS_M`); the grid spans what a localizer could do, from
 sigmas four times too pessimistic to sixteen times too optimistic and lost spreads from 0.1 m to
 3 m, and is not chosen from any data set.
@@ -44,9 +45,11 @@ import numpy as np
 
 from shelfscan.inventory import slot_probability
 
-SCALES = 2.0 ** (np.arange(-8, 17) / 4.0)
-OUTLIER_SHARES = np.array([0.0, 0.01, 0.02, 0.05, 0.1, 0.15, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9])
+SCALES = 2.0 ** (np.arange(-4, 9) / 2.0)
+OUTLIER_SHARES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9])
 OUTLIER_SIGMAS_M = np.array([0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
+#: the lost component's degrees of freedom; None: Gaussian
+OUTLIER_DOFS = (1.0, 2.0, 4.0, None)
 #: fewer items in assigned slots than this and the fit says too little to overrule the plugin
 MIN_ITEMS = 30
 #: the fit uses at most this many items, evenly spread over the pass (enough for five numbers)
@@ -60,6 +63,7 @@ class ErrorModel:
     sigma_scale: float = 1.0
     p_outlier: float = 0.0
     outlier_sigma_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    outlier_dof: float | None = None
     #: items the fit used (0: not fitted)
     n_items: int = 0
 
@@ -75,16 +79,22 @@ class ErrorModel:
         return self.lost_sigma_m(sigma_m) if self.p_outlier > 0 else self.held_sigma_m(sigma_m)
 
     def total_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
-        """The mixture's standard deviation per axis, ``sqrt((s sigma)^2 + eps t^2)``: what a
-        position reports as its sigma."""
+        """What a position reports as its sigma: the mixture's standard deviation per axis,
+        ``sqrt((1 - eps) (s sigma)^2 + eps v (s^2 sigma^2 + t^2))`` with ``v = nu / (nu - 2)``
+        the t's variance per unit scale squared. A t with ``nu <= 2`` has no variance; its
+        interquartile range, as a Gaussian's, stands in (``v`` = 1.7 for ``nu`` = 1, 1.2 for 2)."""
         held = self.held_sigma_m(sigma_m)
-        return np.sqrt(held**2 + self.p_outlier * np.asarray(self.outlier_sigma_m, dtype=float) ** 2)
+        lost = self.lost_sigma_m(sigma_m)
+        nu = self.outlier_dof
+        v = 1.0 if nu is None else (nu / (nu - 2.0) if nu > 2 else {1.0: 1.7, 2.0: 1.2}.get(nu, 1.7))
+        return np.sqrt((1.0 - self.p_outlier) * held**2 + self.p_outlier * v * lost**2)
 
     def as_dict(self) -> dict[str, float | int | list[float]]:
         return {
             "sigma_scale": self.sigma_scale,
             "p_outlier": self.p_outlier,
             "outlier_sigma_m": list(self.outlier_sigma_m),
+            "outlier_dof": self.outlier_dof,
             "items": self.n_items,
         }
 
@@ -93,7 +103,11 @@ IDENTITY = ErrorModel()
 
 
 def _log_axis_density(
-    position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
+    position_m: np.ndarray,
+    sigma_m: np.ndarray,
+    box_min_m: np.ndarray,
+    box_max_m: np.ndarray,
+    dof: float | None = None,
 ) -> np.ndarray:
     """Per item and axis, ``log`` of its own box's interval mass over the interval's length: ``(n, 3)``.
 
@@ -103,14 +117,14 @@ def _log_axis_density(
     hi = np.asarray(box_max_m, dtype=float)
     sigma = np.maximum(np.asarray(sigma_m, dtype=float), slot_probability.MIN_SIGMA_M)
     mu = np.asarray(position_m, dtype=float)
-    log_mass = slot_probability.log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma)
+    log_mass = slot_probability.log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma, dof)
     return log_mass - np.log(np.maximum(hi - lo, 1e-12))
 
 
 def fit_error_model(
     position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
 ) -> ErrorModel:
-    """``(s, eps, t_x, t_y, t_z)`` maximising ``sum_i log L_i`` of (E1) over the grid.
+    """``(s, eps, t_x, t_y, t_z, nu)`` maximising ``sum_i log L_i`` of (E1) over the grid.
 
     Parameters
     ----------
@@ -128,40 +142,39 @@ def fit_error_model(
     sigma = np.asarray(sigma_m, dtype=float).reshape(-1, 3)[take]
     lo = np.asarray(box_min_m, dtype=float).reshape(-1, 3)[take]
     hi = np.asarray(box_max_m, dtype=float).reshape(-1, 3)[take]
-    n_s, n_t, n_e = SCALES.size, OUTLIER_SIGMAS_M.size, OUTLIER_SHARES.size
     n = mu.shape[0]
+    n_t = OUTLIER_SIGMAS_M.size
     held = np.stack([_log_axis_density(mu, s * sigma, lo, hi).sum(axis=1) for s in SCALES])  # (S, n)
-    # per axis and (s, t): (S, T, n, 3); a lost estimate's log density is the sum over axes
-    axis = np.stack(
-        [
-            np.stack(
-                [_log_axis_density(mu, np.sqrt((s * sigma) ** 2 + t**2), lo, hi) for t in OUTLIER_SIGMAS_M]
-            )
-            for s in SCALES
-        ]
-    )
-    best = (-np.inf, 0, 0, (0, 0, 0))
     with np.errstate(divide="ignore"):
-        log_eps = np.log(OUTLIER_SHARES)[:, None, None, None]
-        log_keep = np.log1p(-OUTLIER_SHARES)[:, None, None, None]
-    for si in range(n_s):
-        # (T, T, T, n): every combination of the three axes' spreads
-        lost = (
-            axis[si, :, None, None, :, 0] + axis[si, None, :, None, :, 1] + axis[si, None, None, :, :, 2]
-        ).reshape(1, n_t**3, n)
-        for ei in range(n_e):
-            mixed = np.logaddexp(log_keep[ei, 0] + held[si][None, None, :], log_eps[ei, 0] + lost)
-            total = mixed.sum(axis=-1)[0]  # (E1) summed over items
-            k = int(np.argmax(total))
-            if total[k] > best[0]:
-                best = (float(total[k]), si, ei, np.unravel_index(k, (n_t, n_t, n_t)))
-    _, si, ei, ti = best
+        log_eps = np.log(OUTLIER_SHARES)
+    log_keep = np.log1p(-OUTLIER_SHARES)
+    best = (-np.inf, 0, 0, (0, 0, 0), None)
+    for si, s in enumerate(SCALES):
+        for dof in OUTLIER_DOFS:
+            # per axis and t: (T, n, 3); a lost estimate's log density is the sum over the axes
+            axis = np.stack(
+                [
+                    _log_axis_density(mu, np.sqrt((s * sigma) ** 2 + t**2), lo, hi, dof)
+                    for t in OUTLIER_SIGMAS_M
+                ]
+            )
+            lost = (
+                axis[:, None, None, :, 0] + axis[None, :, None, :, 1] + axis[None, None, :, :, 2]
+            ).reshape(n_t**3, n)
+            for ei in range(OUTLIER_SHARES.size):
+                total = np.logaddexp(log_keep[ei] + held[si][None, :], log_eps[ei] + lost).sum(axis=1)  # (E1)
+                k = int(np.argmax(total))
+                if total[k] > best[0]:
+                    best = (float(total[k]), si, ei, np.unravel_index(k, (n_t, n_t, n_t)), dof)
+    _, si, ei, ti, dof = best
     p_outlier = float(OUTLIER_SHARES[ei])
-    t = tuple(float(OUTLIER_SIGMAS_M[j]) for j in ti) if p_outlier > 0 else (0.0, 0.0, 0.0)
+    if p_outlier == 0:
+        return ErrorModel(sigma_scale=float(SCALES[si]), n_items=int(position_m.shape[0]))
     return ErrorModel(
         sigma_scale=float(SCALES[si]),
         p_outlier=p_outlier,
-        outlier_sigma_m=t,
+        outlier_sigma_m=tuple(float(OUTLIER_SIGMAS_M[j]) for j in ti),  # type: ignore[arg-type]
+        outlier_dof=dof,
         n_items=int(position_m.shape[0]),
     )
 
@@ -182,7 +195,7 @@ def slot_log_likelihoods(
     if model.p_outlier <= 0:
         return held
     lost = slot_probability.slot_log_likelihoods(
-        position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
+        position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3, model.outlier_dof
     )
     w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
     return (

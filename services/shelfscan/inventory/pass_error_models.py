@@ -62,6 +62,7 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, ErrorMode
                     f"outlier_sigma_{axis}_m": m.outlier_sigma_m[i] if fitted else None
                     for i, axis in enumerate("xyz")
                 },
+                "outlier_dof": m.outlier_dof if fitted else None,
             }
             for r in group
         )
@@ -100,4 +101,5 @@ def stored_model(estimate: ItemEstimate) -> ErrorModel:
         sigma_scale=float(estimate.sigma_scale),
         p_outlier=float(estimate.p_outlier or 0.0),
         outlier_sigma_m=tuple(float(v or 0.0) for v in spread),  # type: ignore[arg-type]
+        outlier_dof=None if estimate.outlier_dof is None else float(estimate.outlier_dof),
     )

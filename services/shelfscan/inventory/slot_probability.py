@@ -26,7 +26,7 @@ share faces at most).
 from __future__ import annotations
 
 import numpy as np
-from scipy.special import log_ndtr
+from scipy.special import log_ndtr, stdtr
 
 #: Slots farther than this many sigmas from an estimate on some axis hold less than 1e-9 of its
 #: mass: they are not candidates.
@@ -35,26 +35,36 @@ CANDIDATE_N_SIGMA = 6.0
 MIN_SIGMA_M = 1e-6
 
 
-def log_interval_mass(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """``log(Phi(b) - Phi(a))`` for ``a <= b``, accurate far in either tail.
+def log_interval_mass(a: np.ndarray, b: np.ndarray, dof: float | None = None) -> np.ndarray:
+    """``log(F(b) - F(a))`` for ``a <= b`` with ``F`` the standard normal CDF ``Phi`` or, given
+    ``dof``, Student's t CDF with that many degrees of freedom; accurate far in either tail.
 
-    An interval in the upper tail is mirrored into the lower one (``Phi(b) - Phi(a) =
-    Phi(-a) - Phi(-b)``), where ``log Phi`` is exact (``scipy.special.log_ndtr``); then
-    ``log(Phi(h) - Phi(l)) = log Phi(h) + log1p(-exp(log Phi(l) - log Phi(h)))``.
+    An interval in the upper tail is mirrored into the lower one (``F(b) - F(a) = F(-a) -
+    F(-b)``, both distributions being symmetric), where ``log Phi`` is exact
+    (``scipy.special.log_ndtr``); then ``log(F(h) - F(l)) = log F(h) + log1p(-exp(log F(l) -
+    log F(h)))``. Student's t tails fall as a power, so ``log(stdtr)`` needs no special care.
     """
     flip = a > 0
     lo = np.where(flip, -b, a)
     hi = np.where(flip, -a, b)
-    log_hi = log_ndtr(hi)
     with np.errstate(divide="ignore", invalid="ignore"):
-        out = log_hi + np.log1p(-np.exp(log_ndtr(lo) - log_hi))
-    return np.where(hi > lo, out, -np.inf)
+        if dof is None:
+            log_hi, log_lo = log_ndtr(hi), log_ndtr(lo)
+        else:
+            log_hi, log_lo = np.log(stdtr(dof, hi)), np.log(stdtr(dof, lo))
+        out = log_hi + np.log1p(-np.exp(log_lo - log_hi))
+    return np.where((hi > lo) & ~np.isnan(out), out, -np.inf)
 
 
 def log_box_mass(
-    position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
+    position_m: np.ndarray,
+    sigma_m: np.ndarray,
+    box_min_m: np.ndarray,
+    box_max_m: np.ndarray,
+    dof: float | None = None,
 ) -> np.ndarray:
-    """``log P(X in box_j)`` for ``X ~ N(position_i, diag(sigma_i^2))``: shape ``(n, m)``.
+    """``log P(X in box_j)`` for ``X ~ N(position_i, diag(sigma_i^2))`` (or, given ``dof``,
+    independent Student's t per axis with scales ``sigma_i``): shape ``(n, m)``.
 
     ``position_m``, ``sigma_m``: ``(n, 3)``; ``box_min_m``, ``box_max_m``: ``(m, 3)``. The mass is
     the product over axes of ``Phi((hi - mu) / sigma) - Phi((lo - mu) / sigma)``.
@@ -63,7 +73,7 @@ def log_box_mass(
     sigma = np.maximum(np.asarray(sigma_m, dtype=float).reshape(-1, 1, 3), MIN_SIGMA_M)
     lo = np.asarray(box_min_m, dtype=float).reshape(1, -1, 3)
     hi = np.asarray(box_max_m, dtype=float).reshape(1, -1, 3)
-    return log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma).sum(axis=2)
+    return log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma, dof).sum(axis=2)
 
 
 def box_volume_m3(box_min_m: np.ndarray, box_max_m: np.ndarray) -> np.ndarray:
@@ -76,13 +86,15 @@ def slot_log_likelihoods(
     box_min_m: np.ndarray,
     box_max_m: np.ndarray,
     site_volume_m3: float,
+    dof: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``log L(s)`` per estimate and candidate slot ``(n, m)``, and ``log L(elsewhere)`` ``(n,)``.
 
-    The equations are the module's: ``L(s)`` the box's Gaussian mass over its volume, ``L(e)`` the
-    mass outside every candidate over the rest of the site's volume.
+    The equations are the module's: ``L(s)`` the box's Gaussian (given ``dof``: Student's t)
+    mass over its volume, ``L(e)`` the mass outside every candidate over the rest of the site's
+    volume.
     """
-    log_mass = log_box_mass(position_m, sigma_m, box_min_m, box_max_m)
+    log_mass = log_box_mass(position_m, sigma_m, box_min_m, box_max_m, dof)
     volume = np.maximum(box_volume_m3(box_min_m, box_max_m), 1e-12)
     log_l = log_mass - np.log(volume)[None, :]
     outside = np.clip(1.0 - np.exp(log_mass).sum(axis=1), 0.0, 1.0)
