@@ -8,7 +8,7 @@ from shelfscan.auth.models import ApiToken
 from shelfscan.calibration.models import PassCalibrationRow
 from shelfscan.db.base import Base
 from shelfscan.epcs.models import Epc
-from shelfscan.estimates.models import ItemEstimate, TagEstimate
+from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.jobs.models import Job
 from shelfscan.passes.models import Pass, Read
@@ -26,6 +26,7 @@ __all__ = [
     "Job",
     "Pass",
     "PassCalibrationRow",
+    "PassErrorModel",
     "Read",
     "ReferenceTag",
     "Site",

@@ -105,7 +105,7 @@ def test_slot_probabilities_upgrade_keeps_positions_and_leaves_their_decision_op
     assert (bool(row[0]), row[1], row[2], row[3]) == (True, 0.99, None, None)
 
 
-def test_error_model_upgrade_keeps_estimates_and_reads_them_as_the_plugins_word(empty_engine):
+def test_error_models_upgrade_keeps_estimates_and_reads_them_as_the_plugins_word(empty_engine):
     upgrade(empty_engine, "0003_pass_calibration")
     with empty_engine.begin() as c:
         c.execute(text("INSERT INTO sites (id, site_id, updated_at) VALUES (1, 'S', CURRENT_TIMESTAMP)"))
@@ -124,14 +124,12 @@ def test_error_model_upgrade_keeps_estimates_and_reads_them_as_the_plugins_word(
                 " VALUES (1, 'hologram', '1', 'h', 1, 1, 2, 3, 0.1, 0.2, 0.3, 'fair', 1, CURRENT_TIMESTAMP)"
             )
         )
-    upgrade(empty_engine, "0004_estimate_error_model")
+    upgrade(empty_engine, "0004_pass_error_models")
+    assert "pass_error_models" in inspect(empty_engine).get_table_names()
     with empty_engine.connect() as c:
-        row = c.execute(
-            text("SELECT x_m, sigma_z_m, sigma_scale, p_outlier, outlier_sigma_z_m FROM item_estimates")
-        ).one()
-    assert tuple(row) == (1.0, 0.3, None, None, None)
+        assert c.execute(text("SELECT count(*) FROM pass_error_models")).scalar_one() == 0
+        assert tuple(c.execute(text("SELECT x_m, sigma_z_m FROM item_estimates")).one()) == (1.0, 0.3)
     command.downgrade(alembic_config(empty_engine), "0003_pass_calibration")
-    columns = {c["name"] for c in inspect(empty_engine).get_columns("item_estimates")}
-    assert not {"sigma_scale", "p_outlier", "outlier_sigma_x_m"} & columns
+    assert "pass_error_models" not in inspect(empty_engine).get_table_names()
     with empty_engine.connect() as c:
         assert c.execute(text("SELECT count(*) FROM item_estimates")).scalar_one() == 1

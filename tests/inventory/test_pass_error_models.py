@@ -10,14 +10,15 @@ import pytest
 import shelfscan.models  # noqa: F401
 from shelfscan.db.engine import create, session_scope
 from shelfscan.estimates.models import ItemEstimate as ItemRow
+from shelfscan.estimates.models import PassErrorModel
 from shelfscan.estimates.service import replace_results
 from shelfscan.inventory.models import ItemPosition
-from shelfscan.inventory.pass_error_models import fit_pass_error_models
+from shelfscan.inventory.pass_error_models import fit_pass_error_models, load_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import ItemEstimate
 from shelfscan.passes.models import Pass
 from shelfscan.sites.models import Item, Site, Slot
-from sqlalchemy import select
+from sqlalchemy import func, select
 
 BAYS, LEVELS = 10, 4
 SIZE_M = np.array([1.0, 0.5, 0.45])
@@ -109,15 +110,14 @@ def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> Non
     assert 2.0 <= m.sigma_scale <= 4.8
     assert 0.1 <= m.p_outlier <= 0.5
     with session_scope(engine) as s:
-        rows = s.scalars(select(ItemRow).where(ItemRow.pass_pk == pass_pk)).all()
-        holo = [r for r in rows if r.plugin == "hologram"]
-        assert len(holo) == N_ITEMS
-        stored_models = {
-            (r.sigma_scale, r.p_outlier, (r.outlier_sigma_x_m, r.outlier_sigma_y_m, r.outlier_sigma_z_m))
-            for r in holo
-        }
-        assert stored_models == {(m.sigma_scale, m.p_outlier, m.outlier_sigma_m)}
-        assert [r.sigma_scale for r in rows if r.plugin == "shelfml"] == [None]
+        assert load_models(s, [pass_pk]) == {(pass_pk, "hologram"): m}
+        assert (
+            s.scalar(select(func.count()).select_from(ItemRow).where(ItemRow.pass_pk == pass_pk))
+            == N_ITEMS + 1
+        )
+        # a re-run replaces the pass's models, never adds to them
+        fit_pass_error_models(s, pass_pk)
+        assert s.scalar(select(func.count()).select_from(PassErrorModel)) == 1
 
 
 def test_positions_report_the_sigma_that_held_and_only_estimates_beyond_the_lost_spread_are_flagged(

@@ -1,4 +1,5 @@
-"""What localization produced: one row per (pass, plugin, tag) and per (pass, plugin, item).
+"""What localization produced: one row per (pass, plugin, tag) and per (pass, plugin, item), and
+per (pass, plugin) how far its sigmas held.
 
 A re-run of the same plugin on the same pass replaces its rows (the unique keys make a duplicate
 impossible); each row records the plugin version and the hash of its validated parameters.
@@ -69,15 +70,27 @@ class ItemEstimate(Base):
     slot_probabilities: Mapped[dict | None] = mapped_column(JsonType)
     p_no_slot: Mapped[float | None] = mapped_column(Float)
     slot_probabilities_source: Mapped[str | None] = mapped_column(String(8))
-    #: How far this pass's sigmas held, fitted on the pass's items against their assigned slots
-    #: (``inventory.error_model``): the sigma scale ``s``, the share ``eps`` of lost estimates
-    #: their extra spread ``t`` per axis and their tails' degrees of freedom (null: Gaussian).
-    #: ``sigma_scale`` null: not fitted, the plugin's sigma as it is.
-    sigma_scale: Mapped[float | None] = mapped_column(Float)
-    p_outlier: Mapped[float | None] = mapped_column(Float)
-    outlier_sigma_x_m: Mapped[float | None] = mapped_column(Float)
-    outlier_sigma_y_m: Mapped[float | None] = mapped_column(Float)
-    outlier_sigma_z_m: Mapped[float | None] = mapped_column(Float)
-    outlier_dof: Mapped[float | None] = mapped_column(Float)
     observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
+    created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
+
+
+class PassErrorModel(Base):
+    """How far one plugin's sigmas held on one pass, fitted on the pass's items against their
+    assigned slots (``inventory.error_model``): the sigma scale ``s``, the share ``eps`` of lost
+    estimates, their extra spread ``t`` per axis and their tails' degrees of freedom (null:
+    Gaussian). No row: not fitted, the plugin's sigma as it is."""
+
+    __tablename__ = "pass_error_models"
+    __table_args__ = (UniqueConstraint("pass_pk", "plugin"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
+    plugin: Mapped[str] = mapped_column(String(64))
+    sigma_scale: Mapped[float] = mapped_column(Float)
+    p_outlier: Mapped[float] = mapped_column(Float)
+    outlier_sigma_x_m: Mapped[float] = mapped_column(Float)
+    outlier_sigma_y_m: Mapped[float] = mapped_column(Float)
+    outlier_sigma_z_m: Mapped[float] = mapped_column(Float)
+    outlier_dof: Mapped[float | None] = mapped_column(Float)
+    items_used: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

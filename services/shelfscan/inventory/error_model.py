@@ -26,12 +26,12 @@ the likelihood of item ``i`` is::
 
     L_i = [(1 - eps) M(B_i; mu_i, s sigma_i) + eps M_nu(B_i; mu_i, sqrt(s^2 sigma_i^2 + t^2))] / V_i   (E1)
 
-(``M_nu`` the box's mass under the per-axis t). ``(s, eps, t_x, t_y, t_z, nu)`` maximise ``sum_i log L_i`` over a fixed grid (:data:`SCALES`,
-:data:`OUTLIER_SHARES`, :data:`OUTLIER_SIGMAS_M`); the grid spans what a localizer could do, from
+with ``M_nu`` the box's mass under the per-axis t. ``(s, eps, t_x, t_y, t_z, nu)`` maximise
+``sum_i log L_i`` over a fixed grid (:data:`SCALES`, :data:`OUTLIER_SHARES`,
+:data:`OUTLIER_SIGMAS_M`, :data:`OUTLIER_DOFS`); the grid spans what a localizer could do, from
 sigmas four times too pessimistic to sixteen times too optimistic and lost spreads from 0.1 m to
-3 m, and is not chosen from any data set.
-A pass with fewer than :data:`MIN_ITEMS` items in assigned slots keeps the plugin's word (the
-identity model).
+3 m, and is not chosen from any data set. A pass with fewer than :data:`MIN_ITEMS` items in
+assigned slots keeps the plugin's word (the identity model).
 
 The fitted model then scores every slot of every estimate of the pass the same way
 (:func:`slot_log_likelihoods`): the slot's likelihood is the mixture of its held and lost masses.
@@ -52,7 +52,7 @@ OUTLIER_SIGMAS_M = np.array([0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
 OUTLIER_DOFS = (1.0, 2.0, 4.0, None)
 #: fewer items in assigned slots than this and the fit says too little to overrule the plugin
 MIN_ITEMS = 30
-#: the fit uses at most this many items, evenly spread over the pass (enough for five numbers)
+#: the fit uses at most this many items, evenly spread over the pass (plenty for six numbers)
 MAX_FIT_ITEMS = 600
 
 

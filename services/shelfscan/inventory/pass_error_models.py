@@ -1,30 +1,34 @@
-"""Fitting each plugin's error model on a stored pass and keeping it with the pass's estimates.
+"""Fitting each plugin's error model on a stored pass, keeping it, and reading it back.
 
-Called in the transaction that wrote the pass's estimates, before the positions are refreshed, so
+Fitted in the transaction that wrote the pass's estimates, before the positions are refreshed, so
 that every slot decision taken from the pass uses the model (``error_model`` has the maths).
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
+from collections.abc import Iterable
 
 import numpy as np
-from sqlalchemy import select, update
+from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from shelfscan.estimates.models import ItemEstimate
+from shelfscan.estimates.models import ItemEstimate, PassErrorModel
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.sites.models import Item
 
+#: (pass pk, plugin) -> the model its estimates are read with
+Models = dict[tuple[int, str], ErrorModel]
+
 
 def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, ErrorModel]:
     """Per plugin that ran on the pass: its error model, fitted on the item estimates whose slot
-    probabilities the core derives (a plugin's own probabilities are its word), stored on every
-    such estimate of the pass. Returns the models by plugin."""
+    probabilities the core derives (a plugin's own probabilities are its word), and stored,
+    replacing the pass's earlier models. Returns the models by plugin (the identity where too
+    few items had an assigned slot; nothing is stored for those)."""
     rows = session.execute(
         select(
-            ItemEstimate.id,
             ItemEstimate.plugin,
             ItemEstimate.x_m,
             ItemEstimate.y_m,
@@ -41,33 +45,30 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, ErrorMode
             ItemEstimate.slot_probabilities_source.is_distinct_from("plugin"),
         )
     ).all()
+    session.execute(delete(PassErrorModel).where(PassErrorModel.pass_pk == pass_pk))
     if not rows:
         return {}
     sites = load_slots(session).by_site()
     by_plugin: dict[str, list] = defaultdict(list)
     for row in rows:
         by_plugin[row.plugin].append(row)
-    models: dict[str, ErrorModel] = {}
-    updates = []
-    for plugin, group in sorted(by_plugin.items()):
-        models[plugin] = _fit(group, sites)
-        m = models[plugin]
-        fitted = m.n_items > 0
-        updates.extend(
-            {
-                "id": r.id,
-                "sigma_scale": m.sigma_scale if fitted else None,
-                "p_outlier": m.p_outlier if fitted else None,
-                **{
-                    f"outlier_sigma_{axis}_m": m.outlier_sigma_m[i] if fitted else None
-                    for i, axis in enumerate("xyz")
-                },
-                "outlier_dof": m.outlier_dof if fitted else None,
-            }
-            for r in group
+    models = {plugin: _fit(group, sites) for plugin, group in sorted(by_plugin.items())}
+    session.add_all(
+        PassErrorModel(
+            pass_pk=pass_pk,
+            plugin=plugin,
+            sigma_scale=m.sigma_scale,
+            p_outlier=m.p_outlier,
+            outlier_sigma_x_m=m.outlier_sigma_m[0],
+            outlier_sigma_y_m=m.outlier_sigma_m[1],
+            outlier_sigma_z_m=m.outlier_sigma_m[2],
+            outlier_dof=m.outlier_dof,
+            items_used=m.n_items,
         )
-    for start in range(0, len(updates), 5000):
-        session.execute(update(ItemEstimate), updates[start : start + 5000])
+        for plugin, m in models.items()
+        if m.n_items > 0
+    )
+    session.flush()
     return models
 
 
@@ -92,14 +93,29 @@ def _fit(group: list, sites: dict) -> ErrorModel:
     )
 
 
-def stored_model(estimate: ItemEstimate) -> ErrorModel:
-    """The error model kept on a stored estimate; the identity where none was fitted."""
-    if estimate.sigma_scale is None:
-        return IDENTITY
-    spread = (estimate.outlier_sigma_x_m, estimate.outlier_sigma_y_m, estimate.outlier_sigma_z_m)
+def load_models(session: Session, pass_pks: Iterable[int]) -> Models:
+    """The stored models of these passes, by (pass pk, plugin); a missing key reads as the identity."""
+    pks = sorted(set(pass_pks))
+    if not pks:
+        return {}
+    rows = session.scalars(select(PassErrorModel).where(PassErrorModel.pass_pk.in_(pks)))
+    return {(r.pass_pk, r.plugin): as_model(r) for r in rows}
+
+
+def as_model(row: PassErrorModel) -> ErrorModel:
     return ErrorModel(
-        sigma_scale=float(estimate.sigma_scale),
-        p_outlier=float(estimate.p_outlier or 0.0),
-        outlier_sigma_m=tuple(float(v or 0.0) for v in spread),  # type: ignore[arg-type]
-        outlier_dof=None if estimate.outlier_dof is None else float(estimate.outlier_dof),
+        sigma_scale=float(row.sigma_scale),
+        p_outlier=float(row.p_outlier),
+        outlier_sigma_m=(
+            float(row.outlier_sigma_x_m),
+            float(row.outlier_sigma_y_m),
+            float(row.outlier_sigma_z_m),
+        ),
+        outlier_dof=None if row.outlier_dof is None else float(row.outlier_dof),
+        n_items=int(row.items_used),
     )
+
+
+def model_of(models: Models, estimate: ItemEstimate) -> ErrorModel:
+    """The model a stored estimate is read with."""
+    return models.get((estimate.pass_pk, estimate.plugin), IDENTITY)

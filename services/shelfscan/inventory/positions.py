@@ -23,7 +23,7 @@ from shelfscan.estimates.models import ItemEstimate
 from shelfscan.inventory import geometry
 from shelfscan.inventory.fusion import best_per_key, fuse
 from shelfscan.inventory.models import ItemPosition
-from shelfscan.inventory.pass_error_models import stored_model
+from shelfscan.inventory.pass_error_models import Models, load_models, model_of
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.inventory.slot_fusion import MISPLACED
 from shelfscan.inventory.slot_table import load_slots
@@ -80,17 +80,17 @@ def refresh_positions(
         )
         for est, observed in session.execute(query):
             estimates[est.item_pk].append((est, observed))
-        toward = _read_directions(
-            session, {e.pass_pk for group in estimates.values() for e, _ in group}, chunk
-        )
+        pass_pks = {e.pass_pk for group in estimates.values() for e, _ in group}
+        toward = _read_directions(session, pass_pks, chunk)
+        models = load_models(session, pass_pks)
         for item_pk in chunk:
             group = estimates.get(item_pk)
             item = items.get(item_pk)
             if not group or item is None:
                 continue
             site = sites.get(item.site_pk) or _NO_SLOTS
-            derived.extend(_derived_probabilities(item, group, site))
-            rows.append(_position_row(item, group, toward, site, settings, now))
+            derived.extend(_derived_probabilities(item, group, site, models))
+            rows.append(_position_row(item, group, toward, site, models, settings, now))
         session.execute(delete(ItemPosition).where(ItemPosition.item_pk.in_(chunk)))
     for start in range(0, len(derived), _CHUNK):
         session.execute(update(ItemEstimate), derived[start : start + _CHUNK])
@@ -113,7 +113,7 @@ def _site_slots(session: Session) -> dict[int, _Site]:
     return {pk: _Site(slots, slots.index_of_pk()) for pk, slots in load_slots(session).by_site().items()}
 
 
-def _derived_probabilities(item: Item, group: list[Any], site: _Site) -> list[dict[str, Any]]:
+def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Models) -> list[dict[str, Any]]:
     """The core's per-pass slot probabilities for the item's estimates that have none yet."""
     assigned = site.row_of_pk.get(item.slot_pk) if item.slot_pk is not None else None
     out = []
@@ -125,7 +125,7 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site) -> list[di
             np.array([est.x_m, est.y_m, est.z_m]),
             np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]),
             assigned,
-            stored_model(est),
+            model_of(models, est),
         )
         out.append(
             {
@@ -165,6 +165,7 @@ def _position_row(
     group: list[Any],
     toward: dict,
     site: _Site,
+    models: Models,
     settings: Settings,
     now: datetime,
 ) -> dict[str, Any]:
@@ -172,12 +173,12 @@ def _position_row(
     # by the spread its pass's error model says its errors really had.
     chosen = list(
         best_per_key(
-            group, key=lambda eo: eo[0].pass_pk, rank=lambda eo: -float(np.sum(_sigma_m(eo[0]) ** 2))
+            group, key=lambda eo: eo[0].pass_pk, rank=lambda eo: -float(np.sum(_sigma_m(eo[0], models) ** 2))
         ).values()
     )
     chosen.sort(key=lambda eo: (eo[1], eo[0].pass_pk))
     pos = np.array([[e.x_m, e.y_m, e.z_m] for e, _ in chosen])
-    sig = np.array([_sigma_m(e) for e, _ in chosen])
+    sig = np.array([_sigma_m(e, models) for e, _ in chosen])
     t_s = np.array([o.timestamp() if o else 0.0 for _, o in chosen])
     window_s = settings.fusion_window_h * 3600.0
     fused = fuse(pos, sig, t_s, window_s=window_s, k=settings.fusion_consistency_k)
@@ -193,7 +194,7 @@ def _position_row(
     decision = decide_slot(
         slots,
         assigned,
-        [_evidence(chosen[i][0]) for i in fused.used],
+        [_evidence(chosen[i][0], models) for i in fused.used],
         epsilon=settings.misplaced_prior,
         misplaced_below=settings.misplaced_below_p,
         in_place_above=settings.in_place_above_p,
@@ -250,13 +251,13 @@ def _position_row(
     }
 
 
-def _sigma_m(est: ItemEstimate) -> np.ndarray:
+def _sigma_m(est: ItemEstimate, models: Models) -> np.ndarray:
     """The estimate's sigma as its pass's error model says its errors spread (the mixture's
     standard deviation): what the fused position reports."""
-    return stored_model(est).total_sigma_m(np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]))
+    return model_of(models, est).total_sigma_m(np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]))
 
 
-def _evidence(est: ItemEstimate) -> PassEvidence:
+def _evidence(est: ItemEstimate, models: Models) -> PassEvidence:
     """A stored estimate as slot evidence: the plugin's probabilities, or its Gaussian under its
     pass's error model."""
     plugin_given = est.slot_probabilities_source == "plugin"
@@ -265,5 +266,5 @@ def _evidence(est: ItemEstimate) -> PassEvidence:
         sigma_m=np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]),
         probabilities=est.slot_probabilities if plugin_given else None,
         p_no_slot=est.p_no_slot if plugin_given else None,
-        error_model=stored_model(est),
+        error_model=model_of(models, est),
     )
