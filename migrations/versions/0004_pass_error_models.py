@@ -1,4 +1,4 @@
-"""error models: per pass and plugin, how far its sigmas held (fitted on the pass's items)
+"""error models: per pass, plugin and subject (items, tags), how far its sigmas held
 
 Revision ID: 0004_pass_error_models
 Revises: 0003_pass_calibration
@@ -28,6 +28,7 @@ def upgrade() -> None:
         sa.Column("id", sa.Integer(), nullable=False),
         sa.Column("pass_pk", sa.Integer(), nullable=False),
         sa.Column("plugin", sa.String(length=64), nullable=False),
+        sa.Column("subject", sa.String(length=8), nullable=False),
         sa.Column("sigma_scale", sa.Float(), nullable=False),
         sa.Column("p_outlier", sa.Float(), nullable=False),
         sa.Column("outlier_sigma_x_m", sa.Float(), nullable=False),
@@ -40,7 +41,9 @@ def upgrade() -> None:
             ["pass_pk"], ["passes.id"], name=op.f("fk_pass_error_models_pass_pk_passes"), ondelete="CASCADE"
         ),
         sa.PrimaryKeyConstraint("id", name=op.f("pk_pass_error_models")),
-        sa.UniqueConstraint("pass_pk", "plugin", name=op.f("uq_pass_error_models_pass_pk_plugin")),
+        sa.UniqueConstraint(
+            "pass_pk", "plugin", "subject", name=op.f("uq_pass_error_models_pass_pk_plugin_subject")
+        ),
     )
     with op.batch_alter_table("pass_error_models", schema=None) as batch_op:
         batch_op.create_index(batch_op.f("ix_pass_error_models_pass_pk"), ["pass_pk"], unique=False)

@@ -49,6 +49,8 @@ def test_positions_tags_and_report_follow_the_formats(shelfscan, db_url):
             "epc": ids["unexpected"],
             "position_m": [3.0, 0.5, 0.5],
             "sigma_m": [0.1, 0.1, 0.1],
+            # no error model for a pass of three items: the plugin's word
+            "plugin_sigma_m": [0.1, 0.1, 0.1],
             "plugin": "mrl",
             "pass_id": ids["pass"],
         }

@@ -15,9 +15,10 @@ from shelfscan.estimates.service import replace_results
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import fit_pass_error_models, load_models
 from shelfscan.inventory.positions import refresh_positions
-from shelfscan.localize.api import ItemEstimate
+from shelfscan.inventory.queries import tag_positions
+from shelfscan.localize.api import ItemEstimate, TagEstimate
 from shelfscan.passes.models import Pass
-from shelfscan.sites.models import Item, Site, Slot
+from shelfscan.sites.models import Item, Site, Slot, Tag
 from sqlalchemy import func, select
 
 BAYS, LEVELS = 10, 4
@@ -64,6 +65,7 @@ def stored(db_url):  # type: ignore[no-untyped-def]
         ]
         s.add_all(items)
         s.flush()
+        s.add_all([Tag(epc=f"EE{i:04d}", item_pk=item.id) for i, item in enumerate(items)])
         p = Pass(
             pass_id="EM-P1",
             source_sha256="e" * 64,
@@ -83,8 +85,10 @@ def stored(db_url):  # type: ignore[no-untyped-def]
             if i >= N_ITEMS - 2:
                 mu = lo + SIZE_M / 2 + np.array([1.0 if i == N_ITEMS - 1 else 6.0, 0.0, 0.0])
             estimates.append(ItemEstimate(items[i].item_id, mu, CLAIMED_SIGMA_M.copy(), "fair"))
-        common = dict(pass_pk=p.id, plugin_version="1", params_hash="h", tags=[])
-        replace_results(s, plugin="hologram", items=estimates, **common)
+        common = dict(pass_pk=p.id, plugin_version="1", params_hash="h")
+        # each item's one tag, seen where the item was
+        tags = [TagEstimate(f"EE{i:04d}", e.position_m, e.sigma_m, "fair") for i, e in enumerate(estimates)]
+        replace_results(s, plugin="hologram", items=estimates, tags=tags, **common)
         own = [
             ItemEstimate(
                 items[0].item_id,
@@ -94,7 +98,7 @@ def stored(db_url):  # type: ignore[no-untyped-def]
                 slot_probabilities={slots[0].slot_id: 0.9},
             )
         ]
-        replace_results(s, plugin="shelfml", items=own, **common)
+        replace_results(s, plugin="shelfml", items=own, tags=[], **common)
         models = fit_pass_error_models(s, p.id)
         refresh_positions(s, pass_pk=p.id)
         pass_pk = p.id
@@ -104,8 +108,8 @@ def stored(db_url):  # type: ignore[no-untyped-def]
 
 def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> None:  # type: ignore[no-untyped-def]
     engine, pass_pk, models, _ = stored
-    assert set(models) == {"hologram"}  # shelfml gave its own probabilities: its word stands
-    m = models["hologram"]
+    assert set(models["item"]) == {"hologram"}  # shelfml gave its own probabilities: its word stands
+    m = models["item"]["hologram"]
     assert m.n_items == N_ITEMS
     assert 2.0 <= m.sigma_scale <= 4.8
     assert 0.1 <= m.p_outlier <= 0.5
@@ -115,16 +119,29 @@ def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> Non
             s.scalar(select(func.count()).select_from(ItemRow).where(ItemRow.pass_pk == pass_pk))
             == N_ITEMS + 1
         )
-        # a re-run replaces the pass's models, never adds to them
+        # a re-run replaces the pass's models (one for items, one for tags), never adds to them
         fit_pass_error_models(s, pass_pk)
-        assert s.scalar(select(func.count()).select_from(PassErrorModel)) == 1
+        assert s.scalar(select(func.count()).select_from(PassErrorModel)) == 2
+
+
+def test_tags_report_the_spread_of_their_own_model_beside_the_plugins_sigma(stored) -> None:  # type: ignore[no-untyped-def]
+    engine, _, models, _ = stored
+    tag_model = models["tag"]["hologram"]
+    assert tag_model.n_items == N_ITEMS
+    with session_scope(engine) as s:
+        rows = tag_positions(s, pass_id="EM-P1")
+    assert len(rows) == N_ITEMS
+    for row in rows[:3]:
+        assert row["plugin_sigma_m"] == CLAIMED_SIGMA_M.tolist()
+        np.testing.assert_allclose(row["sigma_m"], tag_model.total_sigma_m(CLAIMED_SIGMA_M))
+        assert all(a > 2 * b for a, b in zip(row["sigma_m"], row["plugin_sigma_m"], strict=True))
 
 
 def test_positions_report_the_sigma_that_held_and_only_estimates_beyond_the_lost_spread_are_flagged(
     stored,
 ) -> None:  # type: ignore[no-untyped-def]
     engine, _, models, (next_bay_pk, six_bays_pk) = stored
-    m = models["hologram"]
+    m = models["item"]["hologram"]
     with session_scope(engine) as s:
         near = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == next_bay_pk))
         far = s.scalar(select(ItemPosition).where(ItemPosition.item_pk == six_bays_pk))

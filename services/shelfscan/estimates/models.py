@@ -75,17 +75,19 @@ class ItemEstimate(Base):
 
 
 class PassErrorModel(Base):
-    """How far one plugin's sigmas held on one pass, fitted on the pass's items against their
-    assigned slots (``inventory.error_model``): the sigma scale ``s``, the share ``eps`` of lost
-    estimates, their extra spread ``t`` per axis and their tails' degrees of freedom (null:
-    Gaussian). No row: not fitted, the plugin's sigma as it is."""
+    """How far one plugin's sigmas held on one pass, for its item estimates or its tag estimates
+    (``subject``), fitted against the items' assigned slots (``inventory.error_model``): the sigma
+    scale ``s``, the share ``eps`` of lost estimates, their extra spread ``t`` per axis and their
+    tails' degrees of freedom (null: Gaussian). No row: not fitted, the plugin's sigma as it is."""
 
     __tablename__ = "pass_error_models"
-    __table_args__ = (UniqueConstraint("pass_pk", "plugin"),)
+    __table_args__ = (UniqueConstraint("pass_pk", "plugin", "subject"),)
 
     id: Mapped[int] = mapped_column(primary_key=True)
     pass_pk: Mapped[int] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
     plugin: Mapped[str] = mapped_column(String(64))
+    #: "item" or "tag"
+    subject: Mapped[str] = mapped_column(String(8))
     sigma_scale: Mapped[float] = mapped_column(Float)
     p_outlier: Mapped[float] = mapped_column(Float)
     outlier_sigma_x_m: Mapped[float] = mapped_column(Float)

@@ -103,7 +103,10 @@ def run_localization(
         "pass_id": pass_id,
         **outcome.summary(),
         "items_positioned": items_positioned,
-        "error_models": {plugin: model.as_dict() for plugin, model in error_models.items()},
+        "error_models": {
+            subject: {plugin: model.as_dict() for plugin, model in models.items()}
+            for subject, models in error_models.items()
+        },
         "calibration": summary(data.calibration) if data.calibration is not None else None,
     }
 

@@ -1,80 +1,88 @@
-"""Fitting each plugin's error model on a stored pass, keeping it, and reading it back.
+"""Fitting each plugin's error models on a stored pass, keeping them, and reading them back.
 
 Fitted in the transaction that wrote the pass's estimates, before the positions are refreshed, so
-that every slot decision taken from the pass uses the model (``error_model`` has the maths).
+that every slot decision taken from the pass uses them (``error_model`` has the maths). Items and
+tags get a model each: an item placed from two tags is off by less than either tag.
 """
 
 from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable
+from typing import Any, Literal
 
 import numpy as np
 from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
-from shelfscan.estimates.models import ItemEstimate, PassErrorModel
+from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
 from shelfscan.inventory.slot_table import load_slots
-from shelfscan.sites.models import Item
+from shelfscan.sites.models import Item, Tag
 
+Subject = Literal["item", "tag"]
 #: (pass pk, plugin) -> the model its estimates are read with
 Models = dict[tuple[int, str], ErrorModel]
 
 
-def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, ErrorModel]:
-    """Per plugin that ran on the pass: its error model, fitted on the item estimates whose slot
-    probabilities the core derives (a plugin's own probabilities are its word), and stored,
-    replacing the pass's earlier models. Returns the models by plugin (the identity where too
-    few items had an assigned slot; nothing is stored for those)."""
-    rows = session.execute(
-        select(
-            ItemEstimate.plugin,
-            ItemEstimate.x_m,
-            ItemEstimate.y_m,
-            ItemEstimate.z_m,
-            ItemEstimate.sigma_x_m,
-            ItemEstimate.sigma_y_m,
-            ItemEstimate.sigma_z_m,
-            Item.slot_pk,
-            Item.site_pk,
-        )
+def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str, ErrorModel]]:
+    """Per subject ("item", "tag") and plugin that ran on the pass: its error model, fitted on its
+    estimates of items with an assigned slot (for items: those whose slot probabilities the core
+    derives, since a plugin's own probabilities are its word; for tags: the tags of such items,
+    each within its item's slot), stored, replacing the pass's earlier models. Where too few items
+    had an assigned slot the model is the identity and nothing is stored."""
+    item_rows = session.execute(
+        select(ItemEstimate.plugin, *_position_columns(ItemEstimate), Item.slot_pk, Item.site_pk)
         .join(Item, Item.id == ItemEstimate.item_pk)
         .where(
             ItemEstimate.pass_pk == pass_pk,
             ItemEstimate.slot_probabilities_source.is_distinct_from("plugin"),
         )
     ).all()
+    tag_rows = session.execute(
+        select(TagEstimate.plugin, *_position_columns(TagEstimate), Item.slot_pk, Item.site_pk)
+        .join(Tag, Tag.epc == TagEstimate.epc)
+        .join(Item, Item.id == Tag.item_pk)
+        .where(TagEstimate.pass_pk == pass_pk)
+    ).all()
     session.execute(delete(PassErrorModel).where(PassErrorModel.pass_pk == pass_pk))
-    if not rows:
+    if not item_rows and not tag_rows:
         return {}
     sites = load_slots(session).by_site()
-    by_plugin: dict[str, list] = defaultdict(list)
-    for row in rows:
-        by_plugin[row.plugin].append(row)
-    models = {plugin: _fit(group, sites) for plugin, group in sorted(by_plugin.items())}
-    session.add_all(
-        PassErrorModel(
-            pass_pk=pass_pk,
-            plugin=plugin,
-            sigma_scale=m.sigma_scale,
-            p_outlier=m.p_outlier,
-            outlier_sigma_x_m=m.outlier_sigma_m[0],
-            outlier_sigma_y_m=m.outlier_sigma_m[1],
-            outlier_sigma_z_m=m.outlier_sigma_m[2],
-            outlier_dof=m.outlier_dof,
-            items_used=m.n_items,
-        )
-        for plugin, m in models.items()
-        if m.n_items > 0
-    )
+    out: dict[str, dict[str, ErrorModel]] = {}
+    for subject, rows in (("item", item_rows), ("tag", tag_rows)):
+        by_plugin: dict[str, list] = defaultdict(list)
+        for row in rows:
+            by_plugin[row.plugin].append(row)
+        models = {plugin: _fit(group, sites) for plugin, group in sorted(by_plugin.items())}
+        out[subject] = models
+        session.add_all(_row(pass_pk, plugin, subject, m) for plugin, m in models.items() if m.n_items > 0)
     session.flush()
-    return models
+    return out
+
+
+def _position_columns(table: Any) -> tuple:
+    return (table.x_m, table.y_m, table.z_m, table.sigma_x_m, table.sigma_y_m, table.sigma_z_m)
+
+
+def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorModel:
+    return PassErrorModel(
+        pass_pk=pass_pk,
+        plugin=plugin,
+        subject=subject,
+        sigma_scale=m.sigma_scale,
+        p_outlier=m.p_outlier,
+        outlier_sigma_x_m=m.outlier_sigma_m[0],
+        outlier_sigma_y_m=m.outlier_sigma_m[1],
+        outlier_sigma_z_m=m.outlier_sigma_m[2],
+        outlier_dof=m.outlier_dof,
+        items_used=m.n_items,
+    )
 
 
 def _fit(group: list, sites: dict) -> ErrorModel:
-    """One plugin's model from its estimates of items that have an assigned slot, each scored
-    against its own slot's box."""
+    """One plugin's model from its estimates that belong to an item with an assigned slot, each
+    scored against that slot's box."""
     mu, sigma, lo, hi = [], [], [], []
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     for r in group:
@@ -93,12 +101,15 @@ def _fit(group: list, sites: dict) -> ErrorModel:
     )
 
 
-def load_models(session: Session, pass_pks: Iterable[int]) -> Models:
-    """The stored models of these passes, by (pass pk, plugin); a missing key reads as the identity."""
+def load_models(session: Session, pass_pks: Iterable[int], subject: Subject = "item") -> Models:
+    """The stored models of these passes for one subject, by (pass pk, plugin); a missing key
+    reads as the identity."""
     pks = sorted(set(pass_pks))
     if not pks:
         return {}
-    rows = session.scalars(select(PassErrorModel).where(PassErrorModel.pass_pk.in_(pks)))
+    rows = session.scalars(
+        select(PassErrorModel).where(PassErrorModel.pass_pk.in_(pks), PassErrorModel.subject == subject)
+    )
     return {(r.pass_pk, r.plugin): as_model(r) for r in rows}
 
 
@@ -116,6 +127,6 @@ def as_model(row: PassErrorModel) -> ErrorModel:
     )
 
 
-def model_of(models: Models, estimate: ItemEstimate) -> ErrorModel:
-    """The model a stored estimate is read with."""
+def model_of(models: Models, estimate: Any) -> ErrorModel:
+    """The model a stored item or tag estimate is read with."""
     return models.get((estimate.pass_pk, estimate.plugin), IDENTITY)

@@ -22,6 +22,7 @@ from shelfscan.inventory.locate import (
     probable_slot,
 )
 from shelfscan.inventory.models import ItemPosition
+from shelfscan.inventory.pass_error_models import load_models, model_of
 from shelfscan.inventory.slot_fusion import UNCERTAIN
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.passes.models import Pass, Read
@@ -110,16 +111,22 @@ def tag_positions(
     if plugin is not None:
         query = query.where(TagEstimate.plugin == plugin)
     best = best_per_key(session.execute(query), key=lambda r: r[0].epc, rank=_newest_then_least_uncertain)
-    return [
-        {
-            "epc": epc,
-            "position_m": [e.x_m, e.y_m, e.z_m],
-            "sigma_m": [e.sigma_x_m, e.sigma_y_m, e.sigma_z_m],
-            "plugin": e.plugin,
-            "pass_id": p,
-        }
-        for epc, (e, p, _) in sorted(best.items())
-    ]
+    # sigma_m is the spread the pass's tag error model says the plugin's estimates had
+    models = load_models(session, {e.pass_pk for e, _, _ in best.values()}, subject="tag")
+    out = []
+    for epc, (e, p, _) in sorted(best.items()):
+        plugin_sigma_m = [e.sigma_x_m, e.sigma_y_m, e.sigma_z_m]
+        out.append(
+            {
+                "epc": epc,
+                "position_m": [e.x_m, e.y_m, e.z_m],
+                "sigma_m": model_of(models, e).total_sigma_m(np.array(plugin_sigma_m)).tolist(),
+                "plugin_sigma_m": plugin_sigma_m,
+                "plugin": e.plugin,
+                "pass_id": p,
+            }
+        )
+    return out
 
 
 def items_in_slot(session: Session, slot_id: str) -> dict[str, Any]:
