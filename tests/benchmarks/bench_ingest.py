@@ -149,10 +149,11 @@ def child(url: str, file: str) -> None:
     else:
         from shelfscan.db.engine import open_engine
         from shelfscan.ingest.pipeline import ingest_file
+        from shelfscan.observability.progress import board
 
         engine = open_engine(url)
         started = time.perf_counter()
-        result = ingest_file(engine, path, progress=lambda m: print(m, file=sys.stderr))
+        result = ingest_file(engine, path, progress=board())
         stored, rejected = result.reads_stored, result.reads_rejected
     elapsed = time.perf_counter() - started
     # the parser process, when used, is a child of this one and holds its own chunks

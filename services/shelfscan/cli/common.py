@@ -48,5 +48,7 @@ def _default(value: Any) -> Any:
 
 
 def progress(message: str) -> None:
-    """One line of progress on stderr."""
-    print(message, file=sys.stderr, flush=True)
+    """One line of progress on stderr (above any progress bar: ``shelfscan.observability.progress``)."""
+    from shelfscan.observability.progress import board
+
+    board().say(message)

@@ -30,6 +30,7 @@ def ingest(
 ) -> None:
     """Store the pass in FILE; a file already ingested is recognised and not stored twice."""
     from shelfscan.ingest.pipeline import ingest_file
+    from shelfscan.observability.progress import board
 
     result = ingest_file(
         engine_for(ctx),
@@ -38,7 +39,7 @@ def ingest(
         robot_id=robot_id,
         poses_path=poses,
         source_name=file.name,
-        progress=progress,
+        progress=board(),
     )
     if result.duplicate:
         progress(f"{file.name}: already ingested as pass {result.pass_id}; nothing stored")

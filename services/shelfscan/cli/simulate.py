@@ -30,23 +30,24 @@ def simulate(
     preset: str, seed: int, out_dir: str, overrides: tuple[str, ...], no_mcap: bool, no_csv: bool
 ) -> None:
     """Simulate a robot pass of PRESET and write pass.mcap, pass.csv, layout.json and truth.json."""
+    from shelfscan.observability.progress import board
     from shelfscan.sim import PRESETS, write_pass
     from shelfscan.sim import simulate as run
 
     if preset not in PRESETS:
         raise InputError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")
     settings = dict(parse_override(text) for text in overrides)
+    # plain lines only for the big preset (the others take seconds); a bar on a terminal for all
     big = preset == "warehouse"
+    bar = board().is_terminal()
     started = time.perf_counter()
-
-    def report(done: int, total: int) -> None:
-        if big and (done == total or done % max(1, total // 20) == 0):
-            progress(f"simulate {preset}: {done}/{total} chunks of inventory rounds")
-
-    sim = run(preset, seed, progress=report, **settings)
+    with board().task(f"simulate {preset}", unit="chunks of inventory rounds", lines=big) as task:
+        sim = run(preset, seed, progress=task, **settings)
     if big:
         progress(f"simulate {preset}: {sim.n_reads} reads generated in {time.perf_counter() - started:.1f} s")
-    paths = write_pass(sim, out_dir, mcap=not no_mcap, csv=not no_csv, progress=progress if big else None)
+    paths = write_pass(
+        sim, out_dir, mcap=not no_mcap, csv=not no_csv, progress=board() if big or bar else None
+    )
     items = sim.layout["items"]
     emit(
         {

@@ -7,8 +7,6 @@ in one transaction.
 
 from __future__ import annotations
 
-import sys
-import time
 from collections.abc import Callable, Mapping
 from datetime import UTC, datetime
 from typing import Any
@@ -26,21 +24,10 @@ from shelfscan.localize.calibration import summary
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import AUTO, localize_pass_data
+from shelfscan.observability.progress import board
 from shelfscan.passes.reads import load_reads
 from shelfscan.passes.service import get_pass
 from shelfscan.sites.export import layout_dict
-
-
-def _stderr_progress(pass_id: str) -> Callable[[int, int], None]:
-    last = [0.0]
-
-    def report(done: int, total: int) -> None:
-        now = time.monotonic()
-        if now - last[0] >= 2.0 or done == total:
-            last[0] = now
-            print(f"localize {pass_id}: {done}/{total}", file=sys.stderr, flush=True)
-
-    return report
 
 
 def run_localization(
@@ -53,7 +40,11 @@ def run_localization(
     progress: Callable[[int, int], None] | None = None,
     registry: PluginRegistry | None = None,
 ) -> dict[str, Any]:
-    """Localize a stored pass and replace the results of each plugin that ran."""
+    """Localize a stored pass and replace the results of each plugin that ran.
+
+    ``progress(done, total)`` follows the plugins' work; by default a task ``localize PASS_ID`` on
+    the process's progress board (a bar on a terminal, ``localize P: 35/183`` lines otherwise).
+    """
     with Session(engine) as session:
         stored = get_pass(session, pass_id)
         if stored.reads_pruned_at is not None:
@@ -66,9 +57,15 @@ def run_localization(
         layout = layout_dict(session, epcs=set(reads["epc"].tolist()))
     # calibrated once, before any plugin runs, with the robot's last good calibration as prior
     data = calibrate_stored_pass(engine, pass_pk, build_pass_data(pass_id, reads, layout, robot_id=robot_id))
-    outcome = localize_pass_data(
-        data, plugin, params, registry=registry, progress=progress or _stderr_progress(pass_id)
-    )
+    task = board().task(f"localize {pass_id}") if progress is None else None
+    try:
+        outcome = localize_pass_data(data, plugin, params, registry=registry, progress=progress or task)
+    except BaseException:
+        if task is not None:
+            task.abandon()
+        raise
+    if task is not None:
+        task.finish()
     last_read = _last_read_times(reads)
     with Session(engine) as session, session.begin():
         item_epcs: dict[str, list[str]] = {}

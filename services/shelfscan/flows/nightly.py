@@ -23,6 +23,7 @@ from shelfscan.errors import InputError, ShelfscanError
 from shelfscan.flows.localize_pass import run_localization
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
+from shelfscan.observability.progress import board
 from shelfscan.passes.models import Pass
 from shelfscan.reports.models import Report
 from shelfscan.reports.service import misplacement_report, render_report, render_uncertain
@@ -79,10 +80,13 @@ def run_nightly(
             ).all()
         )
     localized, failures = [], []
-    for pass_pk, pass_id in passes:
-        for plugin in plugins:
-            if (pass_pk, plugin) in done:
-                continue
+    todo = [(pk, pid, plugin) for pk, pid in passes for plugin in plugins if (pk, plugin) not in done]
+    # a bar over the night's localizations on a terminal; each one shows its own progress
+    with board().task(
+        f"nightly {day.isoformat()}", total=len(todo), unit="localizations", lines=False
+    ) as task:
+        for n, (pass_pk, pass_id, plugin) in enumerate(todo):
+            task.update(n)
             with session_scope(engine) as session:
                 job = create_job(session, pass_pk=pass_pk, plugin=plugin, params={})
                 mark_running(session, job, owner=f"nightly:{job_pk}")
@@ -104,6 +108,7 @@ def run_nightly(
                     "nightly localization failed",
                     extra={"pass_id": pass_id, "plugin": plugin, "error": str(exc)},
                 )
+        task.update(len(todo))
 
     with session_scope(engine) as session:
         report = misplacement_report(session)

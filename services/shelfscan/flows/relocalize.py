@@ -20,6 +20,7 @@ from shelfscan.errors import InputError, ShelfscanError
 from shelfscan.flows.localize_pass import run_localization
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
+from shelfscan.observability.progress import board
 from shelfscan.passes.models import Pass
 
 
@@ -92,32 +93,36 @@ def relocalize(
     localized: list[dict[str, Any]] = []
     skipped: list[dict[str, Any]] = []
     failed: list[dict[str, Any]] = []
-    for n, (_, pass_id, pruned_at) in enumerate(passes, start=1):
-        head = f"relocalize {n}/{len(passes)}: pass {pass_id}"
-        if pruned_at is not None:
-            reason = f"its raw reads were pruned on {pruned_at:%Y-%m-%d}; its stored estimates stay"
-            say(f"{head}: skipped, {reason}")
-            skipped.append({"pass_id": pass_id, "reason": reason})
-            continue
-        say(f"{head}: localizing with {plugin}")
-        job_id = start_job(engine, pass_id, plugin, params or {}, owner="cli:relocalize")
-        try:
-            summary = run_localization(engine, pass_id, plugin, dict(params or {}), job_pk=job_id)
-        except Exception as exc:  # one broken pass must not keep the others from being redone
-            finish_job(engine, job_id, None, exc)
-            error = str(exc) if isinstance(exc, ShelfscanError) else f"{type(exc).__name__}: {exc}"
-            say(f"{head}: failed: {error}")
-            failed.append({"pass_id": pass_id, "job_id": job_id, "error": error})
-            continue
-        finish_job(engine, job_id, summary, None)
-        localized.append(
-            {
-                "pass_id": pass_id,
-                "job_id": job_id,
-                "tags_located": summary["tags_located"],
-                "items_located": summary["items_located"],
-            }
-        )
+    # a bar over the passes on a terminal; each pass says its own line anyway
+    with board().task("relocalize", total=len(passes), unit="passes", lines=False) as task:
+        for n, (_, pass_id, pruned_at) in enumerate(passes, start=1):
+            task.update(n - 1)
+            head = f"relocalize {n}/{len(passes)}: pass {pass_id}"
+            if pruned_at is not None:
+                reason = f"its raw reads were pruned on {pruned_at:%Y-%m-%d}; its stored estimates stay"
+                say(f"{head}: skipped, {reason}")
+                skipped.append({"pass_id": pass_id, "reason": reason})
+                continue
+            say(f"{head}: localizing with {plugin}")
+            job_id = start_job(engine, pass_id, plugin, params or {}, owner="cli:relocalize")
+            try:
+                summary = run_localization(engine, pass_id, plugin, dict(params or {}), job_pk=job_id)
+            except Exception as exc:  # one broken pass must not keep the others from being redone
+                finish_job(engine, job_id, None, exc)
+                error = str(exc) if isinstance(exc, ShelfscanError) else f"{type(exc).__name__}: {exc}"
+                say(f"{head}: failed: {error}")
+                failed.append({"pass_id": pass_id, "job_id": job_id, "error": error})
+                continue
+            finish_job(engine, job_id, summary, None)
+            localized.append(
+                {
+                    "pass_id": pass_id,
+                    "job_id": job_id,
+                    "tags_located": summary["tags_located"],
+                    "items_located": summary["items_located"],
+                }
+            )
+        task.update(len(passes))
     return {
         "since": since.strftime("%Y-%m-%dT%H:%M:%SZ"),
         "until": None if until is None else until.strftime("%Y-%m-%dT%H:%M:%SZ"),

@@ -321,6 +321,26 @@ def place(
     return xyz, boresight, placed, reasons
 
 
+def reads_in_summary(path: Path) -> int | None:
+    """How many ``/rfid/reads`` messages the file's summary counts, or None without a usable summary.
+
+    Only for progress (the ETA of ``shelfscan ingest``): the reads themselves are counted and
+    checked as they are parsed, so a summary that lies or fails to parse changes nothing else.
+    """
+    from mcap.reader import make_reader
+
+    try:
+        with path.open("rb") as f:
+            summary = make_reader(f).get_summary()
+    except Exception:  # noqa: BLE001 - a broken summary is the parser's to report, not the ETA's
+        return None
+    if summary is None or summary.statistics is None:
+        return None
+    counts = summary.statistics.channel_message_counts
+    found = [counts.get(cid, 0) for cid, ch in summary.channels.items() if ch.topic == READS_TOPIC]
+    return sum(found) if found else None
+
+
 def iter_batches(
     path: Path, name: str, transforms: McapTransforms, chunk_reads: int, limits: InputLimits | None = None
 ) -> Iterator[Batch]:

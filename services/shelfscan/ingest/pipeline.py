@@ -28,11 +28,11 @@ from shelfscan.ingest.batch import Batch
 from shelfscan.ingest.limits import InputLimits
 from shelfscan.ingest.mcap_records import MAGIC as MCAP_MAGIC
 from shelfscan.ingest.store import BackgroundWriter, ReadStore
+from shelfscan.observability.progress import ProgressBoard
 from shelfscan.passes.models import Pass
 
 #: Progress is reported after this many reads or this many seconds, whichever comes first.
 PROGRESS_READS = 100_000
-PROGRESS_S = 2.0
 MAX_PASS_ID_CHARS = 128
 MAX_ROBOT_ID_CHARS = 64
 
@@ -121,11 +121,12 @@ def ingest_file(
     robot_id: str | None = None,
     poses_path: Path | None = None,
     source_name: str | None = None,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressBoard | None = None,
 ) -> IngestResult:
     """Store the pass in ``path`` (``.mcap``, ``.csv``, ``.csv.gz``) and return what was stored.
 
-    ``source_name`` is the name used in messages (an upload's original file name). A file whose
+    ``source_name`` is the name used in messages (an upload's original file name); ``progress``
+    gets a task counting the reads parsed (of the count in an MCAP's summary, for the ETA). A file whose
     content (with ``poses_path``'s) was ingested before is not stored again: the result is that
     pass's, with ``duplicate=True``. Raises InputError for bad input and ConflictError when
     ``pass_id`` is taken by a different file; in both cases nothing is stored.
@@ -180,6 +181,7 @@ def ingest_file(
     if rid is not None:
         _check_id(rid, "robot_id", MAX_ROBOT_ID_CHARS)
     fmt = "csv.gz" if kind == "csv" and csv_source.is_gzip(path) else kind
+    expected = mcap_source.reads_in_summary(path) if kind == "mcap" and progress is not None else None
 
     try:
         return _store(
@@ -192,6 +194,7 @@ def ingest_file(
             fmt=fmt,
             metadata=metadata,
             progress=progress,
+            expected_reads=expected,
         )
     except IntegrityError:
         # Another ingest of the same file or pass id committed first.
@@ -217,7 +220,8 @@ def _store(
     robot_id: str | None,
     fmt: str,
     metadata: dict[str, str],
-    progress: Callable[[str], None] | None,
+    progress: ProgressBoard | None,
+    expected_reads: int | None = None,
 ) -> IngestResult:
     with engine.begin() as conn:
         taken = conn.execute(select(Pass.source_name).where(Pass.pass_id == pass_id)).first()
@@ -249,24 +253,30 @@ def _store(
         seen = 0
         t_placed: list[float] = []
         t_all: list[float] = []
-        started = last_report = time.monotonic()
-        next_report = PROGRESS_READS
-        with BackgroundWriter(store, threaded=True) as writer:
-            for batch in batches:
-                writer.submit(batch)
-                stored += len(batch)
-                rejected.update(batch.rejected)
-                seen = stored + sum(rejected.values())
-                if batch.t_min_s is not None:
-                    t_all += [batch.t_min_s, batch.t_max_s]  # type: ignore[list-item]
-                if len(batch):
-                    t_s = batch.columns["t_s"]
-                    t_placed += [float(t_s.min()), float(t_s.max())]
-                now = time.monotonic()
-                if progress is not None and (seen >= next_report or now - last_report >= PROGRESS_S):
-                    progress(f"{name}: {seen:,} reads ({seen / max(now - started, 1e-9):,.0f}/s)")
-                    next_report = seen + PROGRESS_READS
-                    last_report = now
+        started = time.monotonic()
+        task = (
+            progress.task(name, total=expected_reads, unit="reads", every_n=PROGRESS_READS)
+            if progress is not None
+            else None
+        )
+        try:
+            with BackgroundWriter(store, threaded=True) as writer:
+                for batch in batches:
+                    writer.submit(batch)
+                    stored += len(batch)
+                    rejected.update(batch.rejected)
+                    seen = stored + sum(rejected.values())
+                    if batch.t_min_s is not None:
+                        t_all += [batch.t_min_s, batch.t_max_s]  # type: ignore[list-item]
+                    if len(batch):
+                        t_s = batch.columns["t_s"]
+                        t_placed += [float(t_s.min()), float(t_s.max())]
+                    if task is not None:
+                        task.update(seen)
+        except BaseException:
+            if task is not None:
+                task.abandon()  # the error message follows; the bar must not stay on screen
+            raise
         span = t_placed or t_all
         reasons = dict(sorted(rejected.items()))
         conn.execute(
@@ -281,7 +291,7 @@ def _store(
                 ended_at=_utc(max(span)) if span else None,
             )
         )
-    if progress is not None:
+    if task is not None:
         elapsed = time.monotonic() - started
-        progress(f"{name}: stored {stored:,} reads, rejected {sum(reasons.values()):,} in {elapsed:.1f} s")
+        task.finish(f"{name}: stored {stored:,} reads, rejected {sum(reasons.values()):,} in {elapsed:.1f} s")
     return IngestResult(pass_id, stored, sum(reasons.values()), reasons, False, pass_pk)

@@ -8,13 +8,13 @@ of a reader), so ingesting either file gives the same pass.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
 from datetime import UTC, datetime
 from pathlib import Path
 
 import numpy as np
 
 from shelfscan.formats.mcap_pass import PassMcapWriter
+from shelfscan.observability.progress import ProgressBoard
 from shelfscan.sim.result import SimulatedPass
 
 CSV_HEADER = (
@@ -25,7 +25,7 @@ _CSV_ROW = "%.6f,%s,%d,%.6f,%.2f,%.1f,%.6f,%.6f,%.6f,%.6f,%.6f,%.6f,%d"
 _CHUNK = 200_000
 
 
-def write_csv(sim: SimulatedPass, path: Path, progress: Callable[[str], None] | None = None) -> Path:
+def write_csv(sim: SimulatedPass, path: Path, progress: ProgressBoard | None = None) -> Path:
     r = sim.reads
     names = (
         "t_s",
@@ -42,18 +42,21 @@ def write_csv(sim: SimulatedPass, path: Path, progress: Callable[[str], None] | 
         "boresight_z",
         "channel_index",
     )
+    task = None if progress is None else progress.task(path.name, total=sim.n_reads, unit="reads")
     with open(path, "w", encoding="utf-8", newline="\n") as out:
         out.write(CSV_HEADER + "\n")
         for start in range(0, sim.n_reads, _CHUNK):
             cols = [r[name][start : start + _CHUNK].tolist() for name in names]
             out.write("\n".join(map(_CSV_ROW.__mod__, zip(*cols, strict=True))))
             out.write("\n")
-            if progress is not None and sim.n_reads > 10 * _CHUNK:
-                progress(f"pass.csv: {min(start + _CHUNK, sim.n_reads)}/{sim.n_reads} reads")
+            if task is not None:
+                task.update(min(start + _CHUNK, sim.n_reads))
+    if task is not None:
+        task.finish()
     return path
 
 
-def write_mcap(sim: SimulatedPass, path: Path, progress: Callable[[str], None] | None = None) -> Path:
+def write_mcap(sim: SimulatedPass, path: Path, progress: ProgressBoard | None = None) -> Path:
     r = sim.reads
     tf_t_s = sim.t0_s + sim.trajectory.t_s
     batches = sim.dynamic_transforms()
@@ -82,7 +85,7 @@ def write_mcap(sim: SimulatedPass, path: Path, progress: Callable[[str], None] |
             )
         ]
         next_read = 0
-        report_every = max(1, len(batches) // 20)
+        task = None if progress is None else progress.task(path.name, total=sim.n_reads, unit="reads")
 
         def add_reads(lo: int, hi: int) -> None:
             for k in range(lo, hi):
@@ -100,9 +103,12 @@ def write_mcap(sim: SimulatedPass, path: Path, progress: Callable[[str], None] |
             add_reads(next_read, int(tf_before[i]))
             next_read = max(next_read, int(tf_before[i]))
             writer.add_transforms(batch)
-            if progress is not None and sim.n_reads > 2_000_000 and i % report_every == 0:
-                progress(f"pass.mcap: {next_read}/{sim.n_reads} reads")
+            if task is not None:
+                task.update(next_read)
         add_reads(next_read, sim.n_reads)  # none: reads never outlast the transforms
+        if task is not None:
+            task.update(sim.n_reads)
+            task.finish()
     return path
 
 
@@ -119,9 +125,11 @@ def write_pass(
     *,
     mcap: bool = True,
     csv: bool = True,
-    progress: Callable[[str], None] | None = None,
+    progress: ProgressBoard | None = None,
 ) -> dict[str, Path]:
-    """Write the pass's files into ``out_dir`` (created if needed); returns name -> path."""
+    """Write the pass's files into ``out_dir`` (created if needed); returns name -> path.
+
+    With ``progress``, each pass file's writing is a task on that board."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
