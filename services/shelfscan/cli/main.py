@@ -34,6 +34,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.demo", "demo"),
     ("shelfscan.cli.token", "token"),
     ("shelfscan.cli.prune", "prune"),
+    ("shelfscan.cli.export", "export"),
 )
 
 COMMANDS_GROUP = "shelfscan.commands"

@@ -11,9 +11,10 @@ from typing import Any
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
+from fastapi.responses import FileResponse, JSONResponse
+from starlette.background import BackgroundTask
 
-from shelfscan.api.deps import IngestAccess, Offset, ReadOrIngestAccess, SessionDep
+from shelfscan.api.deps import IngestAccess, Offset, ReadAccess, ReadOrIngestAccess, SessionDep
 from shelfscan.db.engine import session_scope
 from shelfscan.errors import InputError, ShelfscanError
 from shelfscan.ingest.pipeline import MAX_PASS_ID_CHARS, MAX_ROBOT_ID_CHARS
@@ -274,3 +275,43 @@ def show_pass(pass_id: str, session: SessionDep) -> dict[str, Any]:
 
     stored = get_pass(session, pass_id)
     return {**pass_json(stored), "calibration": calibration_json(session, stored.id)}
+
+
+@router.get(
+    "/{pass_id}/scene.mcap",
+    dependencies=[ReadAccess],
+    response_class=FileResponse,
+    responses={
+        200: {"content": {"application/octet-stream": {}}, "description": "the scene as an MCAP file"}
+    },
+)
+async def pass_scene(pass_id: str, request: Request) -> FileResponse:
+    """The pass as a Foxglove scene, the file ``shelfscan export foxglove`` writes (docs/foxglove.md).
+
+    Antenna and robot poses over time, slots, reference tags, the pass's item and tag estimates
+    with their one-sigma ellipsoids, and every tag's RSSI and phase as plottable series; for a
+    pass whose raw reads were pruned, the layout and the estimates alone (said in its ``/log``).
+    The file is built whole before it is sent.
+    """
+    settings = request.app.state.settings
+    folder = Path(settings.upload_dir or tempfile.gettempdir())
+    fd, tmp = tempfile.mkstemp(prefix="shelfscan-scene-", suffix=".mcap", dir=folder)
+    os.close(fd)
+    try:
+        await run_in_threadpool(_write_scene_file, request.app.state.engine, pass_id, Path(tmp))
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return FileResponse(
+        tmp,
+        media_type="application/octet-stream",
+        filename=f"{pass_id}.mcap",
+        background=BackgroundTask(Path(tmp).unlink, missing_ok=True),
+    )
+
+
+def _write_scene_file(engine: Any, pass_id: str, path: Path) -> None:
+    from shelfscan.reports.foxglove_scene import write_scene
+
+    with path.open("wb") as out:
+        write_scene(engine, pass_id, out)
