@@ -370,7 +370,6 @@ def _write_items(
         xyz = np.asarray(row["position_m"], float)
         status, p_assigned = statuses.get(row["item_id"], (None, None))
         rgba = STATUS_RGBA.get(status, STATUS_RGBA[None])
-        quat = (row.get("orientation") or {}).get("quaternion_xyzw", (0.0, 0.0, 0.0, 1.0))
         lines = []
         slot = assigned.get(row["item_id"])
         if status == "misplaced" and slot in centres:
@@ -404,8 +403,8 @@ def _write_items(
                 f"item/{row['item_id']}",
                 spheres=[
                     SpherePrimitive(pose=_pose(xyz), size=_size([ITEM_MARKER_M] * 3), color=_color(rgba)),
-                    SpherePrimitive(
-                        pose=_pose(xyz, quat),
+                    SpherePrimitive(  # sigma_m is per map axis, so the ellipsoid is axis-aligned in map
+                        pose=_pose(xyz),
                         size=_size(ellipsoid_size_m(row["sigma_m"])),
                         color=_color(rgba, ELLIPSOID_ALPHA),
                     ),
