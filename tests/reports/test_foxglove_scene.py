@@ -186,6 +186,7 @@ def test_the_scene_holds_poses_layout_estimates_and_series_and_the_pruned_one_sa
             [ellipsoid.size.x, ellipsoid.size.y, ellipsoid.size.z],
             2 * np.array(positions[item_id]["sigma_m"]),
         )
+        assert ellipsoid.pose.orientation.w == 1.0  # sigma_m is per map axis
         assert bool(entity.lines) == (decisions[item_id] == "misplaced")  # a line to the assigned slot
     ((_, tags),) = topics["/estimates/tags"]
     assert len(tags.entities) == printed["tags"] > 0
