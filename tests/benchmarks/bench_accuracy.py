@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_accuracy.py [--plugins mrl,hologram,3dloc]
         [--presets mrl-2d,...] [--seeds N] [--boxes N] [--first-seed N] [--quick] [--no-write] [--blocks objects,...]
-        [--set KEY=VALUE ...] [--adarf-dir DIR]
+        [--set KEY=VALUE ...] [--adarf-dir DIR] [--save-errors FILE] [--plots [DIR]]
 
 For each preset and seed it simulates a pass, builds the plugin input exactly as the service does
 (``shelfscan.localize.prepare.build_pass_data``), runs each plugin through the service's runner
@@ -12,11 +12,16 @@ passes (``SHELFSCAN_ADARF_DIR``; skipped when it is not set), and object-level s
 presets. Tables go to the ``per-tag``, ``adarf`` and ``objects`` blocks of docs/accuracy.md and the
 ``localize-speed`` block of docs/benchmarks.md, each under the command that made it.
 Progress goes to stderr, the tables also to stdout. Not collected by pytest.
+
+``--save-errors FILE`` also stores every located tag's signed error per preset and plugin as JSON
+(under ``build/``, not committed), from which ``accuracy_plots.py`` draws the error CDFs without
+running this again; ``--plots`` draws them at the end of the run (into docs/img/accuracy/).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import shlex
 import sys
 import time
@@ -31,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from _report import replace_block
 from accuracy_data import ADARF_DIR, adarf_passes
+from accuracy_plots import DEFAULT_ERRORS, DEFAULT_OUT, plot_error_cdfs
 from accuracy_scoring import (
     ObjectScore,
     TrackFrame,
@@ -373,6 +379,21 @@ def speed_table(results: dict[str, dict[str, Score]]) -> str | None:
     return "\n".join(head + rows)
 
 
+def errors_document(results: dict[str, dict[str, Score]], command: str) -> dict:
+    """The raw errors ``--save-errors`` stores: per preset and plugin, the scored axes, every
+    located tag's signed error (m) and the number of tags read."""
+    return {
+        "command": command,
+        "presets": {
+            preset: {
+                name: {"axes": list(s.axes), "errors_m": s.all_errors().tolist(), "tags_read": s.tags_read}
+                for name, s in scores.items()
+            }
+            for preset, scores in results.items()
+        },
+    }
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--plugins", help="comma-separated plugin names (default: every installed plugin)")
@@ -417,6 +438,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         type=Path,
         default=ADARF_DIR,
         help="folder of the AdaRF experiments (default: SHELFSCAN_ADARF_DIR)",
+    )
+    parser.add_argument(
+        "--save-errors",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help=f"also store the raw per-tag errors as JSON (e.g. {DEFAULT_ERRORS.relative_to(DEFAULT_ERRORS.parents[2])})",
+    )
+    parser.add_argument(
+        "--plots",
+        type=Path,
+        nargs="?",
+        const=DEFAULT_OUT,
+        default=None,
+        metavar="DIR",
+        help=f"draw the per-preset error CDFs as PNG (default folder {DEFAULT_OUT.relative_to(DEFAULT_OUT.parents[2])})",
     )
     args = parser.parse_args(argv)
     try:
@@ -499,6 +536,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         text = header + "The MRL paper's speed claim: the same passes as the per-tag table.\n\n" + speed
         print(text)
         blocks[("benchmarks.md", "localize-speed")] = text
+    raw = errors_document(results, f".venv/bin/{command}")
+    if args.save_errors is not None:
+        args.save_errors.parent.mkdir(parents=True, exist_ok=True)
+        args.save_errors.write_text(json.dumps(raw))
+        progress(f"wrote the raw errors to {args.save_errors}")
+    if args.plots is not None:
+        for path in plot_error_cdfs(raw, args.plots):
+            progress(f"wrote {path}")
     if not args.no_write:
         for (page, name), body in blocks.items():
             if name not in blocks_wanted:

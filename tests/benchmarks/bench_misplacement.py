@@ -25,6 +25,9 @@ Usage::
 ``--drop surfaces|reference_tags`` removes that field from the layout before import (ablation);
 ``--set KEY=VALUE`` passes simulator overrides; ``--write`` stores the table in docs/accuracy.md
 (block ``misplacement-<preset>-<label>``). Progress goes to stderr, the table to stdout.
+``--save-raw FILE`` stores every read item's confidence and truth as JSON (under ``build/``, not
+committed) for ``accuracy_plots.py --reliability FILE``; ``--plots`` draws the reliability
+diagram at the end of the run (into docs/img/accuracy/).
 """
 
 from __future__ import annotations
@@ -45,6 +48,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _report import replace_block
 from _seeds import parse_seeds
+from accuracy_plots import DEFAULT_OUT, plot_reliability
 
 SHELFSCAN = str(Path(sys.executable).with_name("shelfscan"))
 BINS = np.linspace(0.0, 1.0, 6)
@@ -228,6 +232,22 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
     parser.add_argument("--label", default=None, help="docs block label (default: the seed range)")
     parser.add_argument("--write", action="store_true", help="store the table in docs/accuracy.md")
+    parser.add_argument(
+        "--save-raw",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="also store each read item's confidence and truth as JSON (e.g. build/bench/misplacement-aisle-1-3.json)",
+    )
+    parser.add_argument(
+        "--plots",
+        type=Path,
+        nargs="?",
+        const=DEFAULT_OUT,
+        default=None,
+        metavar="DIR",
+        help="draw the reliability diagram as PNG (default folder docs/img/accuracy)",
+    )
     args = parser.parse_args(argv)
     args.argv = sys.argv[1:] if argv is None else argv
     seeds = parse_seeds(args.seeds)
@@ -243,9 +263,20 @@ def main(argv: list[str] | None = None) -> None:
             one_seed(args.preset, seed, Path(tmp), args, pooled, uncertain_cmd)
     body = table(pooled, args, seeds)
     print(body)
+    label = args.label or f"{seeds[0]}-{seeds[-1]}"
+    extra = "".join(f"-no-{d.replace('_', '-')}" for d in args.drop)
+    raw = {
+        "command": f".venv/bin/python tests/benchmarks/bench_misplacement.py {' '.join(args.argv)}",
+        "label": f"{args.preset}-{label}{extra}",
+        "confidence": pooled.confidence,
+        "truly_misplaced": pooled.truly_misplaced,
+    }
+    if args.save_raw is not None:
+        args.save_raw.parent.mkdir(parents=True, exist_ok=True)
+        args.save_raw.write_text(json.dumps(raw))
+    if args.plots is not None:
+        print(f"bench_misplacement: wrote {plot_reliability(raw, args.plots)}", file=sys.stderr)
     if args.write:
-        label = args.label or f"{seeds[0]}-{seeds[-1]}"
-        extra = "".join(f"-no-{d.replace('_', '-')}" for d in args.drop)
         replace_block("accuracy.md", f"misplacement-{args.preset}-{label}{extra}", body)
 
 
