@@ -56,7 +56,7 @@ class ProgressTask:
         self._next_n = every_n
         self._bar_id: Any = None
         self._updated = False
-        self._last_line = ""
+        self._last_line_done: int | None = None
 
     def __call__(self, done: int, total: int | None = None) -> None:
         self.update(done, total)
@@ -102,16 +102,20 @@ class ProgressTask:
         terminal replaces the bar."""
         if not self.finished:
             self.finished = True
-            summary = message or (self.final_line() if self._updated else None)
-            if summary is not None and summary == self._last_line and not self.board.is_terminal():
-                summary = None  # the last periodic line said it already
-            self.board._finish(self, summary, failed=False)
+            summary = message
+            if (
+                summary is None
+                and self._updated
+                and (self.board.is_terminal() or self._last_line_done != self.done)
+            ):
+                summary = self.final_line()  # unless the last periodic line said it already
+            self.board._finish(self, summary)
 
     def abandon(self) -> None:
         """The work stopped short (an error follows): the bar goes, and no summary is printed."""
         if not self.finished:
             self.finished = True
-            self.board._finish(self, None, failed=True)
+            self.board._finish(self, None)
 
     def final_line(self) -> str:
         if not self.board.is_terminal() or self.total is not None:
@@ -199,10 +203,10 @@ class ProgressBoard:
             now = self.clock()
             if task.lines and task._line_due(now):
                 task._printed(now)
-                task._last_line = task.plain_line()
-                print(task._last_line, file=self.stream, flush=True)
+                task._last_line_done = task.done
+                print(task.plain_line(), file=self.stream, flush=True)
 
-    def _finish(self, task: ProgressTask, message: str | None, *, failed: bool) -> None:
+    def _finish(self, task: ProgressTask, message: str | None) -> None:
         with self._lock:
             if task in self._open:
                 self._open.remove(task)
