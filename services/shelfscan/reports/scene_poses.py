@@ -49,8 +49,9 @@ def boresight_quaternions(boresight: np.ndarray) -> np.ndarray:
     near map ``+z`` as it can be.
 
     Columns of the rotation matrix: ``x = b / |b|``, ``y = (z_map x x) / |z_map x x|``,
-    ``z = x x y`` (Gram-Schmidt against map up; where ``b`` is vertical, ``y`` is map ``+y``).
+    ``z = x x y`` (Gram-Schmidt against map up).
     An unknown boresight (NaN, e.g. a CSV pass without ``antenna_b*``) gives the identity.
+    Where ``b`` is within 1e-6 rad of vertical, ``y`` is map ``+y`` made orthogonal to ``x``.
     """
     b = np.asarray(boresight, dtype=float).reshape(-1, 3)
     known = np.all(np.isfinite(b), axis=1) & (np.linalg.norm(np.nan_to_num(b), axis=1) > 1e-9)
@@ -61,8 +62,10 @@ def boresight_quaternions(boresight: np.ndarray) -> np.ndarray:
     y = np.cross(np.array([0.0, 0.0, 1.0]), x)
     norm_y = np.linalg.norm(y, axis=1, keepdims=True)
     vertical = norm_y[:, 0] < 1e-6
-    y[vertical] = [0.0, 1.0, 0.0]
-    norm_y[vertical] = 1.0
+    # a (near-)vertical boresight: map +y, made orthogonal to x, instead of an ill-defined cross product
+    fallback = np.array([0.0, 1.0, 0.0]) - x[vertical] * x[vertical, 1:2]
+    y[vertical] = fallback
+    norm_y[vertical] = np.linalg.norm(fallback, axis=1, keepdims=True)
     y = y / norm_y
     z = np.cross(x, y)
     quat[known] = Rotation.from_matrix(np.stack([x, y, z], axis=2)).as_quat()
