@@ -2,8 +2,10 @@
 
 The vertical sweep's heights score the flip states (lines 2-4, ``arrays.fit_flip_state``); each
 flip state worth trying gets its Eq. 8 pose (:func:`~.flip_pose.pose_for_flip`); one is chosen
-(:mod:`.pose_choice`); Eq. 9 gives the centroid. Every failure is an item-level "not located"
-with the reason.
+(:mod:`.pose_choice`); Eq. 9 gives the centroid. With the rigid refinement the estimate carries the
+posterior over the flip states (:mod:`.orientation_posterior`), and below
+``orientation_min_probability`` no orientation, only those candidates: the box keeps its position.
+Every failure is an item-level "not located" with the reason.
 """
 
 from __future__ import annotations
@@ -17,6 +19,8 @@ from shelfscan.localize.api import (
     ItemLayout,
     NotLocated,
     Orientation,
+    OrientationCandidate,
+    PassCalibration,
     ReadGroup,
     Sweep,
     TagLayout,
@@ -123,6 +127,7 @@ def locate_item(
     h_lines: Mapping[str, TagLine],
     p: ThreeDLocParams,
     groups: Sequence[ReadGroup] = (),
+    calibration: PassCalibration | None = None,
 ) -> ItemPose | NotLocated:
     """Algorithm 2 for one item: its centroid, orientation, sigma and quality, or why not."""
 
@@ -145,11 +150,17 @@ def locate_item(
     if not poses:
         return fail(reasons[0])
     covariance_m2 = None
+    candidates: tuple[OrientationCandidate, ...] = ()
     if p.refine == "rigid_phase":
-        refined = refine_poses(tags, poses, groups, p)
+        refined = refine_poses(tags, poses, groups, p, calibration if p.use_calibration else None)
         if isinstance(refined, str):
             return fail(refined)
-        chosen, best = refined
+        chosen, best = refined.best
+        candidates = tuple(
+            OrientationCandidate(_orientation(r.rotation), float(prob))
+            for r, prob in zip(refined.refined, refined.probability)
+            if prob >= p.orientation_candidate_min_probability
+        )
         rotation, position, cov = best.rotation, best.centroid_m, best.centroid_cov_m2
         finite = bool(np.all(np.isfinite(cov)))
         sigma = np.sqrt(np.diag(cov)) if finite else np.full(3, np.nan)
@@ -169,6 +180,20 @@ def locate_item(
         quality = "fair"
     if np.max(sigma) > POOR_SIGMA_M:
         quality = "poor"
-    orientation = Orientation(quaternion_xyzw(rotation), yaw_of(rotation), up_axis_of(rotation))
-    estimate = ItemEstimate(item.item_id, position, sigma, quality, orientation, covariance_m2=covariance_m2)
+    orientation: Orientation | None = _orientation(rotation)
+    if candidates and candidates[0].probability < p.orientation_min_probability:
+        orientation = None  # ambiguous: the candidates say what it could be
+    estimate = ItemEstimate(
+        item.item_id,
+        position,
+        sigma,
+        quality,
+        orientation,
+        covariance_m2=covariance_m2,
+        orientation_candidates=candidates,
+    )
     return ItemPose(estimate, rotation)
+
+
+def _orientation(rotation: np.ndarray) -> Orientation:
+    return Orientation(quaternion_xyzw(rotation), yaw_of(rotation), up_axis_of(rotation))

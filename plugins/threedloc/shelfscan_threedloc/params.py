@@ -165,11 +165,25 @@ class ThreeDLocParams(BaseModel):
         description="rigid_phase with refine_depth_search_m: a nearer lobe whose likelihood is within "
         "this of the best is preferred",
     )
-    flip_tie_likelihood: float = Field(
-        0.005,
+    use_calibration: bool = Field(
+        False,
+        description="rigid_phase: remove the pass calibration's reader offsets (PassData.calibration, "
+        "modulo 2 pi) so that a tag's reads through one antenna share one unknown phase across channels "
+        "(off: one per channel, as a hologram)",
+    )
+    orientation_min_probability: float = Field(
+        0.95,
         ge=0,
-        description="rigid_phase: flip states whose refined likelihoods differ by less than this "
-        "are a tie (the item is not located)",
+        le=1,
+        description="rigid_phase: the orientation is reported only when the posterior of its flip state "
+        "(from the rigid phase likelihood and its phase noise) reaches this; below, the item keeps its "
+        "position and its orientation is ambiguous, given as the candidates with their probabilities",
+    )
+    orientation_candidate_min_probability: float = Field(
+        0.001,
+        ge=0,
+        le=1,
+        description="rigid_phase: flip states less probable than this are left out of the candidates",
     )
 
     def sweep_settings(self) -> SweepSettings:

@@ -38,6 +38,7 @@ from __future__ import annotations
 from collections import defaultdict
 
 from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress, TagEstimate
+from threadpoolctl import threadpool_limits
 
 from . import __version__
 from .bare_tag import locate_bare_tag
@@ -70,7 +71,12 @@ class ThreeDLocLocalizer:
     def localize(
         self, data: PassData, params: ThreeDLocParams | None = None, progress: Progress | None = None
     ) -> LocalizationResult:
-        p = params if params is not None else ThreeDLocParams()  # the core validated it
+        # The likelihood's matrix products are small: BLAS threads cost more than they save, and on
+        # a busy 2-core host they made one box take 61 s instead of 4 s (measured).
+        with threadpool_limits(limits=1, user_api="blas"):
+            return self._localize(data, params if params is not None else ThreeDLocParams(), progress)
+
+    def _localize(self, data: PassData, p: ThreeDLocParams, progress: Progress | None) -> LocalizationResult:
         settings = p.sweep_settings()
         vertical = [s for s in data.sweeps if s.kind == "vertical"]
         horizontal = [s for s in data.sweeps if s.kind == "horizontal"]
@@ -88,7 +94,9 @@ class ThreeDLocLocalizer:
         item_ids = sorted(data.items)
         for k, item_id in enumerate(item_ids):
             item = data.items[item_id]
-            outcome = locate_item(item, vertical, horizontal, v_lines, h_lines, p, data.groups)
+            outcome = locate_item(
+                item, vertical, horizontal, v_lines, h_lines, p, data.groups, data.calibration
+            )
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:

@@ -9,11 +9,13 @@ an extension of Sec. IV-C-1 by how well each pose explains every tag's horizonta
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
-from shelfscan.localize.api import ReadGroup, TagLayout
+from shelfscan.localize.api import PassCalibration, ReadGroup, TagLayout
 
 from .flip_pose import FlipPose
+from .orientation_posterior import flip_posterior, likelihood_scale
 from .params import ThreeDLocParams
 from .rigid_refine import (
     RefinedPose,
@@ -47,49 +49,64 @@ def _search_box(p: ThreeDLocParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]
     return np.array(half), np.array(step), np.array(bound)
 
 
+@dataclass(frozen=True)
+class RefinedChoice:
+    """The refined pose of every flip state compared, and the posterior over them (O2)."""
+
+    poses: list[FlipPose]  # one per flip state, most probable first
+    refined: list[RefinedPose]  # their refined poses; refined[0] after (R7)
+    probability: np.ndarray  # (S,) P(flip state | reads), (O2)
+    scale: float  # lambda of (O1)
+
+    @property
+    def best(self) -> tuple[FlipPose, RefinedPose]:
+        return self.poses[0], self.refined[0]
+
+
 def refine_poses(
-    tags: Sequence[TagLayout], poses: Sequence[FlipPose], groups: Sequence[ReadGroup], p: ThreeDLocParams
-) -> tuple[FlipPose, RefinedPose] | str:
-    """Refine every flip state's Eq. 8 pose by the rigid phase likelihood (R3); keep the most likely.
+    tags: Sequence[TagLayout],
+    poses: Sequence[FlipPose],
+    groups: Sequence[ReadGroup],
+    p: ThreeDLocParams,
+    calibration: PassCalibration | None = None,
+) -> RefinedChoice | str:
+    """Refine every flip state's Eq. 8 pose by the rigid phase likelihood (R3); the posterior over them.
 
     The flip states the heights leave open are told apart by the same likelihood: a wrong flip
-    puts the tags on the wrong faces, and no yaw makes all of their phases agree. A reason string
-    when the reads are missing or two flip states tie within ``flip_tie_likelihood``.
+    puts the tags on the wrong faces, and no yaw makes all of their phases agree. How strongly
+    one is preferred is (O2) with the scale (O1) of the phase noise at the best pose. A reason
+    string when the item's array tags have no phase reads. With the pass ``calibration`` a tag's
+    calibrated reads through one antenna share one unknown phase across channels.
     """
-    reads = item_rigid_reads(groups, [t.epc for t in tags])
+    reads = item_rigid_reads(groups, [t.epc for t in tags], calibration)
     if reads.n == 0:
         return "no phase reads of the item's array tags"
     offsets = np.array([t.offset_m for t in tags])
     axes = np.array([np.zeros(3) if t.axis is None else np.asarray(t.axis, dtype=float) for t in tags])
     half, step, bound = _search_box(p)
-    frames, peaks, peak_values = [], [], []
+    refined = []
     for pose in poses:
         frame = pose_frame(pose.centroid_m, pose.rotation, offsets, axes)
-        pts, vals = grid_peaks(frame.pivot_m, frame.rel_m, reads, half, step, p.refine_coarse_read_step)
-        frames.append(frame)
-        peaks.append(pts)
-        peak_values.append(float(vals.max()) if vals.size else 0.0)
-    # The local searches cost most: only the two flip states the grid likes best get them.
-    keep = list(np.argsort(peak_values)[::-1][:2])
-    kept = [poses[k] for k in keep]
-    refined = [
-        refine_item_pose(
-            frames[k], reads, half, step, float(p.polarization_sign), starts=peaks[k], bound_width=bound
+        pts, _ = grid_peaks(frame.pivot_m, frame.rel_m, reads, half, step, p.refine_coarse_read_step)
+        refined.append(
+            refine_item_pose(
+                frame, reads, half, step, float(p.polarization_sign), starts=pts, bound_width=bound
+            )
         )
-        for k in keep
-    ]
     values = np.array([r.likelihood for r in refined])
-    order = np.argsort(values)[::-1]
-    if len(kept) > 1 and values[order[0]] - values[order[1]] < p.flip_tie_likelihood:
-        return (
-            f"neither the heights nor the phase likelihood decide the flip state: up "
-            f"{kept[order[0]].up} and {kept[order[1]].up} reach L = {values[order[0]]:.3f} "
-            f"and {values[order[1]]:.3f}"
-        )
+    top = refined[int(np.argmax(values))].fit
+    scale = likelihood_scale(top.n_effective, top.likelihood)
+    probability = flip_posterior([r.fit.lobe_likelihoods for r in refined], scale)
+    order = [int(k) for k in np.lexsort((-values, -probability))]
     best = refined[order[0]]
     if p.refine_depth_search_m > 0:
         best = nearest_depth_lobe(best, offsets, axes, reads, half, step, bound, p)
-    return kept[order[0]], best
+    return RefinedChoice(
+        [poses[k] for k in order],
+        [best, *(refined[k] for k in order[1:])],
+        probability[order],
+        scale,
+    )
 
 
 def nearest_depth_lobe(

@@ -44,10 +44,18 @@ a tolerance of the best (ours).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 from scipy.optimize import minimize
-from shelfscan.localize.phase import channel_keys, coherence_groups, grouped_coherence, round_trip_k_rad_m
+from shelfscan.localize.api import PassCalibration
+from shelfscan.localize.phase import (
+    channel_keys,
+    coherence_groups,
+    group_starts,
+    grouped_coherence,
+    round_trip_k_rad_m,
+)
 
 
 @dataclass(frozen=True)
@@ -64,10 +72,23 @@ class RigidReads:
     group_of: np.ndarray  # (n,) int, 0..G-1, non-decreasing
     #: (n, 3) the antenna's up axis per read, the reference of the polarisation angle (R5)
     reference_up: np.ndarray | None = None
+    #: (n,) read time, and (n,) one id per (tag, antenna): the series the residuals correlate along (O1)
+    t_s: np.ndarray | None = None
+    series: np.ndarray | None = None
 
     @property
     def n(self) -> int:
         return int(self.phasor.shape[0])
+
+    @cached_property
+    def minus_phase_rad(self) -> np.ndarray:
+        """``-phi_n``: the measured phase joins the predicted one in the argument (``|z_n| = 1``)."""
+        return -np.angle(self.phasor)
+
+    @cached_property
+    def starts(self) -> np.ndarray:
+        """First read of each group."""
+        return group_starts(self.group_of)
 
     @property
     def n_groups(self) -> int:
@@ -83,6 +104,8 @@ class RigidReads:
             self.tag_index[s],
             self.group_of[s],
             None if self.reference_up is None else self.reference_up[s],
+            None if self.t_s is None else self.t_s[s],
+            None if self.series is None else self.series[s],
         )
 
 
@@ -94,11 +117,17 @@ def rigid_reads(
     phase_rad: np.ndarray,
     reference_up: np.ndarray | None = None,
     min_group_reads: int = 2,
+    t_s: np.ndarray | None = None,
+    offset_rad: np.ndarray | None = None,
 ) -> RigidReads:
     """Group raw reads for (R3): one group per (tag, antenna, channel); singleton groups dropped.
 
     A group of one read has no phase difference to compare: its term in (R3) is 1 for every pose.
-    ``reference_up`` (n, 3): the antenna's up axis at each read, for (R5).
+    ``reference_up`` (n, 3): the antenna's up axis at each read, for (R5). ``offset_rad`` (n,): the
+    pass calibration's reader offset ``theta_R`` of each read's (antenna, channel), NaN where it has
+    none; a calibrated read is corrected by it and its tag's calibrated reads through one antenna
+    share one unknown phase across every channel (one group per (tag, antenna)), as in
+    ``PassCalibration``'s model.
     """
     tag_index = np.asarray(tag_index, dtype=np.int64)
     xyz = np.asarray(antenna_xyz_m, dtype=float).reshape(-1, 3)
@@ -108,7 +137,15 @@ def rigid_reads(
         empty = np.zeros(0, dtype=np.int64)
         return RigidReads(np.zeros((0, 3)), np.zeros(0), np.zeros(0, dtype=complex), empty, empty)
     # ingest guarantees finite phases, positions and positive carriers (PassData): no filter here
-    group, counts = coherence_groups(tag_index, np.asarray(antenna_key, dtype=np.int64), channel_keys(f))
+    channel = channel_keys(f)
+    if offset_rad is not None:
+        offset_rad = np.asarray(offset_rad, dtype=float)
+        calibrated = np.isfinite(offset_rad)
+        phase = np.where(calibrated, phase - np.where(calibrated, offset_rad, 0.0), phase)
+        channel = np.where(calibrated, -1, channel)  # one key for every calibrated channel
+    antenna_key = np.asarray(antenna_key, dtype=np.int64)
+    group, counts = coherence_groups(tag_index, antenna_key, channel)
+    series, _ = coherence_groups(tag_index, antenna_key)
     keep = counts[group] >= min_group_reads
     _, group = np.unique(group[keep], return_inverse=True)
     order = np.argsort(group, kind="stable")
@@ -121,6 +158,8 @@ def rigid_reads(
         tag_index[idx],
         group.reshape(-1)[order],
         up,
+        None if t_s is None else np.asarray(t_s, dtype=float)[idx],
+        series[idx],
     )
 
 
@@ -208,67 +247,154 @@ def rigid_likelihood(
     rel_m: np.ndarray,
     reads: RigidReads,
     read_phase_rad: np.ndarray | None = None,
-    max_elements: int = 4_000_000,
+    max_elements: int = 2_000_000,
     single_precision: bool = False,
 ) -> np.ndarray:
     """``L(theta)`` of (R3) for K poses, shape ``(K,)``, each in ``[0, 1]``.
 
     ``read_phase_rad`` (n,): a known phase added to each read's prediction, e.g. (R5)'s ``2 s psi_n``.
 
-    Reads are sorted by group and groups nest in tags, so each tag's reads are one slice: its
-    distances for a chunk of poses are one ``(k, 3) @ (3, n_t)`` product (``|p|^2 + |a|^2 - 2 p.a``,
-    centred on the pivot), and its groups' sums one ``np.add.reduceat``. ``single_precision``
-    evaluates distances and phasors in float32 (phase errors ~1e-5 rad at 2 m; several times faster:
-    numpy's float64 cos has no SIMD path).
+    All reads of all tags at once: each read's tag position under a chunk of poses is gathered
+    (``(k, n)`` per coordinate), its distance taken, and the groups summed by the core's
+    :func:`~shelfscan.localize.phase.grouped_coherence`. ``single_precision`` evaluates distances
+    and phasors in float32 (phase errors ~1e-5 rad at 2 m; several times faster: numpy's float64
+    cos has no SIMD path). Distances are taken about the pivot, so float32 loses nothing.
     """
     theta = np.atleast_2d(np.asarray(theta, dtype=float))
     out = np.zeros(theta.shape[0])
     if reads.n == 0:
         return out
-    real, cplx = (np.float32, np.complex64) if single_precision else (np.float64, np.complex128)
+    real = np.float32 if single_precision else np.float64
     pivot_m = np.asarray(pivot_m, dtype=float)
-    # Centred on the pivot, |p|^2 + |a|^2 - 2 p.a loses nothing even in float32 (all terms ~ d^2).
     a = (reads.antenna_xyz_m - pivot_m).astype(real)
-    a2 = np.einsum("na,na->n", a, a)
     wavenumber = reads.wavenumber_rad_m.astype(real)
     # |S_g| is unchanged by conjugation: sum exp(+j (k d + extra)) conj(exp(j phi)) instead.
     z = np.conj(reads.phasor)
     if read_phase_rad is not None:
         z = z * np.exp(1j * np.asarray(read_phase_rad, dtype=float))
-    z = z.astype(cplx)
-    tag_bounds = np.flatnonzero(np.r_[True, np.diff(reads.tag_index) != 0, True])
-    group_starts = np.flatnonzero(np.r_[True, np.diff(reads.group_of) != 0])
-    local_starts = [
-        group_starts[(group_starts >= lo) & (group_starts < hi)] - lo
-        for lo, hi in zip(tag_bounds[:-1], tag_bounds[1:])
-    ]
+    starts = group_starts(reads.group_of)
+    tag_index = reads.tag_index
     chunk = max(1, int(max_elements) // reads.n)
     rel_m = np.asarray(rel_m, dtype=float)
-    for start in range(0, theta.shape[0], chunk):
-        translation, rot = pose_parts(theta[start : start + chunk])
-        tags = (translation[:, None, :] + np.einsum("kab,tb->kta", rot, rel_m)).astype(
-            real
-        )  # (R2), about the pivot
-        total = np.zeros(tags.shape[0])
-        for (lo, hi), local in zip(zip(tag_bounds[:-1], tag_bounds[1:]), local_starts):
-            p = tags[:, reads.tag_index[lo], :]
-            d = p @ a[lo:hi].T
-            d *= -2.0
-            d += np.einsum("ka,ka->k", p, p)[:, None]
-            d += a2[None, lo:hi]
-            np.maximum(d, 0.0, out=d)
-            np.sqrt(d, out=d)  # |p_t(theta) - a_n|
-            d *= wavenumber[None, lo:hi]
-            # (R3), this tag's groups: the core's grouped coherent sum
-            total += grouped_coherence(d, z[lo:hi], local, single_precision=single_precision)
-        out[start : start + chunk] = total / reads.n
-    return out
+    for lo in range(0, theta.shape[0], chunk):
+        translation, rot = pose_parts(theta[lo : lo + chunk])
+        tags = (translation[:, None, :] + np.einsum("kab,tb->kta", rot, rel_m)).astype(real)  # (R2)
+        d2 = np.zeros((tags.shape[0], reads.n), dtype=real)
+        for c in range(3):
+            diff = tags[:, tag_index, c]
+            diff -= a[None, :, c]
+            diff *= diff
+            d2 += diff
+        np.sqrt(d2, out=d2)  # |p_t(theta) - a_n|
+        d2 *= wavenumber[None, :]
+        out[lo : lo + chunk] = grouped_coherence(d2, z, starts, single_precision=single_precision)
+    return out / reads.n
+
+
+def rigid_likelihood_and_gradient(
+    theta: np.ndarray,
+    pivot_m: np.ndarray,
+    rel_m: np.ndarray,
+    reads: RigidReads,
+    read_phase_rad: np.ndarray | None = None,
+) -> tuple[float, np.ndarray]:
+    """``L(theta)`` of (R3) at one pose ``theta`` (P,) and its exact gradient (P,), in float64.
+
+    With ``e_n = exp(j (k_n d_n + extra_n)) conj(z_n)`` and ``S_g = sum_{n in g} e_n``:
+
+        dL/dtheta = (1/N) sum_n Re( conj(S_g(n)) / |S_g(n)| * j k_n e_n ) * u_n . dp_t(n)/dtheta   (R3')
+
+    ``u_n`` the unit vector from the antenna to the tag; ``dp_t/dtheta`` of (R2) by central
+    differences on the T tag positions (cheap, and exact to ~1e-10 in a smooth map). One pass
+    over the reads instead of the ``2P + 1`` a numerical gradient needs.
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    p = theta.shape[0]
+    if reads.n == 0:
+        return 0.0, np.zeros(p)
+    rel_m = np.asarray(rel_m, dtype=float)
+    h = 1e-6
+    pts = np.vstack([theta[None, :], theta + h * np.eye(p), theta - h * np.eye(p)])
+    tags = pose_tag_xyz_m(pts, np.zeros(3), rel_m)  # (2P+1, T, 3) about the pivot
+    jac = (tags[1 : p + 1] - tags[p + 1 :]) / (2.0 * h)  # (P, T, 3)
+    diff = tags[0][reads.tag_index] - (reads.antenna_xyz_m - np.asarray(pivot_m, dtype=float))
+    d = np.sqrt(np.einsum("na,na->n", diff, diff))
+    u = diff / np.maximum(d, 1e-12)[:, None]
+    # the measured phase joins the predicted one in the argument (|z_n| = 1)
+    phase = reads.wavenumber_rad_m * d + reads.minus_phase_rad
+    if read_phase_rad is not None:
+        phase = phase + np.asarray(read_phase_rad, dtype=float)
+    c, s = np.cos(phase), np.sin(phase)
+    re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
+    mag = np.hypot(re, im)
+    inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
+    ur, ui = (re * inv)[reads.group_of], (im * inv)[reads.group_of]
+    # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change
+    w = reads.wavenumber_rad_m * (ui * c - ur * s)
+    # sum_n w_n u_n . dp_t(n)/dtheta, accumulated per tag first (T rows instead of N)
+    wu = w[:, None] * u
+    per_tag = np.stack(
+        [np.bincount(reads.tag_index, wu[:, k], minlength=rel_m.shape[0]) for k in range(3)], axis=1
+    )
+    grad = np.einsum("ta,pta->p", per_tag, jac)
+    return float(mag.sum() / reads.n), grad / reads.n
 
 
 def pose_grid(half_width: np.ndarray, step: np.ndarray) -> np.ndarray:
     """All grid points ``theta`` within ``+-half_width`` at ``step`` per parameter, shape ``(K, P)``."""
     axes = [np.arange(-h, h + 0.5 * s, s) if h > 0 else np.zeros(1) for h, s in zip(half_width, step)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+
+
+def grid_likelihood(
+    half_width: np.ndarray, step: np.ndarray, pivot_m: np.ndarray, rel_m: np.ndarray, reads: RigidReads
+) -> np.ndarray:
+    """(R3) in float32 on every point of :func:`pose_grid` (same order), exploiting its structure.
+
+    The grid is every translation ``d`` times every rotation ``Q``. For one ``Q`` the distance of
+    read ``n`` is ``|d + v_n|`` with ``v_n = Q r_t(n) - a_n`` (about the pivot), so
+
+        |d + v_n|^2 = |d|^2 + 2 d . v_n + |v_n|^2                                         (R3g)
+
+    is one ``(translations, 3) @ (3, n)`` product per rotation, and the measured phase joins the
+    predicted one in the argument (``|z_n| = 1``): ``Re, Im sum_g exp(j (k_n d_n - phi_n))`` from
+    one cosine and one sine per element, summed per group in real arithmetic.
+    """
+    half_width = np.asarray(half_width, dtype=float)
+    step = np.asarray(step, dtype=float)
+    axes = [np.arange(-h, h + 0.5 * s, s) if h > 0 else np.zeros(1) for h, s in zip(half_width, step)]
+    translations = np.stack(np.meshgrid(*axes[:3], indexing="ij"), -1).reshape(-1, 3)
+    angles = np.stack(np.meshgrid(*axes[3:], indexing="ij"), -1).reshape(-1, len(axes) - 3)
+    out = np.zeros((translations.shape[0], angles.shape[0]))
+    if reads.n == 0:
+        return out.reshape(-1)
+    full = np.zeros((angles.shape[0], 3))
+    full[:, : angles.shape[1]] = angles
+    rotations = small_rotation(full[:, 0], full[:, 1], full[:, 2])
+    a = reads.antenna_xyz_m - np.asarray(pivot_m, dtype=float)
+    # reads along rows, translations along columns: each group's sum adds whole contiguous rows
+    t32 = translations.astype(np.float32).T.copy()  # (3, K)
+    t2 = np.einsum("ak,ak->k", t32, t32)[None, :]
+    k32 = reads.wavenumber_rad_m.astype(np.float32)[:, None]
+    minus_phase = reads.minus_phase_rad.astype(np.float32)[:, None]
+    starts = reads.starts
+    rel_m = np.asarray(rel_m, dtype=float)
+    for j, q in enumerate(rotations):
+        v = ((rel_m @ q.T)[reads.tag_index] - a).astype(np.float32)  # (n, 3)
+        d = (2.0 * v) @ t32
+        d += t2
+        d += np.einsum("na,na->n", v, v)[:, None]
+        np.maximum(d, 0.0, out=d)
+        np.sqrt(d, out=d)
+        d *= k32
+        d += minus_phase
+        re = np.add.reduceat(np.cos(d), starts, axis=0)
+        im = np.add.reduceat(np.sin(d), starts, axis=0)
+        re *= re
+        im *= im
+        re += im
+        out[:, j] = np.sqrt(re).sum(axis=0)
+    return out.reshape(-1) / reads.n
 
 
 def grid_peaks(
@@ -288,7 +414,7 @@ def grid_peaks(
     half_width = np.asarray(half_width, dtype=float)
     step = np.asarray(step, dtype=float)
     grid = pose_grid(half_width, step)
-    coarse = rigid_likelihood(grid, pivot_m, rel_m, reads.every(coarse_read_step), single_precision=True)
+    coarse = grid_likelihood(half_width, step, pivot_m, rel_m, reads.every(coarse_read_step))
     picked: list[int] = []
     for k in np.argsort(coarse)[::-1]:
         if len(picked) >= n_peaks:
@@ -308,6 +434,11 @@ class RigidFit:
     start_likelihood: float  # L(0): the starting pose
     covariance: np.ndarray  # (P, P), (R4) with (R6); NaN where the curvature is not negative definite
     phase_sigma_rad: float  # sqrt(2 (1 - L_max)), the per-read phase scatter of (R4)
+    rho: float = 0.0  # (R6)'s lag-1 correlation of the residual phases at theta_hat
+    n_reads: int = 0  # N of (R3)
+    n_effective: float = 0.0  # N / tau of (O3) at theta_hat
+    #: L of every distinct local optimum the searches found (lobes), theta_hat's first
+    lobe_likelihoods: tuple[float, ...] = ()
 
     def rotation_delta(self) -> np.ndarray:
         """``Rz(psi) Rx(tau_x) Ry(tau_y)``: the rotation the refinement applies on top of ``R0``."""
@@ -350,36 +481,95 @@ def residual_correlation(
     return float(np.clip(rho, 0.0, 0.99)) if np.isfinite(rho) else 0.0
 
 
-def likelihood_hessian(fun, theta: np.ndarray, step: np.ndarray) -> np.ndarray:
-    """Central-difference Hessian of a scalar function of ``theta``, every point in one call of ``fun``."""
+def residual_phases_rad(
+    theta: np.ndarray,
+    pivot_m: np.ndarray,
+    rel_m: np.ndarray,
+    reads: RigidReads,
+    read_phase_rad: np.ndarray | None = None,
+) -> np.ndarray:
+    """Each read's residual phase against its group's profiled-out offset, ``arg(e_n conj(S_g))``, (n,)."""
+    translation, rot = pose_parts(np.asarray(theta, dtype=float)[None, :])
+    tags = pivot_m + translation[0] + np.asarray(rel_m, dtype=float) @ rot[0].T
+    d = np.linalg.norm(tags[reads.tag_index] - reads.antenna_xyz_m, axis=1)
+    e = np.exp(1j * reads.wavenumber_rad_m * d) * np.conj(reads.phasor)
+    if read_phase_rad is not None:
+        e = e * np.exp(1j * np.asarray(read_phase_rad, dtype=float))
+    sums = np.add.reduceat(e, group_starts(reads.group_of))
+    return np.angle(e * np.conj(sums[reads.group_of]))
+
+
+def effective_read_count(residual_rad: np.ndarray, reads: RigidReads, max_lag: int = 400) -> float:
+    """How many independent reads' worth of evidence the residuals hold: ``N / tau`` (ours, for (O1)).
+
+    The residuals of one tag through one antenna (``reads.series``), in time order across every
+    channel, are one series: multipath bends the phases of neighbouring reads alike on all the
+    nearby carriers, so reads close in time are not independent. With ``rho_k`` the pooled
+    autocorrelation at lag ``k`` over the series, the integrated autocorrelation time is
+
+        tau = -1 + 2 sum_{m=0}^{M} (rho_{2m} + rho_{2m+1})                             (O3)
+
+    truncated at the first pair sum that is not positive (Geyer's initial positive sequence
+    estimator; Geyer 1992, *Practical Markov chain Monte Carlo*, Statist. Sci. 7, Sec. 3.3).
+    """
+    n = reads.n
+    if n < 3 or reads.series is None:
+        return float(n)
+    r = np.asarray(residual_rad, dtype=float)
+    t = np.arange(n, dtype=float) if reads.t_s is None else reads.t_s
+    order = np.lexsort((t, reads.series))
+    x, s = r[order], reads.series[order]
+    bounds = np.flatnonzero(np.r_[True, s[1:] != s[:-1], True])
+    lags = min(max_lag, int(np.max(np.diff(bounds))) - 1)
+    if lags < 2:
+        return float(n)
+    num = np.zeros(lags + 1)
+    pairs = np.zeros(lags + 1)
+    for lo, hi in zip(bounds[:-1], bounds[1:]):
+        seg = x[lo:hi] - x[lo:hi].mean()
+        m = seg.size
+        size = 1 << int(np.ceil(np.log2(2 * m)))
+        f = np.fft.rfft(seg, size)
+        acf = np.fft.irfft(f * np.conj(f), size)[: min(lags, m - 1) + 1]
+        num[: acf.size] += acf
+        pairs[: acf.size] += m - np.arange(acf.size)
+    ok = pairs > 0
+    cov = np.where(ok, num / np.maximum(pairs, 1), 0.0)
+    if cov[0] <= 0:
+        return float(n)
+    rho = cov / cov[0]
+    pair_sums = rho[0:-1:2] + rho[1::2]
+    stop = np.flatnonzero(pair_sums <= 0)
+    m_end = int(stop[0]) if stop.size else pair_sums.size
+    tau = max(1.0, -1.0 + 2.0 * float(np.sum(pair_sums[:m_end])))
+    return n / tau
+
+
+def gradient_hessian(grad, theta: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """Hessian by central differences of the exact gradient (R3'): ``2P`` gradient calls, symmetrised."""
     p = theta.shape[0]
-    e = np.eye(p) * step
-    signs = ((1, 1), (1, -1), (-1, 1), (-1, -1))
-    pts = np.array([theta + si * e[i] + sj * e[j] for i in range(p) for j in range(p) for si, sj in signs])
-    v = fun(pts).reshape(p, p, 4)
-    h = (v[..., 0] - v[..., 1] - v[..., 2] + v[..., 3]) / (4.0 * np.outer(step, step))
+    h = np.zeros((p, p))
+    for i in range(p):
+        e = np.zeros(p)
+        e[i] = step[i]
+        h[:, i] = (grad(theta + e) - grad(theta - e)) / (2.0 * step[i])
     return 0.5 * (h + h.T)
 
 
-def _local_max(
-    fun, t0: np.ndarray, lower: np.ndarray, upper: np.ndarray, step: np.ndarray, max_iter: int = 40
-):
-    """L-BFGS-B on ``-fun`` within bounds; the gradient by central differences in one batched call."""
-    p = t0.shape[0]
-    e = np.eye(p) * step
+def _local_max(value_and_grad, t0: np.ndarray, lower: np.ndarray, upper: np.ndarray, max_iter: int = 40):
+    """L-BFGS-B on ``-L`` within bounds, with the exact gradient (R3')."""
 
-    def neg_and_grad(t: np.ndarray):
-        pts = np.vstack([t[None, :], t + e, t - e])
-        v = fun(pts)
-        return -float(v[0]), -(v[1 : p + 1] - v[p + 1 :]) / (2.0 * step)
+    def neg(t: np.ndarray):
+        v, g = value_and_grad(t)
+        return -v, -g
 
     res = minimize(
-        neg_and_grad,
-        t0,
+        neg,
+        np.clip(t0, lower, upper),
         jac=True,
         method="L-BFGS-B",
         bounds=list(zip(lower, upper)),
-        options={"maxiter": max_iter, "ftol": 1e-9, "gtol": 1e-6},
+        options={"maxiter": max_iter, "ftol": 1e-10, "gtol": 1e-7},
     )
     return np.asarray(res.x, dtype=float), -float(res.fun)
 
@@ -426,27 +616,31 @@ def refine_rigid_pose(
     pol = np.zeros(reads.n)
     use_pol = polarization_sign != 0 and dipole_rel is not None and reads.reference_up is not None
 
-    def fine(t: np.ndarray) -> np.ndarray:
-        return rigid_likelihood(t, pivot_m, rel_m, reads, pol, single_precision=True)
+    def fine(t: np.ndarray) -> tuple[float, np.ndarray]:
+        return rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)
 
     if starts is None:
         starts, _ = grid_peaks(pivot_m, rel_m, reads, half_width, step, coarse_read_step, n_starts)
     # Bounded to the grid (and half a step past it): beyond, (R3) finds multipath's coherent images.
     upper = half_width + 0.5 * step if bound_width is None else np.asarray(bound_width, dtype=float)
     lower = -upper
-    diff_step = np.where(np.arange(p) < 3, 1e-3, 2e-3)
     if use_pol:
         pol = polarization_phase_rad(np.zeros(p), pivot_m, rel_m, dipole_rel, reads, polarization_sign)
-    start_value = float(fine(np.zeros((1, p)))[0])
+    start_value = fine(np.zeros(p))[0]
     best_theta, best_value, best_pol = np.zeros(p), start_value, pol
+    lobes: list[tuple[np.ndarray, float]] = []
     for t0 in starts:
         if use_pol:
             pol = polarization_phase_rad(t0, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
-        theta, value = _local_max(fine, t0, lower, upper, diff_step)
+        theta, value = _local_max(fine, t0, lower, upper)
         if use_pol:
             # (R5) at the local optimum, then once more: psi moves little within a lobe.
             pol = polarization_phase_rad(theta, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
-            theta, value = _local_max(fine, theta, lower, upper, diff_step, max_iter=15)
+            theta, value = _local_max(fine, theta, lower, upper, max_iter=15)
+        if not any(_same_lobe(theta, other, step) for other, _ in lobes):
+            lobes.append((theta, value))
+        else:  # two starts ran into one optimum: it counts once, at its best value
+            lobes = [(t, max(v, value)) if _same_lobe(theta, t, step) else (t, v) for t, v in lobes]
         if value > best_value:
             best_theta, best_value, best_pol = theta, value, pol
     pol = best_pol
@@ -454,13 +648,27 @@ def refine_rigid_pose(
     # Curvature well inside the main lobe: 4 mm in translation is lambda/80 of range.
     lever_m = max(float(np.max(np.linalg.norm(rel_m, axis=1))), 0.05)
     h_step = np.where(np.arange(p) < 3, 0.004, 0.004 / lever_m)
-    hess = likelihood_hessian(lambda t: rigid_likelihood(t, pivot_m, rel_m, reads, pol), best_theta, h_step)
+    hess = gradient_hessian(
+        lambda t: rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)[1], best_theta, h_step
+    )
     cov = np.full((p, p), np.nan)
     info = -hess * reads.n / sigma_phase**2  # (R4)
     rho = residual_correlation(best_theta, pivot_m, rel_m, reads, pol)
     if np.all(np.isfinite(info)) and np.all(np.linalg.eigvalsh(info) > 0):
         cov = np.linalg.inv(info) * (1.0 + rho) / (1.0 - rho)  # (R6)
-    return RigidFit(best_theta, best_value, start_value, cov, sigma_phase)
+    others = tuple(v for t, v in lobes if not _same_lobe(t, best_theta, step))
+    n_eff = effective_read_count(residual_phases_rad(best_theta, pivot_m, rel_m, reads, pol), reads)
+    return RigidFit(
+        best_theta, best_value, start_value, cov, sigma_phase, rho, reads.n, n_eff, (best_value, *others)
+    )
+
+
+def _same_lobe(a: np.ndarray, b: np.ndarray, step: np.ndarray) -> bool:
+    """Two local optima within one grid step of each other in every parameter are one lobe."""
+    d = np.abs(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
+    if d.shape[0] > 3:
+        d[3] = abs((d[3] + np.pi) % (2.0 * np.pi) - np.pi)  # yaw wraps
+    return bool(np.all(d <= np.maximum(step, 1e-9)))
 
 
 @dataclass(frozen=True)
@@ -562,13 +770,24 @@ def antenna_up(boresight_xyz: np.ndarray) -> np.ndarray:
     return np.where(norm > 1e-6, up / np.maximum(norm, 1e-12), z)
 
 
-def item_rigid_reads(groups, tag_epcs: list[str]) -> RigidReads:
-    """The reads of ``tag_epcs`` (in that order: ``tag_index``) from the pass's read groups, for (R3)."""
+def item_rigid_reads(groups, tag_epcs: list[str], calibration: PassCalibration | None = None) -> RigidReads:
+    """The reads of ``tag_epcs`` (in that order: ``tag_index``) from the pass's read groups, for (R3).
+
+    With ``calibration`` (the pass's, modulo ``2 pi``) each read's reader offset is removed where
+    it has one, and a tag's calibrated reads through one antenna form one group across channels.
+    """
     index = {e: k for k, e in enumerate(tag_epcs)}
     mine = [g for g in groups if g.epc in index and g.n]
     if not mine:
         return rigid_reads(np.zeros(0, int), np.zeros(0, int), np.zeros((0, 3)), np.zeros(0), np.zeros(0))
     antennas = {key: k for k, key in enumerate(sorted({(g.antenna_port, str(g.reader_id)) for g in mine}))}
+    offsets = None
+    if (
+        calibration is not None
+        and calibration.source != "none"
+        and np.isclose(calibration.modulus_rad, 2 * np.pi)
+    ):
+        offsets = np.concatenate([calibration.offsets_for(g)[0] for g in mine])
     return rigid_reads(
         np.concatenate([np.full(g.n, index[g.epc]) for g in mine]),
         np.concatenate([np.full(g.n, antennas[(g.antenna_port, str(g.reader_id))]) for g in mine]),
@@ -576,6 +795,8 @@ def item_rigid_reads(groups, tag_epcs: list[str]) -> RigidReads:
         np.concatenate([g.frequency_hz for g in mine]),
         np.concatenate([g.phase_rad for g in mine]),
         antenna_up(np.concatenate([g.boresight_xyz for g in mine])),
+        t_s=np.concatenate([g.t_s for g in mine]),
+        offset_rad=offsets,
     )
 
 
