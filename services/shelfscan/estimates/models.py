@@ -60,6 +60,10 @@ class ItemEstimate(Base):
     qw: Mapped[float | None] = mapped_column(Float)
     yaw_rad: Mapped[float | None] = mapped_column(Float)
     up_axis: Mapped[str | None] = mapped_column(String(2))
+    #: The orientations the plugin weighed, most probable first, each as formats.md section 4's
+    #: orientation record plus its ``probability`` given this pass; null where the plugin gives no
+    #: posterior. With ``qx..qw`` null and candidates present the orientation is ambiguous.
+    orientation_candidates: Mapped[list | None] = mapped_column(JsonType)
     quality: Mapped[str] = mapped_column(String(8))
     tags_used: Mapped[int] = mapped_column(Integer, default=0)
     #: P(item stands in slot | this pass) per candidate slot id, under a uniform prior over the

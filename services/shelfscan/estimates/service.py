@@ -97,6 +97,7 @@ def replace_results(
                 "qw": q[3],
                 "yaw_rad": None if o is None else float(o.yaw_rad),
                 "up_axis": None if o is None else o.up_axis,
+                "orientation_candidates": orientation_candidates_json(plugin, it),
                 "quality": it.quality,
                 "tags_used": int((item_tags_used or {}).get(it.item_id, 0)),
                 "observed_at": (item_observed_at or {}).get(it.item_id),
@@ -108,6 +109,36 @@ def replace_results(
     if item_rows:
         session.execute(ItemRow.__table__.insert(), _plain(item_rows))
     return len(tag_rows), len(item_rows)
+
+
+def orientation_candidates_json(plugin: str, item: ItemEstimate) -> list[dict[str, object]] | None:
+    """The plugin's orientation candidates as stored (formats.md section 4), or None where it gave none.
+
+    The contract: probabilities in [0, 1] summing to at most 1 (1e-6 of rounding allowed), most
+    probable first; anything else is the plugin's error and fails the run, naming the item.
+    """
+    cands = item.orientation_candidates
+    if not cands:
+        return None
+    probs = [float(c.probability) for c in cands]
+    if any(not (0.0 <= v <= 1.0) for v in probs) or sum(probs) > 1.0 + 1e-6:
+        raise ValueError(
+            f"plugin {plugin!r}, item {item.item_id!r}: orientation candidate probabilities {probs} "
+            "must lie in [0, 1] and sum to at most 1"
+        )
+    if any(a < b for a, b in zip(probs, probs[1:])):
+        raise ValueError(
+            f"plugin {plugin!r}, item {item.item_id!r}: orientation candidates not most probable first"
+        )
+    return [
+        {
+            "quaternion_xyzw": [float(v) for v in c.orientation.quaternion_xyzw],
+            "yaw_rad": float(c.orientation.yaw_rad),
+            "up_axis": c.orientation.up_axis,
+            "probability": round(float(c.probability), 6),
+        }
+        for c in cands
+    ]
 
 
 def _slot_probability_columns(plugin: str, item: ItemEstimate) -> dict[str, object]:

@@ -49,3 +49,22 @@ def approach_normal(toward_m: np.ndarray, rotation: np.ndarray | None = None) ->
     normals = np.concatenate([r.T, -r.T])  # rows: R e_x, R e_y, R e_z, then their negatives
     toward = np.asarray(toward_m, dtype=float)
     return normals[int(np.argmax(normals @ toward))]
+
+
+#: candidate orientations whose approach normals are within this angle name one face direction
+APPROACH_AGREEMENT_RAD = np.radians(10.0)
+
+
+def agreed_approach_normal(toward_m: np.ndarray, rotations: list[np.ndarray]) -> np.ndarray | None:
+    """The approach normal every candidate orientation gives, or None where they disagree.
+
+    For an item whose orientation is ambiguous: a face toward the aisle is claimed only when
+    every candidate's face toward the aisle has (within ``APPROACH_AGREEMENT_RAD``) the same
+    outward normal; otherwise the arm cannot be told where to come from.
+    """
+    if not rotations:
+        return None
+    normals = np.array([approach_normal(toward_m, r) for r in rotations])
+    if np.all(normals @ normals[0] >= np.cos(APPROACH_AGREEMENT_RAD)):
+        return normals[0]
+    return None

@@ -44,6 +44,7 @@ LOCATION_COLUMNS = (
     ItemPosition.qw.label("qw"),
     ItemPosition.yaw_rad.label("yaw_rad"),
     ItemPosition.up_axis.label("up_axis"),
+    ItemPosition.orientation_candidates.label("orientation_candidates"),
     observed_slot.slot_id.label("slot_id"),
     ItemPosition.plugin.label("plugin"),
     Pass.pass_id.label("pass_id"),
@@ -92,6 +93,12 @@ def location_json(row: Any) -> dict[str, Any]:
     orientation = orientation_json(r["qx"], r["qy"], r["qz"], r["qw"], r["yaw_rad"], r["up_axis"])
     if orientation is not None:
         out["orientation"] = orientation
+    candidates = r["orientation_candidates"]
+    if isinstance(candidates, str):  # the fast paths skip the JSON result processor
+        candidates = json.loads(candidates)
+    if candidates:
+        # ambiguous when the orientation record is absent: these say what it could be
+        out["orientation_candidates"] = candidates
     out.update(
         {
             "slot_id": r["slot_id"],

@@ -30,6 +30,10 @@ class ItemPosition(Base):
     qw: Mapped[float | None] = mapped_column(Float)
     yaw_rad: Mapped[float | None] = mapped_column(Float)
     up_axis: Mapped[str | None] = mapped_column(String(2))
+    #: The orientation candidates of the estimate the orientation comes from (or, where no fused
+    #: estimate has an orientation, of the newest one with candidates): formats.md section 4's
+    #: ``orientation_candidates``; null where the plugin gave none.
+    orientation_candidates: Mapped[list | None] = mapped_column(JsonType)
     #: Outward normal (map frame, unit) of the box face that looks toward where the robot read it from.
     approach_x: Mapped[float | None] = mapped_column(Float)
     approach_y: Mapped[float | None] = mapped_column(Float)

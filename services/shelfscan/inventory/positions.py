@@ -178,6 +178,15 @@ def _position_row(
     fused = fuse(pos, sig, t_s, window_s=window_s, k=settings.fusion_consistency_k)
     newest, observed = chosen[fused.newest]
     oriented = next((chosen[i][0] for i in fused.used if chosen[i][0].qw is not None), None)
+    # the orientation's own candidates, else (every fused estimate ambiguous) the newest candidates
+    candidates = (
+        oriented.orientation_candidates
+        if oriented is not None
+        else next(
+            (chosen[i][0].orientation_candidates for i in fused.used if chosen[i][0].orientation_candidates),
+            None,
+        )
+    )
     # an older pass inside the window left out means it disagreed: the item moved
     moved = any(i not in fused.used and t_s[fused.newest] - t_s[i] <= window_s for i in range(len(chosen)))
 
@@ -203,12 +212,23 @@ def _position_row(
         direction = seen_from - position
         direction[2] = 0.0  # an arm comes from the aisle side, not from above or below
         if np.linalg.norm(direction) > 1e-9:
-            rotation = None
+            toward_m = direction / np.linalg.norm(direction)
             if oriented is not None:
                 rotation = geometry.quaternion_matrix(
                     np.array([oriented.qx, oriented.qy, oriented.qz, oriented.qw])
                 )
-            approach = geometry.approach_normal(direction / np.linalg.norm(direction), rotation)
+                approach = geometry.approach_normal(toward_m, rotation)
+            elif candidates:
+                # ambiguous: a face only where every candidate puts the same one toward the aisle
+                approach = geometry.agreed_approach_normal(
+                    toward_m,
+                    [
+                        geometry.quaternion_matrix(np.array(c["quaternion_xyzw"], dtype=float))
+                        for c in candidates
+                    ],
+                )
+            else:
+                approach = geometry.approach_normal(toward_m, None)
     return {
         "item_pk": item.id,
         "x_m": float(position[0]),
@@ -223,6 +243,7 @@ def _position_row(
         "qw": oriented.qw if oriented else None,
         "yaw_rad": oriented.yaw_rad if oriented else None,
         "up_axis": oriented.up_axis if oriented else None,
+        "orientation_candidates": candidates or None,
         "approach_x": None if approach is None else float(approach[0]),
         "approach_y": None if approach is None else float(approach[1]),
         "approach_z": None if approach is None else float(approach[2]),

@@ -17,7 +17,8 @@ EPCs of ``data`` it can locate; a plugin without ``auto_order`` runs only when a
 An optional ``auto_reason`` (a string) says in words what ``accepts`` takes; the job's result
 summary shows it per plugin. The core validates ``params`` against ``Params`` before ``localize``
 is called and places the items a plugin says nothing about from their located tags, so a plugin
-returns item estimates only for what tags cannot give (an orientation).
+returns item estimates only for what tags cannot give (an orientation, and the posterior over the
+orientations it weighed: ``ItemEstimate.orientation_candidates``).
 Optionally it names the noiseless scene the conformance suite should check it on
 (``conformance_scene = "stacked" | "single" | "raster-arrays"``, default ``stacked``; see
 ``shelfscan.localize.conformance``).
@@ -302,6 +303,14 @@ class Orientation:
 
 
 @dataclass(frozen=True)
+class OrientationCandidate:
+    """One orientation a method weighed for an item, with its posterior probability given the pass."""
+
+    orientation: Orientation
+    probability: float
+
+
+@dataclass(frozen=True)
 class TagEstimate:
     epc: str
     position_m: np.ndarray
@@ -326,6 +335,11 @@ class ItemEstimate:
     #: core derives it from the position and covariance (or sigma).
     slot_probabilities: Mapping[str, float] | None = None
     covariance_m2: np.ndarray | None = None
+    #: The orientations the method compared (e.g. 3dloc's flip states), most probable first, with
+    #: P(orientation | this pass's reads); they sum to at most 1. Where the most probable is not
+    #: sure enough for the method, ``orientation`` is None and these say what it could be: the
+    #: orientation is ambiguous. Empty: the method gives no such posterior.
+    orientation_candidates: tuple[OrientationCandidate, ...] = ()
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,17 @@ def _assert_estimates_well_formed(result: LocalizationResult, data: PassData) ->
         if it.orientation is not None:
             q = np.asarray(it.orientation.quaternion_xyzw, float)
             assert abs(np.linalg.norm(q) - 1) < 1e-6, f"item {it.item_id}: quaternion {q} is not unit"
+        probs = [float(c.probability) for c in it.orientation_candidates]
+        assert all(0.0 <= v <= 1.0 for v in probs) and sum(probs) <= 1.0 + 1e-6, (
+            f"item {it.item_id}: orientation candidate probabilities {probs} are not a distribution"
+        )
+        assert probs == sorted(probs, reverse=True), f"item {it.item_id}: candidates not most probable first"
+        if it.orientation is not None and it.orientation_candidates:
+            first = np.asarray(it.orientation_candidates[0].orientation.quaternion_xyzw, float)
+            q = np.asarray(it.orientation.quaternion_xyzw, float)
+            assert min(np.linalg.norm(first - q), np.linalg.norm(first + q)) < 1e-6, (
+                f"item {it.item_id}: the orientation is not the most probable candidate"
+            )
     for nl in result.not_located:
         assert nl.reason and isinstance(nl.reason, str), f"not-located {nl.key} gives no reason"
 

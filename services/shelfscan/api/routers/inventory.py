@@ -22,6 +22,10 @@ class Orientation(BaseModel):
     up_axis: str | None
 
 
+class OrientationCandidate(Orientation):
+    probability: float = Field(..., description="P(this orientation | the pass's reads)")
+
+
 class CandidateSlot(BaseModel):
     slot_id: str | None = Field(..., description="null: in no slot")
     probability: float
@@ -34,7 +38,14 @@ class ItemLocation(BaseModel):
     epc: str | None = Field(None, description="present when asked by EPC")
     position_m: list[float] = Field(..., description="centroid in map")
     sigma_m: list[float] = Field(..., description="one-sigma uncertainty per axis")
-    orientation: Orientation | None = Field(None, description="only where the method estimates it")
+    orientation: Orientation | None = Field(
+        None, description="only where the method estimates it, and is sure enough of it"
+    )
+    orientation_candidates: list[OrientationCandidate] | None = Field(
+        None,
+        description="the orientations the method weighed, most probable first, with their probabilities; "
+        "without an orientation record the orientation is ambiguous and these are what it could be",
+    )
     slot_id: str | None = Field(..., description="the slot containing position_m")
     plugin: str
     pass_id: str
@@ -60,7 +71,8 @@ class ItemLocation(BaseModel):
     status_reason: str | None = Field(None, description="uncertain items only: why, in words")
     approach_normal: list[float] | None = Field(
         None,
-        description="boxes: outward normal (map) of the face toward the aisle; approach along its negative",
+        description="boxes: outward normal (map) of the face toward the aisle; approach along its negative. "
+        "Absent for an ambiguous orientation whose candidates disagree on it",
     )
 
 
