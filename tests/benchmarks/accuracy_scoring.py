@@ -84,6 +84,12 @@ class ObjectScore:
     array_centre_error_m: float  # NaN when none of the target array's tags was located
     up_axis_correct: bool | None  # None when the method gives no orientation
     yaw_error_rad: float  # NaN without orientation
+    #: P of the most probable orientation candidate (NaN: the method gives no posterior)
+    orientation_confidence: float = float("nan")
+    #: whether the most probable candidate's up axis is the true one (None: no candidates)
+    best_candidate_up_correct: bool | None = None
+    #: candidates given but no orientation: the method said it does not know
+    orientation_ambiguous: bool = False
 
 
 def target_array(tags: Sequence[Mapping], reads_per_epc: Mapping[str, int]) -> list[str]:
@@ -110,6 +116,7 @@ def score_object(
     tag_estimates: Mapping[str, np.ndarray],
     item_position_m: np.ndarray | None,
     item_orientation: object | None,
+    orientation_candidates: Sequence = (),
 ) -> ObjectScore:
     """Centroid error, target-array-centre error, up axis and yaw for one object."""
     true_centroid = np.asarray(truth_item["position_m"], dtype=float)
@@ -131,4 +138,10 @@ def score_object(
     if item_orientation is not None and truth_orientation is not None:
         up_ok = getattr(item_orientation, "up_axis", None) == truth_orientation["up_axis"]
         yaw_err = float(abs(wrap_rad(float(item_orientation.yaw_rad) - float(truth_orientation["yaw_rad"]))))
-    return ObjectScore(item_id, centroid_err, array_err, up_ok, yaw_err)
+    confidence, best_ok = float("nan"), None
+    if orientation_candidates and truth_orientation is not None:
+        first = orientation_candidates[0]
+        confidence = float(first.probability)
+        best_ok = first.orientation.up_axis == truth_orientation["up_axis"]
+    ambiguous = bool(orientation_candidates) and item_orientation is None
+    return ObjectScore(item_id, centroid_err, array_err, up_ok, yaw_err, confidence, best_ok, ambiguous)

@@ -201,6 +201,7 @@ def bench_preset(
                             estimates,
                             None if est is None else np.asarray(est.position_m, float),
                             None if est is None else est.orientation,
+                            () if est is None else est.orientation_candidates,
                         )
                     )
     return scores
@@ -321,16 +322,17 @@ def objects_table(results: dict[str, dict[str, Score]]) -> str:
     lines = [
         (
             "| preset | plugin | boxes (item located) | centroid error mean (cm) | target-array centre error mean (cm) "
-            "| up axis correct | yaw error median (deg) | paper |"
+            "| up axis correct (of boxes given an orientation) | orientation ambiguous | yaw error median (deg) "
+            "| paper | time (s) | reads/s |"
         ),
-        "|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for preset in OBJECT_PRESETS:
         for name, s in results.get(preset, {}).items():
             objs = s.objects
             if not objs:
                 lines.append(
-                    f"| {preset} | {name} | 0 | - | - | - | - | {'; '.join(s.failures[:1]) or '-'} |"
+                    f"| {preset} | {name} | 0 | - | - | - | - | - | {'; '.join(s.failures[:1]) or '-'} | - | - |"
                 )
                 continue
             cen = np.array([o.centroid_error_m for o in objs])
@@ -343,14 +345,62 @@ def objects_table(results: dict[str, dict[str, Score]]) -> str:
             if name in ARRAY_CENTRE_TARGET_M.get(preset, {}):
                 paper.append(f"array centre {100 * ARRAY_CENTRE_TARGET_M[preset][name]:.1f} cm")
             located = int(np.isfinite(cen).sum())
+            ambiguous = sum(o.orientation_ambiguous for o in objs)
+            with_posterior = sum(np.isfinite(o.orientation_confidence) for o in objs)
+            amb = (
+                f"{ambiguous}/{located} ({100 * ambiguous / located:.0f} %)"
+                if with_posterior and located
+                else "-"
+            )
             lines.append(
                 f"| {preset} | {name} | {len(objs)} ({located}) "
                 f"| {cm(np.nanmean(cen)) if located else '-'} "
                 f"| {cm(np.nanmean(arr)) if np.isfinite(arr).any() else '-'} "
-                f"| {f'{100 * np.mean(ups):.0f} %' if ups else 'no orientation'} "
-                f"| {f'{np.degrees(np.median(yaw)):.1f}' if yaw.size else '-'} | {'; '.join(paper) or '-'} |"
+                f"| {f'{100 * np.mean(ups):.1f} % ({sum(ups)}/{len(ups)})' if ups else 'no orientation'} | {amb} "
+                f"| {f'{np.degrees(np.median(yaw)):.1f}' if yaw.size else '-'} | {'; '.join(paper) or '-'} | {s.seconds:.1f} | {rate(s)} |"
             )
     return "\n".join(lines)
+
+
+#: confidence bins of the reliability table: [lower, upper)
+RELIABILITY_BINS = (0.0, 0.5, 0.8, 0.95, 0.99, 0.999, 1.0 + 1e-12)
+
+
+def reliability_table(results: dict[str, dict[str, Score]]) -> str | None:
+    """Among boxes whose most probable orientation candidate has probability p in a bin: how many, the
+    mean p, and the share whose up axis is right (a calibrated posterior has the two about equal)."""
+    rows = []
+    for preset in OBJECT_PRESETS:
+        for name, s in results.get(preset, {}).items():
+            scored = [
+                o
+                for o in s.objects
+                if np.isfinite(o.orientation_confidence) and o.best_candidate_up_correct is not None
+            ]
+            if not scored:
+                continue
+            conf = np.array([o.orientation_confidence for o in scored])
+            right = np.array([bool(o.best_candidate_up_correct) for o in scored])
+            for lo, hi in zip(RELIABILITY_BINS[:-1], RELIABILITY_BINS[1:]):
+                inside = (conf >= lo) & (conf < hi)
+                if not inside.any():
+                    continue
+                upper = "1" if hi > 1 else f"{hi:g}"
+                rows.append(
+                    f"| {preset} | {name} | [{lo:g}, {upper}{']' if hi > 1 else ')'} | {int(inside.sum())} "
+                    f"| {conf[inside].mean():.3f} | {right[inside].mean():.3f} ({int(right[inside].sum())}) |"
+                )
+            brier = float(np.mean((conf - right) ** 2))
+            rows.append(
+                f"| {preset} | {name} | all | {conf.size} | {conf.mean():.3f} | {right.mean():.3f} (Brier {brier:.3f}) |"
+            )
+    if not rows:
+        return None
+    head = [
+        "| preset | plugin | confidence p of the most probable flip state | boxes | mean p | share with the right up axis |",
+        "|---|---|---|---|---|---|",
+    ]
+    return "\n".join(head + rows)
 
 
 def speed_table(results: dict[str, dict[str, Score]]) -> str | None:
@@ -391,10 +441,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="3DLoc presets: boxes in random orientations, one pass each (default 20)",
     )
     parser.add_argument(
+        "--boxes-per-pass",
+        type=int,
+        default=1,
+        help="3DLoc presets: boxes in each pass (the simulator's n_boxes, 0.7 m apart; default 1), so that "
+        "--boxes passes hold --boxes times this many boxes",
+    )
+    parser.add_argument(
         "--first-seed",
         type=int,
         default=1,
         help="first simulator seed (default 1); e.g. 21 with --boxes 20 scores seeds the default run never sees",
+    )
+    parser.add_argument(
+        "--objects-block",
+        default="objects",
+        help="name of the docs/accuracy.md block the objects table goes to (default objects), so that "
+        "development and held-out seed ranges each keep their own",
     )
     parser.add_argument("--quick", action="store_true", help="1 seed, 5 boxes, 2 AdaRF experiments")
     parser.add_argument("--no-write", action="store_true", help="print the tables, leave the docs alone")
@@ -452,8 +515,11 @@ def main(argv: Sequence[str] | None = None) -> int:
             if seeds is not None
             else DEFAULT_SEEDS.get(preset, 2)
         )
+        per_preset = overrides
+        if preset in OBJECT_PRESETS and args.boxes_per_pass != 1:
+            per_preset = {**overrides, "n_boxes": args.boxes_per_pass}
         results[preset] = bench_preset(
-            preset, range(args.first_seed, args.first_seed + n), plugins, registry, overrides
+            preset, range(args.first_seed, args.first_seed + n), plugins, registry, per_preset
         )
     adarf = (
         bench_adarf(plugins, registry, 2 if args.quick else None, args.adarf_dir)
@@ -487,13 +553,23 @@ def main(argv: Sequence[str] | None = None) -> int:
         blocks[("accuracy.md", "adarf")] = text
     if any(p in results for p in OBJECT_PRESETS):
         text = header + (
-            "One box a pass in a random orientation. Target array: the box's tag array with the most reads. "
+            f"{'One box' if args.boxes_per_pass == 1 else f'{args.boxes_per_pass} boxes'} a pass in random "
+            "orientations. Target array: the box's tag array with the most reads. "
             "Array centre = mean of the plugin's located tags of that array (the hologram locates tags "
-            "only; it has no orientation, and its item position is the mean of its located tags).\n\n"
+            "only; it has no orientation, and its item position is the mean of its located tags). Up axis correct "
+            "counts the boxes given an orientation; ambiguous boxes (the plugin's posterior below its threshold: "
+            "candidates, no orientation) keep their position and stay in the centroid means.\n\n"
             + objects_table(results)
         )
+        reliability = reliability_table(results)
+        if reliability is not None:
+            text += (
+                "\n\nOrientation reliability: every located box with a posterior over its flip states, binned by "
+                "the probability of the most probable one (whether or not it reached the plugin's threshold and was "
+                "reported); right = that flip state's up axis is the true one.\n\n" + reliability
+            )
         print(text)
-        blocks[("accuracy.md", "objects")] = text
+        blocks[("accuracy.md", args.objects_block)] = text
     speed = speed_table(results)
     if speed is not None:
         text = header + "The MRL paper's speed claim: the same passes as the per-tag table.\n\n" + speed
@@ -501,7 +577,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         blocks[("benchmarks.md", "localize-speed")] = text
     if not args.no_write:
         for (page, name), body in blocks.items():
-            if name not in blocks_wanted:
+            if (name if name != args.objects_block else "objects") not in blocks_wanted:
                 continue
             replace_block(page, name, body)
             progress(f"wrote block {name} of docs/{page}")

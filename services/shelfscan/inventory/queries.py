@@ -75,6 +75,8 @@ def item_positions(
         orientation = orientation_json(est.qx, est.qy, est.qz, est.qw, est.yaw_rad, est.up_axis)
         if orientation is not None:
             row["orientation"] = orientation
+        if est.orientation_candidates:
+            row["orientation_candidates"] = est.orientation_candidates
         row.update(
             {
                 "slot_id": slots.containing(np.array([est.x_m, est.y_m, est.z_m])),
