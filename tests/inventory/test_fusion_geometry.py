@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 from shelfscan.inventory.fusion import fuse
 from shelfscan.inventory.geometry import (
+    agreed_approach_normal,
     approach_normal,
     containing_box,
     distance_to_box,
@@ -80,3 +81,17 @@ def test_approach_normal_picks_the_face_toward_the_aisle():
     n = approach_normal(np.array([0.2, 1.0, 0.0]) / np.linalg.norm([0.2, 1.0, 0.0]), yaw_90)
     assert n == pytest.approx([0.0, 1.0, 0.0], abs=1e-9)
     assert np.linalg.norm(n) == pytest.approx(1.0)
+
+
+def _yaw(deg: float) -> np.ndarray:
+    a = math.radians(deg) / 2
+    return quaternion_matrix(np.array([0, 0, math.sin(a), math.cos(a)]))
+
+
+def test_candidate_orientations_give_an_approach_normal_only_where_they_agree():
+    toward = np.array([0.0, -1.0, 0.0])
+    # a quarter turn keeps the faces on the map axes: the same normal toward the aisle
+    assert agreed_approach_normal(toward, [_yaw(0), _yaw(90)]) == pytest.approx([0.0, -1.0, 0.0], abs=1e-9)
+    assert agreed_approach_normal(toward, [_yaw(0), _yaw(5)]) is not None  # within 10 degrees
+    assert agreed_approach_normal(toward, [_yaw(0), _yaw(35)]) is None
+    assert agreed_approach_normal(toward, []) is None
