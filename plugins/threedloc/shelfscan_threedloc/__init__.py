@@ -6,4 +6,4 @@ Zhang, Xie, Bu, Wang, Wu, Lu, *3-Dimensional Localization via RFID Tag Array*. O
 ``centroid`` (Eq. 9) and ``plugin`` (Algorithm 2, the shell the core calls).
 """
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
