@@ -1,4 +1,4 @@
-"""Revision 0004_orientation_candidates: a database with estimates and positions upgrades, keeps them, and
+"""Revision 0005_orientation_candidates: a database with estimates and positions upgrades, keeps them, and
 round-trips candidates; downgrade drops only the new columns."""
 
 import json
@@ -50,10 +50,10 @@ def _seed_0003(engine) -> None:
 
 
 def test_upgrade_keeps_estimates_and_positions_with_no_candidates(empty_engine):  # noqa: F811
-    upgrade(empty_engine, "0003_pass_calibration")
+    upgrade(empty_engine, "0004_pass_error_models")
     _seed_0003(empty_engine)
-    upgrade(empty_engine, "0004_orientation_candidates")
-    assert current_revision(empty_engine) == "0004_orientation_candidates"
+    upgrade(empty_engine, "0005_orientation_candidates")
+    assert current_revision(empty_engine) == "0005_orientation_candidates"
     for table in ("item_estimates", "item_positions"):
         assert "orientation_candidates" in {c["name"] for c in inspect(empty_engine).get_columns(table)}
     with empty_engine.connect() as c:
@@ -75,7 +75,7 @@ def test_upgrade_keeps_estimates_and_positions_with_no_candidates(empty_engine):
     stored = json.loads(stored) if isinstance(stored, str) else stored
     assert stored == CANDIDATES
 
-    command.downgrade(alembic_config(empty_engine), "0003_pass_calibration")
+    command.downgrade(alembic_config(empty_engine), "0004_pass_error_models")
     for table in ("item_estimates", "item_positions"):
         assert "orientation_candidates" not in {c["name"] for c in inspect(empty_engine).get_columns(table)}
     with empty_engine.connect() as c:

@@ -1,7 +1,7 @@
 """orientation candidates with their probabilities on item estimates and positions
 
-Revision ID: 0004_orientation_candidates
-Revises: 0003_pass_calibration
+Revision ID: 0005_orientation_candidates
+Revises: 0004_pass_error_models
 Create Date: 2026-12-17
 
 """
@@ -13,8 +13,8 @@ from alembic import op
 from sqlalchemy.dialects import postgresql
 
 # revision identifiers, used by Alembic.
-revision: str = "0004_orientation_candidates"
-down_revision: str | Sequence[str] | None = "0003_pass_calibration"
+revision: str = "0005_orientation_candidates"
+down_revision: str | Sequence[str] | None = "0004_pass_error_models"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
