@@ -139,7 +139,10 @@ def shared_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def adarf_dir() -> Path:
-    path = SHARED / "data" / "adarf-d1"
+    """The real AdaRF data: ``SHELFSCAN_ADARF_DIR`` (as the benchmarks take it), else the
+    workplace's copy beside the repository; the test is skipped without either."""
+    named = os.environ.get("SHELFSCAN_ADARF_DIR")
+    path = Path(named) if named else SHARED / "data" / "adarf-d1"
     if not path.is_dir():
-        pytest.skip("../shared/data/adarf-d1 is not present")
+        pytest.skip(f"the AdaRF data set is not at {path} (set SHELFSCAN_ADARF_DIR)")
     return path
