@@ -67,7 +67,7 @@ def route_scopes(app: Any) -> dict[tuple[str, str], str]:
             if isinstance(route, APIRoute):
                 scopes = walk(route.dependant)
                 for method in route.methods:
-                    out[(method, prefix + route.path)] = " or ".join(scopes) if scopes else "none"
+                    out[(method, prefix + route.path_format)] = " or ".join(scopes) if scopes else "none"
             elif hasattr(route, "original_router"):  # FastAPI >= 0.16x keeps included routers whole
                 visit(route.original_router.routes, prefix + route.include_context.prefix)
 

@@ -1,12 +1,16 @@
 """Ingestion speed: a 10^6-read pass as MCAP and as CSV, into SQLite and into PostgreSQL.
 
     .venv/bin/python tests/benchmarks/bench_ingest.py [--reads 1000000] [--pg-url URL] [--workdir DIR]
+        [--epcs impinj|sgtin] [--inputs MCAP,CSV] [--databases sqlite,postgresql]
 
 Each ingest runs ``shelfscan.ingest.pipeline.ingest_file`` in a fresh child process on a fresh,
 migrated database; the child reports the time of the ingest call alone and its peak RSS
 (``resource.getrusage`` maxrss, so imports count too). The ceiling is PostgreSQL's own
 ``psql \\copy`` of the very rows ingestion stored, exported to CSV, into the same empty table.
 Results go to the ``ingest`` block of docs/benchmarks.md (``--no-write`` to skip).
+
+``--epcs sgtin`` gives the 2,000 tags SGTIN-96 EPCs instead of chip-style ``E280...`` ones, so every
+new EPC is decoded as a GS1 identity at ingest (the costlier case; docs/gs1.md).
 """
 
 from __future__ import annotations
@@ -54,7 +58,14 @@ def _reads(n: int) -> dict[str, np.ndarray]:
     }
 
 
+#: Which EPCs the tags carry (``--epcs``): chip-style ones no GS1 scheme decodes, or SGTIN-96.
+EPC_KIND = "impinj"
+
+
 def _epc(i: int) -> str:
+    if EPC_KIND == "sgtin":
+        # SGTIN-96, filter 1, partition 5 (company prefix 0614141, item reference 812345), serial i
+        return f"3034257BF7194E{0x4000000000 + i:010X}"
     return f"E2801160600002091234{i:04X}"
 
 
@@ -259,17 +270,30 @@ def main() -> None:
     parser.add_argument(
         "--no-write", action="store_true", help="print the table, do not update docs/benchmarks.md"
     )
+    parser.add_argument(
+        "--epcs", choices=("impinj", "sgtin"), default="impinj", help="the tags' EPCs (see above)"
+    )
+    parser.add_argument("--inputs", default="MCAP,CSV", help="comma-separated subset of MCAP,CSV")
+    parser.add_argument(
+        "--databases", default="sqlite,postgresql", help="comma-separated subset of sqlite,postgresql"
+    )
     parser.add_argument("--child", nargs=2, metavar=("URL", "FILE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         child(*args.child)
         return
 
+    global EPC_KIND
+    EPC_KIND = args.epcs
     args.workdir.mkdir(parents=True, exist_ok=True)
-    mcap_path = args.workdir / f"pass-{args.reads}.mcap"
-    csv_path = args.workdir / f"pass-{args.reads}.csv"
+    stem = f"pass-{args.reads}" + ("" if args.epcs == "impinj" else f"-{args.epcs}")
+    mcap_path = args.workdir / f"{stem}.mcap"
+    csv_path = args.workdir / f"{stem}.csv"
+    inputs = {"MCAP": mcap_path, "CSV": csv_path}
+    inputs = {fmt: inputs[fmt] for fmt in args.inputs.split(",")}
+    databases = args.databases.split(",")
     for path, make in ((mcap_path, make_mcap), (csv_path, make_csv)):
-        if not path.exists():
+        if path in inputs.values() and not path.exists():
             print(f"writing {path} ...", file=sys.stderr)
             make(path.with_suffix(".tmp" + path.suffix), args.reads)
             path.with_suffix(".tmp" + path.suffix).rename(path)
@@ -278,10 +302,10 @@ def main() -> None:
     rows = []
     ceiling = None
     parse_s = {}
-    for fmt, path in (("MCAP", mcap_path), ("CSV", csv_path)):
+    for fmt, path in inputs.items():
         parse_s[fmt] = _run_child("parse-only", path)["elapsed_s"]
         print(f"{fmt}: parsing alone {parse_s[fmt]:.1f} s", file=sys.stderr)
-        for backend, parsing in itertools.product(("sqlite", "postgresql"), PARSING):
+        for backend, parsing in itertools.product(databases, PARSING):
             if backend == "sqlite":
                 db = args.workdir / "bench.db"
                 for suffix in ("", "-wal", "-shm"):
@@ -311,6 +335,9 @@ def main() -> None:
     command = (
         "`.venv/bin/python tests/benchmarks/bench_ingest.py"
         + ("" if args.reads == 1_000_000 else f" --reads {args.reads}")
+        + ("" if args.epcs == "impinj" else f" --epcs {args.epcs}")
+        + ("" if args.inputs == "MCAP,CSV" else f" --inputs {args.inputs}")
+        + ("" if args.databases == "sqlite,postgresql" else f" --databases {args.databases}")
         + "`"
     )
     lines = [
@@ -356,7 +383,8 @@ def main() -> None:
     ]
     body = "\n".join(lines)
     print(body)
-    if not args.no_write:
+    # the docs' table is the whole matrix on the default tags; a subset or other tags only print
+    if not args.no_write and command == "`.venv/bin/python tests/benchmarks/bench_ingest.py`":
         from _report import replace_block
 
         print(f"wrote {replace_block('benchmarks.md', 'ingest', body)}", file=sys.stderr)

@@ -96,9 +96,10 @@ class RequestContext:
             )
         finally:
             elapsed = time.perf_counter() - started
-            # The route template, not the raw path, keeps the metric's label set small.
+            # The route template, not the raw path, keeps the metric's label set small; its format
+            # (``{key}``, not ``{key:path}``) keeps the label a route had before it took slashes.
             route = scope.get("route")
-            template = getattr(route, "path", None) or "unmatched"
+            template = getattr(route, "path_format", None) or getattr(route, "path", None) or "unmatched"
             method = scope["method"] if scope["method"] in KNOWN_METHODS else "other"
             HTTP_REQUESTS.labels(method=method, route=template, status=str(status[0])).inc()
             HTTP_SECONDS.labels(method=method, route=template).observe(elapsed)

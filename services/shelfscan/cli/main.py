@@ -26,6 +26,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.localize", "localize"),
     ("shelfscan.cli.positions", "positions"),
     ("shelfscan.cli.positions", "tags"),
+    ("shelfscan.cli.locate", "locate"),
     ("shelfscan.cli.report", "report"),
     ("shelfscan.cli.plugins", "plugins"),
     ("shelfscan.cli.serve", "serve"),

@@ -10,16 +10,21 @@ from shelfscan.cli.common import emit, engine_for
 @click.command()
 @click.option("--pass-id", default=None, help="Only estimates from this pass.")
 @click.option("--plugin", default=None, help="Only estimates from this plugin.")
+@click.option(
+    "--gtin", default=None, help="Only the units of this product (GTIN-8/12/13/14), by their tags' EPCs."
+)
 @click.option("--format", "fmt", type=click.Choice(["json"]), default="json", show_default=True)
 @click.pass_context
-def positions(ctx: click.Context, pass_id: str | None, plugin: str | None, fmt: str) -> None:
+def positions(
+    ctx: click.Context, pass_id: str | None, plugin: str | None, gtin: str | None, fmt: str
+) -> None:
     """The latest position of every located item."""
     from shelfscan.db.engine import session_scope
     from shelfscan.inventory.queries import item_positions
 
     engine = engine_for(ctx)
     with session_scope(engine) as session:
-        rows = item_positions(session, pass_id=pass_id, plugin=plugin)
+        rows = item_positions(session, pass_id=pass_id, plugin=plugin, gtin=gtin)
     engine.dispose()
     # formats.md section 4 fields only: outside tools parse exactly these.
     keep = (

@@ -1,7 +1,8 @@
 """Fetch-location: where item X is now, for picking arms and the WMS (the service's hot path).
 
-An item id, the EPC of one of its tags, or a bare EPC outside the layout; one at a time or in
-batches. The answer follows formats.md section 4, with the slot decision beside it.
+An item id, the EPC of one of its tags (in hex, or as an EPC URI or GS1 Digital Link URI naming
+its identity), or a bare EPC outside the layout; one at a time or in batches. This is the one
+place a key becomes an item or an EPC (:func:`epc_candidates`). The answer follows formats.md section 4, with the slot decision beside it.
 """
 
 from __future__ import annotations
@@ -15,6 +16,8 @@ import numpy as np
 from sqlalchemy import Connection, Select, bindparam, func, select
 from sqlalchemy.orm import Session, aliased
 
+from shelfscan.epcs.gs1 import ItemKey, parse_key
+from shelfscan.epcs.service import epcs_of_identities
 from shelfscan.errors import InputError, NotFoundError
 from shelfscan.estimates.models import TagEstimate
 from shelfscan.inventory.json_fields import iso, orientation_json
@@ -186,7 +189,8 @@ def _with_utc(row: Any) -> dict[str, Any]:
 
 
 def locate(session: Session | Connection, key: str) -> dict[str, Any]:
-    """Where item ``key`` (an item id, or the EPC of one of its tags, or a bare EPC) is now.
+    """Where item ``key`` (an item id, the EPC of one of its tags in hex or as a GS1 URI, or a bare
+    EPC) is now.
 
     Takes a session or a plain connection: the API answers it on an autocommit connection.
     """
@@ -207,8 +211,8 @@ def locate_fast(connection: Connection, key: str) -> dict[str, Any]:
 
 def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str, Any]:
     """Batch form of :func:`locate`: ``{"locations": [...], "not_found": [{"id", "reason"}]}``, in
-    the order asked. Item ids take one query, EPCs one more, and the reasons for what is not found
-    three more, however many ids the batch has."""
+    the order asked. Item ids take one query, EPCs one more (and GS1 URIs one more before it), and
+    the reasons for what is not found three more, however many ids the batch has."""
     if not keys:
         return {"locations": [], "not_found": []}
     by_item = {
@@ -216,56 +220,108 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
     }
     results: dict[str, dict[str, Any]] = {k: location_json(by_item[k]) for k in keys if k in by_item}
     rest = [k for k in keys if k not in results]
-    if rest:
-        epcs = {k.upper(): k for k in rest}
+    candidates, reasons = epc_candidates(session, rest)
+    wanted = {epc for k in rest for epc in candidates.get(k, ())}
+    if wanted:
         tag_query = (
             location_query()
             .add_columns(Tag.epc.label("tag_epc"))
             .join(Tag, Tag.item_pk == Item.id)
-            .where(Tag.epc.in_(list(epcs)))
+            .where(Tag.epc.in_(sorted(wanted)))
         )
-        for row in session.execute(tag_query):
-            key = epcs[row.tag_epc]
-            results[key] = {**location_json(row), "epc": row.tag_epc}
+        by_epc = {row.tag_epc: row for row in session.execute(tag_query)}
+        for key in rest:
+            epc = next((e for e in candidates.get(key, ()) if e in by_epc), None)
+            if epc is not None:
+                results[key] = {**location_json(by_epc[epc]), "epc": epc}
         rest = [k for k in rest if k not in results]
-    reasons = _why_not_found_many(session, rest)
+    reasons.update(_why_not_found_many(session, [k for k in rest if k not in reasons], candidates))
     not_found = [{"id": k, "reason": reasons[k]} for k in rest]
-    bare = [nf for nf in not_found if nf["reason"] is None]
-    for nf in bare:
-        results[nf["id"]] = _bare_tag_location(session, nf["id"].upper())
+    for nf in not_found:
+        if nf["reason"] is None:
+            epc = _bare_epc(session, candidates[nf["id"]])
+            results[nf["id"]] = _bare_tag_location(session, epc)
     return {
         "locations": [results[k] for k in keys if k in results],
         "not_found": [nf for nf in not_found if nf["reason"] is not None],
     }
 
 
-def _why_not_found_many(session: Session | Connection, keys: Sequence[str]) -> dict[str, str | None]:
+def epc_candidates(
+    session: Session | Connection, keys: Sequence[str]
+) -> tuple[dict[str, list[str]], dict[str, str]]:
+    """The one place a key that is not an item id becomes EPCs: ``({key: [hex EPC, ...]}, {key:
+    why it names none})``.
+
+    A key is an EPC in hex (any case), an EPC pure identity, tag or raw URI, or a GS1 Digital Link
+    URI (docs/gs1.md); a URI names the stored EPCs that decode to its identity (several where the
+    same identity was written with different filter values). One query for all the URIs.
+    """
+    parsed: dict[str, ItemKey] = {}
+    reasons: dict[str, str] = {}
+    for key in keys:
+        try:
+            parsed[key] = parse_key(key)
+        except InputError as exc:
+            reasons[key] = exc.message
+    by_identity = epcs_of_identities(
+        session,
+        epc_uris=[k.epc_uri for k in parsed.values() if k.epc_uri],
+        element_strings=[k.element_string for k in parsed.values() if k.element_string],
+    )
+    candidates: dict[str, list[str]] = {}
+    for key, item_key in parsed.items():
+        identity = item_key.epc_uri or item_key.element_string
+        if identity is not None:
+            candidates[key] = by_identity.get(identity, [])
+            if not candidates[key]:
+                reasons[key] = f"no EPC read or planned decodes to {identity}"
+        else:
+            candidates[key] = [item_key.epc_hex or key.upper()]
+    return candidates, reasons
+
+
+def _why_not_found_many(
+    session: Session | Connection, keys: Sequence[str], candidates: Mapping[str, Sequence[str]]
+) -> dict[str, str | None]:
     """Why each key has no position (None: an EPC outside the layout that was located), in three queries."""
     if not keys:
         return {}
-    upper = {k.upper() for k in keys}
+    epcs = {epc for k in keys for epc in candidates[k]}
     items = set(session.scalars(select(Item.item_id).where(Item.item_id.in_(set(keys)))))
     tag_items = {
         epc: item_id
         for epc, item_id in session.execute(
-            select(Tag.epc, Item.item_id).join(Item, Tag.item_pk == Item.id).where(Tag.epc.in_(upper))
+            select(Tag.epc, Item.item_id).join(Item, Tag.item_pk == Item.id).where(Tag.epc.in_(epcs))
         )
     }
-    estimated = set(session.scalars(select(TagEstimate.epc).where(TagEstimate.epc.in_(upper)).distinct()))
+    estimated = set(session.scalars(select(TagEstimate.epc).where(TagEstimate.epc.in_(epcs)).distinct()))
     reasons: dict[str, str | None] = {}
     for key in keys:
-        epc = key.upper()
+        tagged = [e for e in candidates[key] if e in tag_items]
         if key in items:
             reasons[key] = f"item {key!r} is in the layout but has not been located by any pass yet"
-        elif epc in tag_items:
+        elif tagged:
             reasons[key] = (
-                f"EPC {epc} belongs to item {tag_items[epc]!r}, which has not been located by any pass yet"
+                f"EPC {tagged[0]} belongs to item {tag_items[tagged[0]]!r}, which has not been located by any pass yet"
             )
-        elif epc in estimated:
+        elif any(e in estimated for e in candidates[key]):
             reasons[key] = None
+        elif candidates[key] == [key.upper()]:
+            reasons[key] = f"no item with id {key!r} and no EPC {key.upper()!r} is known"
         else:
-            reasons[key] = f"no item with id {key!r} and no EPC {epc!r} is known"
+            reasons[key] = (
+                f"{key!r} names EPC {candidates[key][0]}, which is no item's tag and no pass has located"
+            )
     return reasons
+
+
+def _bare_epc(session: Session | Connection, epcs: Sequence[str]) -> str:
+    """Of the EPCs a key names, the one a plugin located (the first, when there is one choice)."""
+    if len(epcs) == 1:
+        return epcs[0]
+    located = set(session.scalars(select(TagEstimate.epc).where(TagEstimate.epc.in_(epcs)).distinct()))
+    return next(e for e in epcs if e in located)
 
 
 def _bare_tag_location(session: Session | Connection, epc: str) -> dict[str, Any]:

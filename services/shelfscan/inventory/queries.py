@@ -9,6 +9,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from shelfscan.epcs.gs1 import normalize_gtin
 from shelfscan.epcs.models import Epc
 from shelfscan.errors import NotFoundError
 from shelfscan.estimates.models import ItemEstimate, TagEstimate
@@ -41,13 +42,23 @@ def _pass_pk(session: Session, pass_id: str) -> int:
     return pk
 
 
+def items_of_gtin(gtin: str) -> Any:
+    """The item keys with a tag whose EPC is a unit of product ``gtin`` (a GTIN-14), as a subquery."""
+    return select(Tag.item_pk).join(Epc, Epc.epc == Tag.epc).where(Epc.gtin == gtin)
+
+
 def item_positions(
-    session: Session, *, pass_id: str | None = None, plugin: str | None = None
+    session: Session, *, pass_id: str | None = None, plugin: str | None = None, gtin: str | None = None
 ) -> list[dict[str, Any]]:
     """Every located item's position: the current fused one, or with ``pass_id``/``plugin`` the
-    newest estimate from that pass and/or plugin (the least uncertain where a pass has several)."""
+    newest estimate from that pass and/or plugin (the least uncertain where a pass has several);
+    with ``gtin`` (any GTIN length) only the units of that product, as their tags' EPCs say."""
+    units = items_of_gtin(normalize_gtin(gtin)) if gtin is not None else None
     if pass_id is None and plugin is None:
-        return [location_json(r) for r in session.execute(location_query().order_by(Item.item_id))]
+        query = location_query().order_by(Item.item_id)
+        if units is not None:
+            query = query.where(Item.id.in_(units))
+        return [location_json(r) for r in session.execute(query)]
     query = (
         select(
             ItemEstimate,
@@ -62,6 +73,8 @@ def item_positions(
         query = query.where(ItemEstimate.pass_pk == _pass_pk(session, pass_id))
     if plugin is not None:
         query = query.where(ItemEstimate.plugin == plugin)
+    if units is not None:
+        query = query.where(ItemEstimate.item_pk.in_(units))
     best = best_per_key(session.execute(query), key=lambda r: r[1], rank=_newest_then_least_uncertain)
     slots = load_slots(session)
     out = []

@@ -80,13 +80,26 @@ class BatchResponse(BaseModel):
     not_found: list[NotFound]
 
 
-@router.get(
-    "/locations/{key}",
-    response_model=ItemLocation,
-    responses={404: {"description": "unknown id, or known but never located; detail says which"}},
-)
+_NOT_FOUND = {404: {"description": "unknown id, or known but never located; detail says which"}}
+
+
+@router.get("/locations/{key:path}", response_model=ItemLocation, responses=_NOT_FOUND)
 async def fetch_location(key: str, request: Request) -> JSONResponse:
-    """The newest position of an item, by item id or by the EPC of one of its tags."""
+    """The newest position of an item, by item id or by the EPC of one of its tags: in hex, as an
+    EPC URI (``urn:epc:id:sgtin:...``) or as a GS1 Digital Link URI, URL-encoded (its slashes may
+    stay, or be sent as ``%2F``)."""
+    return await _locate(request, key)
+
+
+@router.get("/locations", response_model=ItemLocation, responses=_NOT_FOUND)
+async def fetch_location_by_query(
+    request: Request,
+    key: str = Query(
+        ..., min_length=1, description="item id, EPC hex, EPC URI or GS1 Digital Link URI (URL-encoded)"
+    ),
+) -> JSONResponse:
+    """``GET /v1/locations/{key}`` with the key as a query parameter: the form for a GS1 Digital
+    Link URI, whose slashes some proxies do not pass in a path."""
     return await _locate(request, key)
 
 
@@ -118,7 +131,7 @@ async def fetch_location_lane(request: Request) -> JSONResponse:
     return await _locate(request, request.path_params["key"])
 
 
-FETCH_LANE = Route("/v1/locations/{key}", fetch_location_lane, methods=["GET"])
+FETCH_LANE = Route("/v1/locations/{key:path}", fetch_location_lane, methods=["GET"])
 FAST_LANES = [FETCH_LANE]
 
 
@@ -167,16 +180,19 @@ def positions(
     pass_id: str | None = Query(None, min_length=1),
     plugin: str | None = Query(None, min_length=1),
     status: Literal["in_place", "misplaced", "uncertain"] | None = None,
+    gtin: str | None = Query(
+        None, min_length=1, description="only the units of this product (GTIN-8/12/13/14) by their tags' EPCs"
+    ),
 ) -> list[dict[str, Any]]:
     """Every located item, as ``shelfscan positions`` (``pass_id``/``plugin``: that pass's or
     plugin's newest estimates). With ``status``, the current positions with that slot decision,
     narrowed to those whose newest evidence came from ``pass_id``/``plugin`` when given: one pass's
-    estimate alone is evidence, not a decision."""
+    estimate alone is evidence, not a decision. With ``gtin``, where all units of that product are."""
     if status is None:
-        return queries.item_positions(session, pass_id=pass_id, plugin=plugin)
+        return queries.item_positions(session, pass_id=pass_id, plugin=plugin, gtin=gtin)
     return [
         r
-        for r in queries.item_positions(session)
+        for r in queries.item_positions(session, gtin=gtin)
         if r["status"] == status
         and (pass_id is None or r["pass_id"] == pass_id)
         and (plugin is None or r["plugin"] == plugin)
