@@ -1,4 +1,5 @@
-"""GS1 identities of EPCs: coding scheme, pure identity URI, element string, GTIN, serial
+"""GS1 identities of EPCs: coding scheme, pure identity URI, element string, GTIN, serial; the
+GS1 locations (GLN/SGLN) of sites and slots
 
 Revision ID: 0004_epc_gs1
 Revises: 0003_pass_calibration
@@ -46,6 +47,10 @@ def upgrade() -> None:
         batch_op.create_index("ix_epcs_epc_uri", ["epc_uri"], unique=False)
         batch_op.create_index("ix_epcs_gs1_element_string", ["gs1_element_string"], unique=False)
         batch_op.create_index("ix_epcs_gtin", ["gtin"], unique=False)
+    with op.batch_alter_table("sites", schema=None) as batch_op:
+        batch_op.add_column(sa.Column("gln", sa.String(length=128), nullable=True))
+    with op.batch_alter_table("slots", schema=None) as batch_op:
+        batch_op.add_column(sa.Column("gln", sa.String(length=128), nullable=True))
     _decode_stored()
 
 
@@ -78,6 +83,10 @@ def _decode_stored() -> None:
 
 def downgrade() -> None:
     """Downgrade schema."""
+    with op.batch_alter_table("slots", schema=None) as batch_op:
+        batch_op.drop_column("gln")
+    with op.batch_alter_table("sites", schema=None) as batch_op:
+        batch_op.drop_column("gln")
     with op.batch_alter_table("epcs", schema=None) as batch_op:
         batch_op.drop_index("ix_epcs_gtin")
         batch_op.drop_index("ix_epcs_gs1_element_string")

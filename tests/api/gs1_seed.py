@@ -27,18 +27,26 @@ EPCS = {
     "PUMP-1": "3474257BF4000000000001E2",  # urn:epc:id:giai:0614141.482
     "CHIP-1": "E28011606000020912345678",  # a chip's factory EPC: no GS1 identity
 }
+#: The site's GLN (GS1 General Specifications' example company prefix 0614141) and slot G-A's SGLN.
+SITE_GLN = "0614141000005"
+SLOT_A_SGLN = "urn:epc:id:sgln:0614141.00001.A"
 #: A GS1 EPC outside the layout that a pass located (a shirt of the same product, serial 9999).
 STRAY = "3074257BF7194E400000270F"
 
 
 def seed_gs1(db_url: str) -> dict[str, str]:
-    """Slot ``G-A`` [0,1]^3 holds every item; all but SHIRT-3 were located inside it."""
+    """Slot ``G-A`` [0,1]^3 (with an SGLN) holds every item, ``G-B`` beside it (no GS1 location)
+    none; all but SHIRT-3 were located inside G-A, but PUMP-1 in G-B (misplaced)."""
     engine = create(db_url)
     import_layout(
         engine,
         {
             "site_id": "G",
-            "slots": [{"slot_id": "G-A", "min_m": [0, 0, 0], "max_m": [1, 1, 1]}],
+            "gln": SITE_GLN,
+            "slots": [
+                {"slot_id": "G-A", "min_m": [0, 0, 0], "max_m": [1, 1, 1], "gln": SLOT_A_SGLN},
+                {"slot_id": "G-B", "min_m": [1, 0, 0], "max_m": [2, 1, 1]},
+            ],
             "items": [
                 {"item_id": item_id, "slot_id": "G-A", "tags": [{"epc": epc}]}
                 for item_id, epc in EPCS.items()
@@ -58,7 +66,7 @@ def seed_gs1(db_url: str) -> dict[str, str]:
         )
         items = {i.item_id: i for i in s.query(Item)}
         for n, item_id in enumerate(i for i in EPCS if i != "SHIRT-3"):
-            x = 0.1 + 0.1 * n
+            x = 1.5 if item_id == "PUMP-1" else 0.1 + 0.1 * n
             s.add(
                 ItemEstimate(
                     item_pk=items[item_id].id,

@@ -1,12 +1,17 @@
-"""Items by GS1 keys over HTTP: Digital Link URIs in the path (encoded or not) and as ``key``,
-EPC URIs, and positions filtered by GTIN, against a real server."""
+"""GS1 over HTTP, against a real server: items by Digital Link URIs in the path (encoded or not)
+and as ``key``, by EPC URIs; positions filtered by GTIN; a night's EPCIS 2.0 events."""
 
 from __future__ import annotations
 
+import sys
+from pathlib import Path
 from urllib.parse import quote
 
 import pytest
 from gs1_seed import EPCS, GTIN, SHIRT_URI, seed_gs1
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "reports"))
+from epcis_checks import check_document
 
 LINK = f"https://id.gs1.org/01/{GTIN}/21/6790"
 
@@ -50,13 +55,33 @@ def test_batch_takes_gs1_keys_beside_ids(server, seeded):
     assert [loc["item_id"] for loc in r.json()["locations"]] == ["PUMP-1", "SHIRT-2", "PALLET-1"]
 
 
-def test_positions_by_gtin_and_a_bad_gtin_is_422(server, seeded):
+def test_positions_by_gtin_and_a_bad_gtin_is_refused(server, seeded):
     with server.client("read") as c:
         shirts = c.get("/v1/positions", params={"gtin": GTIN})
         in_place = c.get("/v1/positions", params={"gtin": GTIN, "status": "in_place"})
         misplaced = c.get("/v1/positions", params={"gtin": GTIN, "status": "misplaced"})
         bad = c.get("/v1/positions", params={"gtin": "80614141123457"})
+        short = c.get("/v1/positions", params={"gtin": "12345"})
     assert shirts.status_code == 200, shirts.text
     assert [p["item_id"] for p in shirts.json()] == ["SHIRT-1", "SHIRT-2"]
     assert [p["item_id"] for p in in_place.json()] == ["SHIRT-1", "SHIRT-2"] and misplaced.json() == []
-    assert bad.status_code == 422 and "check digit" in bad.json()["detail"]
+    assert bad.status_code == 404 and "check digit" in bad.json()["detail"]
+    assert short.status_code == 422
+
+
+def test_epcis_events_of_a_night_are_json_ld_and_meet_the_standard(server, seeded):
+    with server.client("read") as c:
+        r = c.get("/v1/epcis/events", params={"night": "2026-12-14"})
+        empty = c.get("/v1/epcis/events", params={"night": "2026-12-10"})
+        bad = c.get("/v1/epcis/events", params={"night": "2026-13-01"})
+    with server.client("ingest") as c:
+        denied = c.get("/v1/epcis/events", params={"night": "2026-12-14"})
+    assert r.status_code == 200, r.text
+    assert r.headers["content-type"] == "application/ld+json"
+    check_document(r.json())
+    events = r.json()["epcisBody"]["eventList"]
+    assert sorted({e["shelfscan:itemID"] for e in events}) == sorted(i for i in EPCS if i != "SHIRT-3")
+    assert sum("shelfscan:misplacement" in e for e in events) == 1
+    assert empty.status_code == 200 and empty.json()["epcisBody"]["eventList"] == []
+    assert bad.status_code == 422 and "night" in bad.json()["detail"]
+    assert denied.status_code == 403

@@ -167,13 +167,20 @@ def child(url: str, file: str) -> None:
         stored, rejected = result.reads_stored, result.reads_rejected
     elapsed = time.perf_counter() - started
     # the parser process, when used, is a child of this one and holds its own chunks
-    maxrss_mb = (
-        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    ) / 1024
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    maxrss_mb = (own.ru_maxrss + children.ru_maxrss) / 1024
+    # CPU seconds of the whole process (imports included) and its parser: on a shared machine a
+    # change shows here when wall time is drowned by other work
+    cpu_s = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
     print(
         json.dumps(
-            {"elapsed_s": elapsed, "reads_stored": stored, "reads_rejected": rejected, "maxrss_mb": maxrss_mb}
+            {
+                "elapsed_s": elapsed,
+                "reads_stored": stored,
+                "reads_rejected": rejected,
+                "maxrss_mb": maxrss_mb,
+                "cpu_s": cpu_s,
+            }
         )
     )
 
@@ -327,7 +334,7 @@ def main() -> None:
             rows.append((fmt, backend, label, result, rate))
             print(
                 f"{fmt} -> {backend} ({label}): {result['reads_stored']:,} reads in {result['elapsed_s']:.1f} s = {rate:,.0f} reads/s, "
-                f"peak RSS {result['maxrss_mb']:.0f} MB",
+                f"{result['cpu_s']:.1f} CPU s, peak RSS {result['maxrss_mb']:.0f} MB",
                 file=sys.stderr,
             )
     load_after = os.getloadavg()

@@ -6,7 +6,7 @@ from sqlalchemy import inspect, text
 
 from tests.db.test_migrations import empty_engine  # noqa: F401  (the fixture)
 
-#: TDS 2.1 worked examples (section 14.5 and annex E) and what they decode to.
+#: TDS 2.1 worked examples and what they decode to.
 STORED = {
     "3074257BF7194E4000001A85": (
         "sgtin-96",

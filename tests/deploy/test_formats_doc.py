@@ -56,3 +56,9 @@ def test_layout_example_imports_as_shown(db_url, tmp_path):
 def test_output_examples_are_valid_json(needle):
     block = next(b for b in _blocks("json") if needle in b)
     json.loads(block)
+
+
+def test_layout_gln_example_imports(db_url, tmp_path):
+    path = tmp_path / "layout.json"
+    path.write_text(next(b for b in _blocks("json") if '"gln"' in b))
+    assert run_cli(db_url, "layout", "import", str(path))["slots"] == 1

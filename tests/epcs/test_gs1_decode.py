@@ -6,9 +6,9 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 from shelfscan.epcs.gs1 import Gs1Identity, ItemKey, decode_epc, normalize_gtin, parse_key
-from shelfscan.errors import InputError
+from shelfscan.errors import InputError, NotFoundError
 
-#: TDS 2.1's worked examples (section 14.5, annex E) and GS1's EPC encoder/decoder's answers.
+#: TDS 2.1's worked examples and the decodes other decoders agree on.
 DECODED = {
     "3074257BF7194E4000001A85": Gs1Identity(
         "sgtin-96",
@@ -168,11 +168,28 @@ def test_gtins_of_any_length_become_gtin_14_and_bad_ones_are_refused():
     assert normalize_gtin("80614141123458") == "80614141123458"
     assert normalize_gtin("0614141123452") == "00614141123452"
     assert normalize_gtin("614141123452") == "00614141123452"
-    for bad, says in (
-        ("12345", "8, 12, 13 or 14 digits"),
-        ("80614141123457", "check digit"),
-        ("8061414112345X", "digits"),
+    for bad, error, says in (
+        ("12345", InputError, "8, 12, 13 or 14 digits"),
+        ("8061414112345X", InputError, "digits"),
+        ("80614141123457", NotFoundError, "names no product: Invalid GTIN check digit"),
     ):
-        with pytest.raises(InputError) as error:
+        with pytest.raises(error) as raised:
             normalize_gtin(bad)
-        assert says in error.value.message and error.value.message.startswith("gtin:")
+        assert says in raised.value.message and raised.value.message.startswith("gtin:")
+
+
+@given(
+    st.one_of(
+        st.text(max_size=80),
+        st.builds(
+            lambda p, t: p + t,
+            st.sampled_from(["urn:epc:id:", "urn:epc:tag:", "urn:epc:raw:", "https://"]),
+            st.text(max_size=60),
+        ),
+    )
+)
+def test_any_key_is_read_or_refused_with_an_input_error(key):
+    try:
+        parse_key(key)
+    except InputError as error:
+        assert error.message.startswith("key ")

@@ -11,7 +11,7 @@ from pathlib import Path
 import pytest
 import shelfscan.epcs.service as epc_service
 from shelfscan.epcs.models import Epc
-from shelfscan.errors import InputError, NotFoundError
+from shelfscan.errors import NotFoundError
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.inventory.locate import locate, locate_many
 from shelfscan.inventory.queries import item_positions
@@ -136,7 +136,7 @@ def test_positions_filter_by_gtin_of_any_length(engine, gs1):
         shirts = item_positions(session, gtin=GTIN)
         of_pass = item_positions(session, pass_id="G-P1", plugin="mrl", gtin=GTIN)
         other = item_positions(session, gtin="00614141123452")  # a valid GTIN no tag carries
-        with pytest.raises(InputError) as bad:
+        with pytest.raises(NotFoundError) as bad:
             item_positions(session, gtin="80614141123457")
     assert len(everything) == 6
     # SHIRT-3 is a unit too but was never located; the stray shirt is no item

@@ -61,6 +61,7 @@ def test_nightly_stores_writes_and_posts_the_report_once_per_night(shelfscan, db
     assert (out["passes"], out["misplaced"], out["uncertain"], out["webhook"]) == (0, 1, 1, "200")
     files = sorted(Path(f).name for f in out["files"])
     assert files == [
+        "epcis-2026-12-20.jsonld",
         "misplaced-2026-12-20.csv",
         "misplaced-2026-12-20.html",
         "misplaced-2026-12-20.json",
@@ -73,6 +74,8 @@ def test_nightly_stores_writes_and_posts_the_report_once_per_night(shelfscan, db
     uncertain = json.loads((folder / "uncertain-2026-12-20.json").read_text())
     assert [r["item_id"] for r in uncertain] == [ids["EDGE"]] and "one pass" in uncertain[0]["reason"]
     assert "Needs a look" in (folder / "misplaced-2026-12-20.html").read_text()
+    epcis = json.loads((folder / "epcis-2026-12-20.jsonld").read_text())
+    assert epcis["type"] == "EPCISDocument" and epcis["epcisBody"]["eventList"] == []  # no pass that night
     assert hook.received[0]["date"] == "2026-12-20" and hook.received[0]["rows"][0]["item_id"] == ids["OUT"]
     assert [r["item_id"] for r in hook.received[0]["uncertain"]] == [ids["EDGE"]]
     assert hook.received[0]["summary"]["uncertain"] == 1

@@ -145,7 +145,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=422,
         )
 
-    from shelfscan.api.routers import health, inventory, jobs, layout, passes, plugins, reports
+    from shelfscan.api.routers import epcis, health, inventory, jobs, layout, passes, plugins, reports
 
     # Routes are matched in order: fetch-location, the busiest by far, comes first.
     app.include_router(inventory.router, prefix="/v1")
@@ -155,6 +155,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         passes.poses_router,
         jobs.router,
         reports.router,
+        epcis.router,
         layout.router,
         plugins.router,
     ):

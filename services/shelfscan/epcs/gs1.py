@@ -8,7 +8,7 @@ decides what counts as a decode and what is kept of it. Anything else (a chip's 
 private numbering) is simply not a GS1 identity: ``None``, never an error.
 
 Keys a user may give for an item are read here too (:func:`parse_key`): an EPC pure identity,
-tag or raw URI (TDS section 12) and a GS1 Digital Link URI (parsed by `biip`).
+tag or raw URI (TDS) and a GS1 Digital Link URI (parsed by `biip`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from epcpy import epc_pure_identity_to_scheme, hex_to_tag_encodable, tag_uri_to_
 from epcpy.epc_schemes import SGTIN
 from epcpy.epc_schemes.base_scheme import GS1Element, TagEncodable
 
-from shelfscan.errors import InputError
+from shelfscan.errors import InputError, NotFoundError
 
 #: Column widths of the decoded fields in ``epcs``; a decode that would not fit is not kept
 #: (the longest TDS identities, GIAI-202 and SGTIN-198 with every character escaped, fit).
@@ -30,13 +30,15 @@ ELEMENT_STRING_CHARS = 96
 SERIAL_CHARS = 64
 SCHEME_CHARS = 16
 
-#: Pure identity schemes whose last URI component is the serial (TDS section 6.3: sgtin
+#: Pure identity schemes whose last URI component is the serial (TDS URI grammar: sgtin
 #: ``...ItemRefAndIndicator.SerialNumber``, grai ``...AssetType.SerialNumber``, gdti, sgcn, cpi and
 #: itip likewise). SSCC and GIAI have none: the whole key is the instance.
 _SERIAL_LAST = frozenset({"sgtin", "grai", "gdti", "sgcn", "cpi", "itip"})
 
 _CODING_BITS = re.compile(r"-(\d+)$")
 _HEX = re.compile(r"[0-9A-Fa-f]+")
+#: ASCII digits only (``str.isdigit`` takes any script's digits).
+_DIGITS = re.compile(r"[0-9]+")
 
 
 @dataclass(frozen=True)
@@ -139,7 +141,7 @@ class ItemKey:
 
 
 #: Digital Link primary keys and the qualifier that, with them, names one instance as the TDS
-#: element string does (GS1 Digital Link 1.2 section 4; TDS section 7): a GTIN needs its serial
+#: element string does (GS1 Digital Link's key qualifiers; TDS's element strings): a GTIN needs its serial
 #: (AI 21), a GLN its extension (AI 254), an ITIP its serial, a CPI its serial (AI 8011).
 _INSTANCE_QUALIFIER = {"01": "21", "414": "254", "8006": "21", "8010": "8011"}
 #: Keys that name one instance by themselves.
@@ -181,7 +183,7 @@ def _digital_link_instance(uri: str) -> str:
 
     try:
         elements = GS1DigitalLinkURI.parse(uri).element_strings
-    except ParseError as exc:
+    except (ParseError, ValueError) as exc:  # ValueError: urllib on a malformed host
         raise InputError(f"key {uri!r}: not a GS1 Digital Link URI ({exc})") from None
     for element in elements:
         error = element.gtin_error or element.sscc_error or element.gln_error
@@ -203,14 +205,64 @@ def _digital_link_instance(uri: str) -> str:
 
 
 def normalize_gtin(value: str) -> str:
-    """A GTIN-8, -12, -13 or -14 as the GTIN-14 the EPC table holds; its check digit verified."""
+    """A GTIN-8, -12, -13 or -14 as the GTIN-14 the EPC table holds; its check digit verified.
+
+    Not 8, 12, 13 or 14 digits is bad input (:class:`InputError`); the right length with a wrong
+    check digit names no product there can be (:class:`NotFoundError`, a 404 like any unknown key).
+    """
     from biip import ParseError
     from biip.gtin import Gtin
 
     text = value.strip()
-    if not text.isdigit() or len(text) not in (8, 12, 13, 14):
+    if not _DIGITS.fullmatch(text) or len(text) not in (8, 12, 13, 14):
         raise InputError(f"gtin: {value!r} is not a GTIN (8, 12, 13 or 14 digits)")
     try:
         return Gtin.parse(text).as_gtin_14()
     except ParseError as exc:
-        raise InputError(f"gtin: {value!r}: {exc}") from None
+        raise NotFoundError(f"gtin: {value!r} names no product: {exc}") from None
+
+
+#: Longest GS1 location identifier kept for a site or slot (``sites.gln``, ``slots.gln``).
+LOCATION_CHARS = 128
+
+
+def normalize_location(value: str) -> str:
+    """A site's or slot's GS1 location as the URI EPCIS names it by.
+
+    Takes a GLN (13 digits, check digit verified: becomes ``https://id.gs1.org/414/<GLN>``), an
+    SGLN pure identity URI (``urn:epc:id:sgln:0614141.12345.A1``, kept as given) or a GS1 Digital
+    Link of a GLN with an optional extension (``.../414/<GLN>/254/<ext>``, made canonical).
+    ValueError says what is wrong.
+    """
+    from biip import ParseError
+    from biip.gln import Gln
+    from biip.gs1_digital_link_uris import GS1DigitalLinkURI
+
+    text = value.strip()
+    if _DIGITS.fullmatch(text):
+        if len(text) != 13:
+            raise ValueError(f"{value!r} is not a GLN (13 digits)")
+        try:
+            return f"https://id.gs1.org/414/{Gln.parse(text).value}"
+        except ParseError as exc:
+            raise ValueError(f"{value!r}: {exc}") from None
+    if text.startswith("urn:epc:id:sgln:"):
+        try:
+            uri = epc_pure_identity_to_scheme(text).epc_uri
+        except Exception as exc:  # epcpy's ConvertException
+            raise ValueError(f"{value!r} is not a valid SGLN URI ({exc})") from None
+    elif text.startswith(("https://", "http://")):
+        try:
+            link = GS1DigitalLinkURI.parse(text)
+        except (ParseError, ValueError) as exc:
+            raise ValueError(f"{value!r} is not a GS1 Digital Link URI ({exc})") from None
+        if link.element_strings[0].ai.ai != "414":
+            raise ValueError(f"{value!r} does not name a location (its key is not a GLN, AI 414)")
+        if link.element_strings[0].gln_error:
+            raise ValueError(f"{value!r}: {link.element_strings[0].gln_error}")
+        uri = link.as_canonical_uri()
+    else:
+        raise ValueError(f"{value!r} is neither a GLN, an SGLN URI nor a GS1 Digital Link URI")
+    if len(uri) > LOCATION_CHARS:
+        raise ValueError(f"{value!r} is longer than {LOCATION_CHARS} characters")
+    return uri

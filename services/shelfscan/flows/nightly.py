@@ -1,16 +1,15 @@
 """The nightly run: localize what the night's passes still lack, then make, store and send the
 misplacement report with its "needs a look" (uncertain) items.
 
-The night of date ``D`` is the 24 hours before ``D`` at ``night_ends_hour_utc``; a pass belongs
-to it by its start time (its ingestion time when the file gave none). A pass "lacks" a plugin of
-``auto_localize_plugins`` when no localize job of that plugin on it has succeeded.
+The night of date ``D`` is as :mod:`shelfscan.reports.nights` defines it. A pass "lacks" a plugin
+of ``auto_localize_plugins`` when no localize job of that plugin on it has succeeded.
 """
 
 from __future__ import annotations
 
 import json
 import logging
-from datetime import UTC, date, datetime, time, timedelta
+from datetime import date
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +18,14 @@ from sqlalchemy import Engine, func, select
 from shelfscan.config import Settings
 from shelfscan.db.base import utcnow
 from shelfscan.db.engine import session_scope
-from shelfscan.errors import InputError, ShelfscanError
+from shelfscan.errors import ShelfscanError
 from shelfscan.flows.localize_pass import run_localization
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
 from shelfscan.passes.models import Pass
+from shelfscan.reports.epcis import night_document
 from shelfscan.reports.models import Report
+from shelfscan.reports.nights import night_window, parse_date
 from shelfscan.reports.service import misplacement_report, render_report, render_uncertain
 from shelfscan.retention.service import prune_configured
 
@@ -33,22 +34,6 @@ log = logging.getLogger("shelfscan.nightly")
 
 class WebhookError(ShelfscanError):
     status_code = 502
-
-
-def night_window(day: date, settings: Settings) -> tuple[datetime, datetime]:
-    end = datetime.combine(day, time(hour=settings.night_ends_hour_utc), tzinfo=UTC)
-    return end - timedelta(days=1), end
-
-
-def parse_date(value: str | date | None) -> date:
-    if value is None:
-        return utcnow().date()
-    if isinstance(value, date):
-        return value
-    try:
-        return date.fromisoformat(value)
-    except ValueError as exc:
-        raise InputError(f"date: {value!r} is not an ISO date (YYYY-MM-DD)") from exc
 
 
 def run_nightly(
@@ -163,6 +148,10 @@ def run_nightly(
                 path = folder / f"uncertain-{day.isoformat()}.{fmt}"
                 path.write_text(text)
                 files.append(str(path))
+            # the night's EPCIS 2.0 events beside the report, for a WMS that takes EPCIS
+            path = folder / f"epcis-{day.isoformat()}.jsonld"
+            path.write_text(json.dumps(night_document(session, settings, day), indent=1) + "\n")
+            files.append(str(path))
     return {
         "report_id": report_id,
         "date": day.isoformat(),

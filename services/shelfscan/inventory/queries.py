@@ -29,7 +29,7 @@ from shelfscan.passes.models import Pass, Read
 from shelfscan.sites.models import Item, ReferenceTag, Slot, Tag
 
 
-def _newest_then_least_uncertain(row: Any) -> tuple[float, float]:
+def newest_then_least_uncertain(row: Any) -> tuple[float, float]:
     """Rank of an ``(estimate, ..., observed_at)`` row: newest first, then the least uncertain."""
     est, observed = row[0], row[-1]
     return (observed.timestamp() if observed else 0.0, -variance_m2(est))
@@ -75,7 +75,7 @@ def item_positions(
         query = query.where(ItemEstimate.plugin == plugin)
     if units is not None:
         query = query.where(ItemEstimate.item_pk.in_(units))
-    best = best_per_key(session.execute(query), key=lambda r: r[1], rank=_newest_then_least_uncertain)
+    best = best_per_key(session.execute(query), key=lambda r: r[1], rank=newest_then_least_uncertain)
     slots = load_slots(session)
     out = []
     for item_id in sorted(best):
@@ -122,7 +122,7 @@ def tag_positions(
         query = query.where(TagEstimate.pass_pk == _pass_pk(session, pass_id))
     if plugin is not None:
         query = query.where(TagEstimate.plugin == plugin)
-    best = best_per_key(session.execute(query), key=lambda r: r[0].epc, rank=_newest_then_least_uncertain)
+    best = best_per_key(session.execute(query), key=lambda r: r[0].epc, rank=newest_then_least_uncertain)
     return [
         {
             "epc": epc,

@@ -15,6 +15,7 @@ from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from shelfscan.epcs.gs1 import normalize_location
 from shelfscan.errors import InputError
 
 _HEX = re.compile(r"[0-9A-Fa-f]+")
@@ -48,11 +49,26 @@ class _Model(BaseModel):
     model_config = ConfigDict(extra="ignore", strict=False, frozen=True)
 
 
+def _location(value: object) -> str | None:
+    if value is None:
+        return None
+    if not isinstance(value, str):
+        raise ValueError(f"gln must be a string, not {type(value).__name__}")
+    return normalize_location(value)
+
+
 class SlotSpec(_Model):
     slot_id: Identifier
     aisle_id: Identifier | None = None
     min_m: tuple[float, float, float]
     max_m: tuple[float, float, float]
+    #: The slot's GS1 location (a GLN, SGLN URI or GLN Digital Link), for EPCIS; optional.
+    gln: str | None = None
+
+    @field_validator("gln", mode="before")
+    @classmethod
+    def _gln(cls, value: object) -> str | None:
+        return _location(value)
 
     @model_validator(mode="after")
     def _box(self) -> SlotSpec:
@@ -168,10 +184,17 @@ class SurfaceSpec(_Model):
 
 class LayoutSpec(_Model):
     site_id: Identifier
+    #: The site's GS1 location, for EPCIS; optional.
+    gln: str | None = None
     slots: list[SlotSpec] = []
     items: list[ItemSpec] = []
     reference_tags: list[ReferenceTagSpec] = []
     surfaces: list[SurfaceSpec] = []
+
+    @field_validator("gln", mode="before")
+    @classmethod
+    def _gln(cls, value: object) -> str | None:
+        return _location(value)
 
 
 def json_path(loc: tuple[int | str, ...]) -> str:

@@ -8,6 +8,7 @@ from sqlalchemy import Float, ForeignKey, Integer, String, UniqueConstraint
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from shelfscan.db.base import Base, UtcDateTime, utcnow
+from shelfscan.epcs.gs1 import LOCATION_CHARS
 
 
 class Site(Base):
@@ -15,6 +16,8 @@ class Site(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     site_id: Mapped[str] = mapped_column(String(64), unique=True)
+    #: GS1 location (layout.json ``gln``, normalized): EPCIS's readPoint for the site's events.
+    gln: Mapped[str | None] = mapped_column(String(LOCATION_CHARS))
     updated_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow, onupdate=utcnow)
 
     slots: Mapped[list[Slot]] = relationship(back_populates="site")
@@ -35,6 +38,8 @@ class Slot(Base):
     max_x_m: Mapped[float] = mapped_column(Float)
     max_y_m: Mapped[float] = mapped_column(Float)
     max_z_m: Mapped[float] = mapped_column(Float)
+    #: GS1 location (layout.json ``gln``, normalized): EPCIS's bizLocation of what stands in it.
+    gln: Mapped[str | None] = mapped_column(String(LOCATION_CHARS))
 
     site: Mapped[Site] = relationship(back_populates="slots")
 

@@ -123,6 +123,7 @@ def _apply(session: Session, layout: LayoutSpec, source_name: str) -> None:
         session.add(site)
         session.flush()
     _check_other_sites(session, site, layout, source_name)
+    changed |= _assign(site, gln=layout.gln)
 
     slots = {s.slot_id: s for s in session.scalars(select(Slot).where(Slot.site_pk == site.id))}
     for spec in layout.slots:
@@ -134,6 +135,7 @@ def _apply(session: Session, layout: LayoutSpec, source_name: str) -> None:
             max_x_m=spec.max_m[0],
             max_y_m=spec.max_m[1],
             max_z_m=spec.max_m[2],
+            gln=spec.gln,
         )
         slot = slots.get(spec.slot_id)
         if slot is None:

@@ -181,7 +181,9 @@ def positions(
     plugin: str | None = Query(None, min_length=1),
     status: Literal["in_place", "misplaced", "uncertain"] | None = None,
     gtin: str | None = Query(
-        None, min_length=1, description="only the units of this product (GTIN-8/12/13/14) by their tags' EPCs"
+        None,
+        pattern=r"^([0-9]{8}|[0-9]{12,14})$",
+        description="only the units of this product (GTIN-8/12/13/14, check digit verified) by their tags' EPCs",
     ),
 ) -> list[dict[str, Any]]:
     """Every located item, as ``shelfscan positions`` (``pass_id``/``plugin``: that pass's or
