@@ -15,11 +15,8 @@ from __future__ import annotations
 
 import re
 from dataclasses import dataclass
+from functools import cache
 from urllib.parse import unquote
-
-from epcpy import epc_pure_identity_to_scheme, hex_to_tag_encodable, tag_uri_to_tag_encodable
-from epcpy.epc_schemes import SGTIN
-from epcpy.epc_schemes.base_scheme import GS1Element, TagEncodable
 
 from shelfscan.errors import InputError, NotFoundError
 
@@ -58,10 +55,13 @@ class Gs1Identity:
     serial: str | None
 
 
+@cache
 def _coding_scheme_of_header() -> dict[str, tuple[str, int | None]]:
     """``{header hex: (coding scheme name, its bit length or None for variable length)}``, from
-    the header tables of every scheme epcpy can decode from binary."""
+    the header tables of every scheme epcpy can decode from binary. Built on first use, so a
+    process that decodes nothing never imports epcpy."""
     import epcpy.epc_schemes as schemes
+    from epcpy.epc_schemes.base_scheme import TagEncodable
 
     table: dict[str, tuple[str, int | None]] = {}
     for name in dir(schemes):
@@ -75,9 +75,6 @@ def _coding_scheme_of_header() -> dict[str, tuple[str, int | None]]:
     return table
 
 
-_CODINGS = _coding_scheme_of_header()
-
-
 def decode_epc(epc_hex: str) -> Gs1Identity | None:
     """The GS1 identity an EPC's hex encodes, or None when it encodes none.
 
@@ -85,7 +82,7 @@ def decode_epc(epc_hex: str) -> Gs1Identity | None:
     scheme (``sgtin-96``) is accepted in a longer EPC only when the extra bits are zero (the
     padding of a larger EPC memory): a chip serial that merely starts with ``30`` is not an SGTIN.
     """
-    coding = _CODINGS.get(epc_hex[:2].upper())
+    coding = _coding_scheme_of_header().get(epc_hex[:2].upper())
     if coding is None or not _HEX.fullmatch(epc_hex):
         return None
     scheme, bits = coding
@@ -93,6 +90,10 @@ def decode_epc(epc_hex: str) -> Gs1Identity | None:
         total_bits = 4 * len(epc_hex)
         if total_bits < bits or int(epc_hex, 16) & ((1 << (total_bits - bits)) - 1):
             return None
+    from epcpy import hex_to_tag_encodable
+    from epcpy.epc_schemes import SGTIN
+    from epcpy.epc_schemes.base_scheme import GS1Element
+
     try:
         decoded = hex_to_tag_encodable(epc_hex)
         element = decoded.gs1_element_string() if isinstance(decoded, GS1Element) else None
@@ -157,6 +158,8 @@ def parse_key(key: str) -> ItemKey:
     Raises :class:`InputError` for a URI of those kinds that is malformed, or a Digital Link that
     names a product or a class (a GTIN without serial) rather than one item.
     """
+    from epcpy import epc_pure_identity_to_scheme, tag_uri_to_tag_encodable
+
     if key.startswith("urn:epc:id:"):
         try:
             return ItemKey(text=key, epc_uri=epc_pure_identity_to_scheme(key).epc_uri)
@@ -237,6 +240,7 @@ def normalize_location(value: str) -> str:
     from biip import ParseError
     from biip.gln import Gln
     from biip.gs1_digital_link_uris import GS1DigitalLinkURI
+    from epcpy import epc_pure_identity_to_scheme
 
     text = value.strip()
     if _DIGITS.fullmatch(text):
