@@ -2,7 +2,8 @@
 
 An item id, the EPC of one of its tags (in hex, or as an EPC URI or GS1 Digital Link URI naming
 its identity), or a bare EPC outside the layout; one at a time or in batches. This is the one
-place a key becomes an item or an EPC (:func:`epc_candidates`). The answer follows formats.md section 4, with the slot decision beside it.
+place a key becomes an item or an EPC (:func:`epc_candidates`). The answer follows formats.md
+section 4, with the slot decision beside it.
 """
 
 from __future__ import annotations
