@@ -1,12 +1,16 @@
 """Ingestion speed: a 10^6-read pass as MCAP and as CSV, into SQLite and into PostgreSQL.
 
     .venv/bin/python tests/benchmarks/bench_ingest.py [--reads 1000000] [--pg-url URL] [--workdir DIR]
+        [--epcs impinj|sgtin] [--inputs MCAP,CSV] [--databases sqlite,postgresql]
 
 Each ingest runs ``shelfscan.ingest.pipeline.ingest_file`` in a fresh child process on a fresh,
 migrated database; the child reports the time of the ingest call alone and its peak RSS
 (``resource.getrusage`` maxrss, so imports count too). The ceiling is PostgreSQL's own
 ``psql \\copy`` of the very rows ingestion stored, exported to CSV, into the same empty table.
 Results go to the ``ingest`` block of docs/benchmarks.md (``--no-write`` to skip).
+
+``--epcs sgtin`` gives the 2,000 tags SGTIN-96 EPCs instead of chip-style ``E280...`` ones, so every
+new EPC is decoded as a GS1 identity at ingest (the costlier case; docs/gs1.md).
 """
 
 from __future__ import annotations
@@ -54,7 +58,14 @@ def _reads(n: int) -> dict[str, np.ndarray]:
     }
 
 
+#: Which EPCs the tags carry (``--epcs``): chip-style ones no GS1 scheme decodes, or SGTIN-96.
+EPC_KIND = "impinj"
+
+
 def _epc(i: int) -> str:
+    if EPC_KIND == "sgtin":
+        # SGTIN-96, filter 1, partition 5 (company prefix 0614141, item reference 812345), serial i
+        return f"3034257BF7194E{0x4000000000 + i:010X}"
     return f"E2801160600002091234{i:04X}"
 
 
@@ -157,13 +168,20 @@ def child(url: str, file: str) -> None:
         stored, rejected = result.reads_stored, result.reads_rejected
     elapsed = time.perf_counter() - started
     # the parser process, when used, is a child of this one and holds its own chunks
-    maxrss_mb = (
-        resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-        + resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss
-    ) / 1024
+    own, children = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    maxrss_mb = (own.ru_maxrss + children.ru_maxrss) / 1024
+    # CPU seconds of the whole process (imports included) and its parser: on a shared machine a
+    # change shows here when wall time is drowned by other work
+    cpu_s = own.ru_utime + own.ru_stime + children.ru_utime + children.ru_stime
     print(
         json.dumps(
-            {"elapsed_s": elapsed, "reads_stored": stored, "reads_rejected": rejected, "maxrss_mb": maxrss_mb}
+            {
+                "elapsed_s": elapsed,
+                "reads_stored": stored,
+                "reads_rejected": rejected,
+                "maxrss_mb": maxrss_mb,
+                "cpu_s": cpu_s,
+            }
         )
     )
 
@@ -260,17 +278,30 @@ def main() -> None:
     parser.add_argument(
         "--no-write", action="store_true", help="print the table, do not update docs/benchmarks.md"
     )
+    parser.add_argument(
+        "--epcs", choices=("impinj", "sgtin"), default="impinj", help="the tags' EPCs (see above)"
+    )
+    parser.add_argument("--inputs", default="MCAP,CSV", help="comma-separated subset of MCAP,CSV")
+    parser.add_argument(
+        "--databases", default="sqlite,postgresql", help="comma-separated subset of sqlite,postgresql"
+    )
     parser.add_argument("--child", nargs=2, metavar=("URL", "FILE"), help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         child(*args.child)
         return
 
+    global EPC_KIND
+    EPC_KIND = args.epcs
     args.workdir.mkdir(parents=True, exist_ok=True)
-    mcap_path = args.workdir / f"pass-{args.reads}.mcap"
-    csv_path = args.workdir / f"pass-{args.reads}.csv"
+    stem = f"pass-{args.reads}" + ("" if args.epcs == "impinj" else f"-{args.epcs}")
+    mcap_path = args.workdir / f"{stem}.mcap"
+    csv_path = args.workdir / f"{stem}.csv"
+    inputs = {"MCAP": mcap_path, "CSV": csv_path}
+    inputs = {fmt: inputs[fmt] for fmt in args.inputs.split(",")}
+    databases = args.databases.split(",")
     for path, make in ((mcap_path, make_mcap), (csv_path, make_csv)):
-        if not path.exists():
+        if path in inputs.values() and not path.exists():
             print(f"writing {path} ...", file=sys.stderr)
             make(path.with_suffix(".tmp" + path.suffix), args.reads)
             path.with_suffix(".tmp" + path.suffix).rename(path)
@@ -279,10 +310,10 @@ def main() -> None:
     rows = []
     ceiling = None
     parse_s = {}
-    for fmt, path in (("MCAP", mcap_path), ("CSV", csv_path)):
+    for fmt, path in inputs.items():
         parse_s[fmt] = _run_child("parse-only", path)["elapsed_s"]
         print(f"{fmt}: parsing alone {parse_s[fmt]:.1f} s", file=sys.stderr)
-        for backend, parsing in itertools.product(("sqlite", "postgresql"), PARSING):
+        for backend, parsing in itertools.product(databases, PARSING):
             if backend == "sqlite":
                 db = args.workdir / "bench.db"
                 for suffix in ("", "-wal", "-shm"):
@@ -304,7 +335,7 @@ def main() -> None:
             rows.append((fmt, backend, label, result, rate))
             print(
                 f"{fmt} -> {backend} ({label}): {result['reads_stored']:,} reads in {result['elapsed_s']:.1f} s = {rate:,.0f} reads/s, "
-                f"peak RSS {result['maxrss_mb']:.0f} MB",
+                f"{result['cpu_s']:.1f} CPU s, peak RSS {result['maxrss_mb']:.0f} MB",
                 file=sys.stderr,
             )
     load_after = os.getloadavg()
@@ -312,6 +343,9 @@ def main() -> None:
     command = (
         "`.venv/bin/python tests/benchmarks/bench_ingest.py"
         + ("" if args.reads == 1_000_000 else f" --reads {args.reads}")
+        + ("" if args.epcs == "impinj" else f" --epcs {args.epcs}")
+        + ("" if args.inputs == "MCAP,CSV" else f" --inputs {args.inputs}")
+        + ("" if args.databases == "sqlite,postgresql" else f" --databases {args.databases}")
         + "`"
     )
     lines = [
@@ -357,7 +391,8 @@ def main() -> None:
     ]
     body = "\n".join(lines)
     print(body)
-    if not args.no_write:
+    # the docs' table is the whole matrix on the default tags; a subset or other tags only print
+    if not args.no_write and command == "`.venv/bin/python tests/benchmarks/bench_ingest.py`":
         from _report import replace_block
 
         print(f"wrote {replace_block('benchmarks.md', 'ingest', body)}", file=sys.stderr)

@@ -1,8 +1,11 @@
-"""``shelfscan export foxglove PASS_ID --out scene.mcap``: a stored pass as a Foxglove scene."""
+"""``shelfscan export``: stored data in other tools' formats: a pass as a Foxglove scene
+(``foxglove PASS_ID --out scene.mcap``), a night as an EPCIS 2.0 document (``epcis --night DATE``)."""
 
 from __future__ import annotations
 
+import json
 import os
+import sys
 import tempfile
 from pathlib import Path
 
@@ -49,3 +52,35 @@ def foxglove(ctx: click.Context, pass_id: str, out_path: Path) -> None:
         Path(tmp).unlink(missing_ok=True)
         engine.dispose()
     emit({"out": str(out_path), **summary.as_json()})
+
+
+@export.command()
+@click.option(
+    "--night",
+    default=None,
+    help="The night's date, YYYY-MM-DD (the night ending that morning); default today.",
+)
+@click.option(
+    "--out",
+    "out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write here, not to stdout.",
+)
+@click.pass_context
+def epcis(ctx: click.Context, night: str | None, out: Path | None) -> None:
+    """The night's ObjectEvents (one per item located, one more per misplacement) as EPCIS 2.0
+    JSON-LD (docs/epcis.md)."""
+    from shelfscan.config import get_settings
+    from shelfscan.db.engine import session_scope
+    from shelfscan.reports.epcis import night_document
+
+    engine = engine_for(ctx)
+    with session_scope(engine) as session:
+        document = night_document(session, get_settings(), night)
+    engine.dispose()
+    text = json.dumps(document, indent=1) + "\n"
+    if out is None:
+        sys.stdout.write(text)
+    else:
+        out.write_text(text)
