@@ -14,7 +14,7 @@ from sqlalchemy import Engine
 from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from shelfscan.api import openapi
+from shelfscan.api import docs_pages, openapi
 from shelfscan.api.body_guard import BodyGuard
 from shelfscan.api.deps import TokenCache
 from shelfscan.api.middleware import RequestContext
@@ -89,9 +89,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="1",
         lifespan=lifespan,
         description="Where every RFID-tagged item in the warehouse is, from robot passes.",
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     openapi.install(app)
+    docs_pages.install(app)
     app.state.token_cache = TokenCache(settings.token_cache_s)
 
     @app.exception_handler(ShelfscanError)
@@ -145,7 +148,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=422,
         )
 
-    from shelfscan.api.routers import health, inventory, jobs, layout, passes, plugins, reports
+    from shelfscan.api.routers import console, health, inventory, jobs, layout, passes, plugins, reports
 
     # Routes are matched in order: fetch-location, the busiest by far, comes first.
     app.include_router(inventory.router, prefix="/v1")
@@ -159,6 +162,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         plugins.router,
     ):
         app.include_router(router, prefix="/v1")
+    console.install(app)
     app.router.routes[0:0] = inventory.FAST_LANES
     app.add_middleware(BodyGuard)
     app.add_middleware(RequestContext, access_log=settings.access_log)

@@ -97,6 +97,17 @@ def _verify(request: Request, token: str) -> Principal:
         return verify(session, token)
 
 
+async def authenticate(request: Request, token: str) -> Principal:
+    """The principal of ``token`` (from the cache, else the database); AuthError when not valid."""
+    cache: TokenCache = request.app.state.token_cache
+    key = digest(token)
+    principal = cache.get(key)
+    if principal is None:
+        principal = await run_in_threadpool(_verify, request, token)
+        cache.put(key, principal)
+    return principal
+
+
 def require(*any_of: str) -> Callable[..., Awaitable[Principal]]:
     """A dependency admitting a token with any of the scopes ``any_of`` (``admin`` admits all).
 
@@ -104,13 +115,7 @@ def require(*any_of: str) -> Callable[..., Awaitable[Principal]]:
     """
 
     async def check(request: Request) -> Principal:
-        token = bearer_token(request.headers.get("authorization"))
-        cache: TokenCache = request.app.state.token_cache
-        key = digest(token)
-        principal = cache.get(key)
-        if principal is None:
-            principal = await run_in_threadpool(_verify, request, token)
-            cache.put(key, principal)
+        principal = await authenticate(request, bearer_token(request.headers.get("authorization")))
         if not principal.allows(*any_of):
             raise ScopeError(
                 f"this token has scope(s) {', '.join(sorted(principal.scopes))}; "

@@ -29,8 +29,23 @@ from shelfscan.cli.common import emit, engine_for, progress
 @click.option(
     "--serve/--no-serve", "do_serve", default=True, help="Serve the API afterwards (default) or stop."
 )
+@click.option(
+    "--set",
+    "overrides",
+    multiple=True,
+    metavar="KEY=VALUE",
+    help="Override a setting of the aisle simulation (docs/simulator.md), e.g. --set n_bays=4 for a shorter aisle.",
+)
 @click.pass_context
-def demo(ctx: click.Context, host: str, port: int, seed: int, workdir: Path, do_serve: bool) -> None:
+def demo(
+    ctx: click.Context,
+    host: str,
+    port: int,
+    seed: int,
+    workdir: Path,
+    do_serve: bool,
+    overrides: tuple[str, ...],
+) -> None:
     """Simulate an aisle, load, ingest and localize it, report misplaced items, and serve the API."""
     from shelfscan.auth.service import create_token
     from shelfscan.cli.serve import run_server, settings_for
@@ -41,12 +56,13 @@ def demo(ctx: click.Context, host: str, port: int, seed: int, workdir: Path, do_
     from shelfscan.jobs.runs import get_job_json
     from shelfscan.reports.service import misplacement_report
     from shelfscan.sim import simulate, write_pass
+    from shelfscan.sim.config import parse_override
     from shelfscan.sites.service import import_layout
 
     settings = settings_for(ctx)
     engine = engine_for(ctx)
     progress(f"demo: simulating the aisle preset (seed {seed}) into {workdir}/")
-    write_pass(simulate("aisle", seed), workdir)
+    write_pass(simulate("aisle", seed, **dict(parse_override(text) for text in overrides)), workdir)
     counts = import_layout(engine, workdir / "layout.json", source_name=str(workdir / "layout.json"))
     progress(f"demo: layout: {counts}")
     ingested = ingest_file(engine, workdir / "pass.mcap", source_name="pass.mcap")

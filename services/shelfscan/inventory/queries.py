@@ -83,7 +83,7 @@ def item_positions(
                 "observed_at": iso(observed),
                 # one pass's evidence, not a decision: that takes the prior and every pass
                 "status": None,
-                "most_probable_slot_id": _most_probable(est.slot_probabilities, est.p_no_slot),
+                "most_probable_slot_id": most_probable_slot(est.slot_probabilities, est.p_no_slot),
                 "slot_probabilities": est.slot_probabilities,
             }
         )
@@ -91,7 +91,7 @@ def item_positions(
     return out
 
 
-def _most_probable(probabilities: dict[str, float] | None, p_no_slot: float | None) -> str | None:
+def most_probable_slot(probabilities: dict[str, float] | None, p_no_slot: float | None) -> str | None:
     if not probabilities:
         return None
     slot, p = max(probabilities.items(), key=lambda sp: (sp[1], sp[0]))

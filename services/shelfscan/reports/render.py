@@ -46,8 +46,9 @@ def _num(value: float | None, digits: int = 4) -> str:
     return "" if value is None else f"{value:.{digits}f}"
 
 
-def to_csv(rows: Sequence[dict[str, Any]], *, uncertain: bool = False) -> str:
-    """One line per row; ``uncertain`` adds the columns ``p_assigned``, ``passes_fused``, ``reason``."""
+def to_csv(rows: Sequence[dict[str, Any]], *, uncertain: bool = False, status_column: bool = False) -> str:
+    """One line per row; ``uncertain`` adds the columns ``p_assigned``, ``passes_fused``, ``reason``;
+    ``status_column`` puts each row's ``status`` first (for a list that mixes both reports)."""
     out = io.StringIO()
     writer = csv.writer(out, lineterminator="\n")
     header = [
@@ -63,7 +64,8 @@ def to_csv(rows: Sequence[dict[str, Any]], *, uncertain: bool = False) -> str:
         "most_probable_slot_id",
         "slot_probabilities",
     ]
-    writer.writerow(header + (["p_assigned", "passes_fused", "reason"] if uncertain else []))
+    header += ["p_assigned", "passes_fused", "reason"] if uncertain else []
+    writer.writerow((["status"] if status_column else []) + header)
     for r in rows:
         x, y, z = r["position_m"]
         line = [
@@ -81,7 +83,7 @@ def to_csv(rows: Sequence[dict[str, Any]], *, uncertain: bool = False) -> str:
         ]
         if uncertain:
             line += [_num(r.get("p_assigned")), r.get("passes_fused") or "", r.get("reason") or ""]
-        writer.writerow(line)
+        writer.writerow(([r.get("status") or ""] if status_column else []) + line)
     return out.getvalue()
 
 

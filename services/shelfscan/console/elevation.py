@@ -1,0 +1,180 @@
+"""The front elevation of an aisle's rack faces: slots as boxes, items where they were found.
+
+Pure geometry on numpy arrays, then SVG text. Map ``z`` is up; an aisle's direction ``u`` is the
+principal axis of its slots' centres in the floor plane (the eigenvector of the largest eigenvalue
+of their 2x2 covariance), ``n = z x u`` its normal. Slots split into rack faces where their
+centres' offsets along ``n`` leave a gap wider than ``face_gap_m`` (an aisle is wider than a rack
+is deep). A face is drawn as seen from the aisle: the face on the ``+n`` side looking ``+n`` (the
+viewer's right is ``+u``, since ``n x z = u``), the other looking ``-n`` (right is ``-u``).
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+#: pixels per metre of the drawing
+SCALE_PX_M = 90.0
+MARGIN_PX = 24.0
+STATUSES = ("in_place", "misplaced", "uncertain", "missing", "unassigned")
+
+
+@dataclass(frozen=True)
+class Face:
+    """One rack face: the rows of its slots, and how map points project onto its drawing."""
+
+    name: str
+    rows: np.ndarray
+    #: unit vector (map x, y) toward the viewer's right
+    right_xy: np.ndarray
+    #: the face's mean offset along the aisle normal, to assign items to the nearest face
+    offset_m: float
+    normal_xy: np.ndarray
+
+    def project(self, points_m: np.ndarray) -> np.ndarray:
+        """``(n, 3)`` map points -> ``(n, 2)`` drawing coordinates (metres right, metres up)."""
+        p = np.atleast_2d(np.asarray(points_m, dtype=float))
+        return np.column_stack([p[:, :2] @ self.right_xy, p[:, 2]])
+
+    def sigma(self, sigma_m: np.ndarray) -> np.ndarray:
+        """Per-axis sigmas ``(n, 3)`` -> ``(n, 2)`` sigmas along the drawing's axes (independent
+        axes: ``var_right = (r_x s_x)^2 + (r_y s_y)^2``)."""
+        s = np.atleast_2d(np.asarray(sigma_m, dtype=float))
+        return np.column_stack([np.hypot(self.right_xy[0] * s[:, 0], self.right_xy[1] * s[:, 1]), s[:, 2]])
+
+
+def aisle_axes(centres_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(u, n)``: the aisle's direction (signed toward ``+x``, else ``+y``) and ``n = z x u``."""
+    u = np.array([1.0, 0.0])
+    if len(centres_xy) >= 2:
+        evals, evecs = np.linalg.eigh(np.cov(np.asarray(centres_xy, dtype=float).T))
+        if evals[-1] > 1e-12:
+            u = evecs[:, -1]
+    if u[0] < -1e-9 or (abs(u[0]) <= 1e-9 and u[1] < 0):
+        u = -u
+    return u, np.array([-u[1], u[0]])
+
+
+def rack_faces(min_m: np.ndarray, max_m: np.ndarray, face_gap_m: float = 0.6) -> list[Face]:
+    """The faces of one aisle's slots (``(n, 3)`` box corners), ``+n`` side first."""
+    centres = 0.5 * (np.asarray(min_m, dtype=float) + np.asarray(max_m, dtype=float))
+    if len(centres) == 0:
+        return []
+    u, n = aisle_axes(centres[:, :2])
+    offsets = centres[:, :2] @ n
+    order = np.argsort(offsets, kind="stable")
+    cuts = np.flatnonzero(np.diff(offsets[order]) > face_gap_m) + 1
+    groups = np.split(order, cuts)
+    means = np.array([offsets[g].mean() for g in groups])
+    middle = 0.5 * (means.min() + means.max())
+    faces = []
+    for g, mean in sorted(zip(groups, means, strict=True), key=lambda gm: -gm[1]):
+        looks_plus = len(groups) == 1 or mean > middle
+        side = "+" if looks_plus else "-"
+        faces.append(
+            Face(
+                name=f"face {len(faces) + 1} ({side}n side)",
+                rows=np.sort(g),
+                right_xy=u if looks_plus else -u,
+                offset_m=float(mean),
+                normal_xy=n,
+            )
+        )
+    return faces
+
+
+def nearest_face(faces: Sequence[Face], position_m: Sequence[float]) -> int:
+    """The index of the face nearest ``position_m`` across the aisle."""
+    offset = float(np.asarray(position_m[:2], dtype=float) @ faces[0].normal_xy)
+    return int(np.argmin([abs(offset - f.offset_m) for f in faces]))
+
+
+def _esc(value: Any) -> str:
+    return html.escape(str(value), quote=True)
+
+
+def face_svg(
+    face: Face,
+    slot_ids: Sequence[str],
+    min_m: np.ndarray,
+    max_m: np.ndarray,
+    markers: Sequence[dict[str, Any]],
+    *,
+    item_href: str,
+) -> str:
+    """One face as an SVG element.
+
+    ``markers``: ``{"item_id", "status", "position_m" | None, "sigma_m" | None, "slot_index" | None
+    (the assigned slot's row in this face's slots, for the link and for items without a
+    position), "note"}``. An item with a position is a dot inside its one-sigma ellipse; a
+    misplaced one is joined to its assigned slot's centre by a dashed line; an item without a
+    position is a hollow square in its assigned slot. ``item_href`` is formatted with ``item_id``.
+    """
+    lo, hi = np.asarray(min_m, dtype=float)[face.rows], np.asarray(max_m, dtype=float)[face.rows]
+    corners = np.concatenate([face.project(lo), face.project(hi)])
+    points = [m["position_m"] for m in markers if m["position_m"] is not None]
+    drawn = np.concatenate([corners, face.project(np.array(points))]) if points else corners
+    h0, z0 = drawn.min(axis=0)
+    h1, z1 = drawn.max(axis=0)
+    width = (h1 - h0) * SCALE_PX_M + 2 * MARGIN_PX
+    height = (z1 - z0) * SCALE_PX_M + 2 * MARGIN_PX
+
+    def px(hz: np.ndarray) -> np.ndarray:
+        hz = np.atleast_2d(hz)
+        return np.column_stack(
+            [(hz[:, 0] - h0) * SCALE_PX_M + MARGIN_PX, (z1 - hz[:, 1]) * SCALE_PX_M + MARGIN_PX]
+        )
+
+    a, b = px(face.project(lo)), px(face.project(hi))
+    left, right = np.minimum(a[:, 0], b[:, 0]), np.maximum(a[:, 0], b[:, 0])
+    top, bottom = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    out = [
+        f'<svg xmlns="http://www.w3.org/2000/svg" class="elevation" viewBox="0 0 {width:.0f} {height:.0f}" '
+        f'width="{width:.0f}" height="{height:.0f}" role="img" aria-label="{_esc(face.name)}">'
+    ]
+    for i, row in enumerate(face.rows.tolist()):
+        slot = _esc(slot_ids[row])
+        out.append(
+            f'<rect class="slot" data-slot-id="{slot}" x="{left[i]:.1f}" y="{top[i]:.1f}" '
+            f'width="{right[i] - left[i]:.1f}" height="{bottom[i] - top[i]:.1f}"><title>{slot}</title></rect>'
+            f'<text class="slot-label" x="{left[i] + 3:.1f}" y="{top[i] + 11:.1f}">{slot}</text>'
+        )
+    centre_of = {i: ((left[i] + right[i]) / 2, (top[i] + bottom[i]) / 2) for i in range(len(face.rows))}
+    empty_in_slot: dict[int, int] = {}
+    for m in markers:
+        status, item = m["status"], _esc(m["item_id"])
+        title = f"{item}: {status.replace('_', ' ')}" + (f"; {_esc(m['note'])}" if m.get("note") else "")
+        href = _esc(item_href.format(item_id=m["item_id"]))
+        attrs = f'class="item status-{status}" data-item-id="{item}" data-status="{status}"'
+        if m["position_m"] is None:
+            i = m["slot_index"]
+            k = empty_in_slot[i] = empty_in_slot.get(i, -1) + 1
+            x, y = left[i] + 8 + 12 * (k % max(1, int((right[i] - left[i] - 12) // 12))), bottom[i] - 12
+            out.append(
+                f'<a href="{href}" {attrs}><rect class="mark" x="{x:.1f}" y="{y:.1f}" width="8" height="8">'
+                f"<title>{title}</title></rect></a>"
+            )
+            continue
+        (x, y), (sx, sz) = (
+            px(face.project(np.array(m["position_m"])))[0],
+            face.sigma(np.array(m["sigma_m"]))[0],
+        )
+        parts = [f'<a href="{href}" {attrs}>']
+        if status == "misplaced" and m.get("slot_index") is not None:
+            cx, cy = centre_of[m["slot_index"]]
+            parts.append(
+                f'<line class="assigned-link" x1="{cx:.1f}" y1="{cy:.1f}" x2="{x:.1f}" y2="{y:.1f}"/>'
+                f'<rect class="assigned" x="{cx - 3:.1f}" y="{cy - 3:.1f}" width="6" height="6"/>'
+            )
+        parts.append(
+            f'<ellipse class="sigma" cx="{x:.1f}" cy="{y:.1f}" rx="{max(sx * SCALE_PX_M, 1.0):.1f}" '
+            f'ry="{max(sz * SCALE_PX_M, 1.0):.1f}"/>'
+            f'<circle class="mark" cx="{x:.1f}" cy="{y:.1f}" r="3.5"><title>{title}</title></circle></a>'
+        )
+        out.append("".join(parts))
+    out.append("</svg>")
+    return "\n".join(out)

@@ -1,0 +1,104 @@
+"""What one aisle holds: its slots, the current positions of the items planned for it or found in
+it, and its items that were never located; and a count per aisle and status for the whole site.
+
+The console's aisle page is built from one call of :func:`aisle_contents`, so the page of one aisle
+costs three indexed queries however many aisles the site has.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from sqlalchemy import case, func, or_, select
+from sqlalchemy.orm import Session
+
+from shelfscan.errors import NotFoundError
+from shelfscan.inventory.locate import assigned_slot, location_json, location_query
+from shelfscan.inventory.models import ItemPosition
+from shelfscan.inventory.slot_table import SlotTable, load_slots
+from shelfscan.sites.models import Item, Slot
+
+#: The status of an item planned for a slot that has no current position.
+MISSING = "missing"
+
+
+@dataclass(frozen=True)
+class AisleContents:
+    aisle_id: str
+    slots: SlotTable
+    #: fetch-location rows (formats.md section 4 plus the slot decision) of every item assigned to
+    #: one of the aisle's slots or found in one, by item id
+    positions: list[dict[str, Any]]
+    #: ``{"item_id", "assigned_slot_id"}`` of the aisle's planned items without a current position
+    never_located: list[dict[str, Any]]
+    #: slot id -> aisle id, for the slots the rows name outside this aisle
+    other_aisles: dict[str, str | None]
+
+
+def aisle_ids(session: Session) -> list[str]:
+    """Every aisle id of the layout, in order."""
+    return list(
+        session.scalars(
+            select(Slot.aisle_id).where(Slot.aisle_id.is_not(None)).distinct().order_by(Slot.aisle_id)
+        )
+    )
+
+
+def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
+    """The slots of ``aisle_id`` and the items planned for or found in them."""
+    slots = load_slots(session, Slot.aisle_id == aisle_id, order_by=Slot.slot_id)
+    if not slots.slot_id:
+        raise NotFoundError(f"aisle {aisle_id!r} has no slots in the layout")
+    in_aisle = select(Slot.id).where(Slot.aisle_id == aisle_id)
+    positions = [
+        location_json(r)
+        for r in session.execute(
+            location_query()
+            .where(or_(Item.slot_pk.in_(in_aisle), ItemPosition.slot_pk.in_(in_aisle)))
+            .order_by(Item.item_id)
+        )
+    ]
+    never_located = [
+        {"item_id": item_id, "assigned_slot_id": slot_id}
+        for item_id, slot_id in session.execute(
+            select(Item.item_id, assigned_slot.slot_id)
+            .join(assigned_slot, assigned_slot.id == Item.slot_pk)
+            .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
+            .where(assigned_slot.aisle_id == aisle_id, ItemPosition.item_pk.is_(None))
+            .order_by(Item.item_id)
+        )
+    ]
+    own = set(slots.slot_id)
+    named = {
+        s
+        for row in positions
+        for s in (row["assigned_slot_id"], row["slot_id"], row["most_probable_slot_id"])
+        if s is not None and s not in own
+    }
+    other = (
+        dict(
+            session.execute(select(Slot.slot_id, Slot.aisle_id).where(Slot.slot_id.in_(sorted(named)))).all()
+        )
+        if named
+        else {}
+    )
+    return AisleContents(aisle_id, slots, positions, never_located, other)
+
+
+def status_counts_by_aisle(session: Session) -> dict[str, dict[str, int]]:
+    """``{aisle_id: {status: n}}`` over the items planned for each aisle: their current status
+    (``in_place``, ``misplaced``, ``uncertain``) or :data:`MISSING` without a position."""
+    status = case((ItemPosition.item_pk.is_(None), MISSING), else_=ItemPosition.status)
+    rows = session.execute(
+        select(Slot.aisle_id, status, func.count())
+        .select_from(Item)
+        .join(Slot, Slot.id == Item.slot_pk)
+        .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
+        .where(Slot.aisle_id.is_not(None))
+        .group_by(Slot.aisle_id, status)
+    ).all()
+    out: dict[str, dict[str, int]] = {a: {} for a in aisle_ids(session)}
+    for aisle, key, n in rows:
+        out[aisle][key] = n
+    return out
