@@ -9,9 +9,14 @@ PROJECT_FILES := pyproject.toml $(wildcard plugins/*/pyproject.toml)
 PG_ADMIN_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/postgres
 PG_TEST_DB ?= shelfscan_ci
 
-.PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks
+.PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks chromium
 
-setup: $(VENV)/.installed
+setup: $(VENV)/.installed chromium
+
+# The console's browser tests drive the operating system's Chromium (Playwright's own browser
+# download is not used); CI runs as root on Debian, so apt installs it when it is missing.
+chromium:
+	@test -x /usr/bin/chromium || { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; }
 
 $(VENV)/.installed: $(PROJECT_FILES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
@@ -39,8 +44,9 @@ lint:
 test-sqlite:
 	$(BIN)/python -m pytest --backend sqlite
 
-# The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass.
-PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin
+# The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass;
+# so do the console's browser tests (they drive one demo server, which runs on SQLite).
+PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin tests/console
 
 test-postgres:
 	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql $(foreach d,$(PURE_SUITES),--ignore=$(d))
