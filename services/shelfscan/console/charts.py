@@ -29,7 +29,8 @@ def nice_ticks(lo: float, hi: float, target: int = 6) -> np.ndarray:
     raw = (hi - lo) / max(target - 1, 1)
     power = 10.0 ** math.floor(math.log10(raw))
     step = next(m * power for m in (1, 2, 5, 10) if m * power >= raw)
-    return np.arange(math.floor(lo / step) * step, hi + step * 0.5, step)
+    first, last = math.floor(lo / step), math.ceil(hi / step)
+    return np.arange(first, last + 1) * step
 
 
 def _fmt(v: float) -> str:

@@ -1,10 +1,10 @@
 """The front elevation of an aisle's rack faces: slots as boxes, items where they were found.
 
-Pure geometry on numpy arrays, then SVG text. Map ``z`` is up; an aisle's direction ``u`` is the
-principal axis of its slots' centres in the floor plane (the eigenvector of the largest eigenvalue
-of their 2x2 covariance), ``n = z x u`` its normal. Slots split into rack faces where their
-centres' offsets along ``n`` leave a gap wider than ``face_gap_m`` (an aisle is wider than a rack
-is deep). A face is drawn as seen from the aisle: the face on the ``+n`` side looking ``+n`` (the
+Pure geometry on numpy arrays, then SVG text. Map ``z`` is up; an aisle's direction ``u`` is a
+principal axis of its slots' centres in the floor plane (an eigenvector of their 2x2 covariance),
+``n = z x u`` its normal. Slots split into rack faces where their boxes' extents along ``n``
+leave a gap wider than ``face_gap_m`` (an aisle is wider than that; the boxes of one face touch
+across it). A face is drawn as seen from the aisle: the face on the ``+n`` side looking ``+n`` (the
 viewer's right is ``+u``, since ``n x z = u``), the other looking ``-n`` (right is ``-u``).
 """
 
@@ -47,37 +47,68 @@ class Face:
         return np.column_stack([np.hypot(self.right_xy[0] * s[:, 0], self.right_xy[1] * s[:, 1]), s[:, 2]])
 
 
-def aisle_axes(centres_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(u, n)``: the aisle's direction (signed toward ``+x``, else ``+y``) and ``n = z x u``."""
-    u = np.array([1.0, 0.0])
+def principal_axes(centres_xy: np.ndarray) -> list[np.ndarray]:
+    """The unit axes of the slot centres' 2x2 covariance, the larger spread first, each signed
+    toward ``+x`` (else ``+y``); ``[+x, +y]`` when the centres do not spread."""
+    axes = [np.array([1.0, 0.0]), np.array([0.0, 1.0])]
     if len(centres_xy) >= 2:
         evals, evecs = np.linalg.eigh(np.cov(np.asarray(centres_xy, dtype=float).T))
         if evals[-1] > 1e-12:
-            u = evecs[:, -1]
-    if u[0] < -1e-9 or (abs(u[0]) <= 1e-9 and u[1] < 0):
-        u = -u
-    return u, np.array([-u[1], u[0]])
+            axes = [evecs[:, 1], evecs[:, 0]]
+    return [-u if u[0] < -1e-9 or (abs(u[0]) <= 1e-9 and u[1] < 0) else u for u in axes]
+
+
+def _split_across(lo_n: np.ndarray, hi_n: np.ndarray, gap_m: float) -> list[np.ndarray]:
+    """Rows grouped into runs of boxes whose extents across the aisle (``[lo_n, hi_n]``) overlap or
+    lie within ``gap_m`` of each other; one run is one face."""
+    order = np.argsort(lo_n, kind="stable")
+    groups, current, reach = [], [order[0]], hi_n[order[0]]
+    for i in order[1:]:
+        if lo_n[i] > reach + gap_m:
+            groups.append(np.array(current))
+            current, reach = [], -np.inf
+        current.append(i)
+        reach = max(reach, hi_n[i])
+    groups.append(np.array(current))
+    return groups
 
 
 def rack_faces(min_m: np.ndarray, max_m: np.ndarray, face_gap_m: float = 0.6) -> list[Face]:
-    """The faces of one aisle's slots (``(n, 3)`` box corners), ``+n`` side first."""
-    centres = 0.5 * (np.asarray(min_m, dtype=float) + np.asarray(max_m, dtype=float))
-    if len(centres) == 0:
+    """The faces of one aisle's slots (``(n, 3)`` box corners), ``+n`` side first.
+
+    The aisle's direction ``u`` is the first principal axis of the slot centres along whose normal
+    the boxes fall into two or more faces (boxes of one face touch across; faces stand an aisle
+    apart): the major axis for a long aisle, the minor one for an aisle shorter than it is wide;
+    the major axis when neither splits (an aisle with one face).
+    """
+    lo, hi = np.asarray(min_m, dtype=float), np.asarray(max_m, dtype=float)
+    if len(lo) == 0:
         return []
-    u, n = aisle_axes(centres[:, :2])
+    centres = 0.5 * (lo + hi)
+    candidates = []
+    for u in principal_axes(centres[:, :2]):
+        n = np.array([-u[1], u[0]])
+        # a box's extent along n: its four footprint corners projected
+        corners = np.stack(
+            [
+                lo[:, :2],
+                np.column_stack([lo[:, 0], hi[:, 1]]),
+                hi[:, :2],
+                np.column_stack([hi[:, 0], lo[:, 1]]),
+            ]
+        )
+        along_n = corners @ n
+        candidates.append((u, n, _split_across(along_n.min(axis=0), along_n.max(axis=0), face_gap_m)))
+    u, n, groups = next((c for c in candidates if len(c[2]) >= 2), candidates[0])
     offsets = centres[:, :2] @ n
-    order = np.argsort(offsets, kind="stable")
-    cuts = np.flatnonzero(np.diff(offsets[order]) > face_gap_m) + 1
-    groups = np.split(order, cuts)
     means = np.array([offsets[g].mean() for g in groups])
     middle = 0.5 * (means.min() + means.max())
     faces = []
     for g, mean in sorted(zip(groups, means, strict=True), key=lambda gm: -gm[1]):
         looks_plus = len(groups) == 1 or mean > middle
-        side = "+" if looks_plus else "-"
         faces.append(
             Face(
-                name=f"face {len(faces) + 1} ({side}n side)",
+                name=f"face {len(faces) + 1} ({'+' if looks_plus else '-'}n side)",
                 rows=np.sort(g),
                 right_xy=u if looks_plus else -u,
                 offset_m=float(mean),
