@@ -284,3 +284,17 @@ def test_the_api_docs_render_from_the_service_alone(demo: Demo, tab: Tab, path: 
         refused = [e for e in tab.errors if REDOC_LOGO in e and "Content Security Policy" in e]
         assert len(refused) == 1, tab.errors
     assert [e for e in tab.errors if REDOC_LOGO not in e] == []
+
+
+def test_a_console_form_over_the_size_limit_is_refused_before_it_is_read(demo: Demo):
+    import httpx
+
+    big = "token=" + "x" * (64 * 1024)
+    response = httpx.post(
+        demo.server.base_url + "/console/sign-in",
+        content=big,
+        headers={"Content-Type": "application/x-www-form-urlencoded"},
+        timeout=30,
+    )
+    assert response.status_code == 413 and "limit" in response.json()["detail"]
+    assert httpx.get(demo.server.base_url + "/console/sign-in", timeout=30).status_code == 200

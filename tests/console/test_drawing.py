@@ -115,7 +115,8 @@ def test_an_item_is_drawn_inside_the_slot_that_holds_it_and_linked_to_its_assign
 @given(st.floats(-1e4, 1e4), st.floats(1e-3, 1e4))
 def test_ticks_cover_the_range_with_round_steps(lo, span):
     ticks = charts.nice_ticks(lo, lo + span)
-    assert ticks[0] <= lo + 1e-9 * abs(lo) and ticks[-1] >= lo + span - 1e-9 * abs(lo + span)
+    tolerance = 1e-9 * (abs(lo) + span)  # rounding of lo / step
+    assert ticks[0] <= lo + tolerance and ticks[-1] >= lo + span - tolerance
     step = ticks[1] - ticks[0]
     mantissa = step / 10 ** np.floor(np.log10(step))
     assert min(abs(mantissa - m) for m in (1, 2, 5, 10)) < 1e-6

@@ -9,7 +9,9 @@ Plain ASGI, in front of the routes:
 - a body that stops arriving for ``body_idle_timeout_s`` is dropped with 408, which frees its
   connection and any spool file;
 - at most ``upload_max_concurrent`` pass uploads are received at once; beyond that, 503 with
-  ``Retry-After``.
+  ``Retry-After``;
+- the web console's forms (``/console/...``, no token yet at sign-in) are held to
+  ``CONSOLE_FORM_MAX_BYTES`` and the same idle limit.
 """
 
 from __future__ import annotations
@@ -26,6 +28,9 @@ from shelfscan.api.middleware import send_json
 from shelfscan.auth.service import AuthError
 
 UPLOAD_PATHS = frozenset({"/v1/passes", "/v1/poses"})
+CONSOLE_PREFIX = "/console/"
+#: The web console's forms carry a token and a CSRF value: a few hundred bytes.
+CONSOLE_FORM_MAX_BYTES = 16 * 1024
 BODY_METHODS = frozenset({"POST", "PUT", "PATCH"})
 
 
@@ -71,10 +76,11 @@ class BodyGuard:
         self._uploads: asyncio.Semaphore | None = None
 
     async def __call__(self, scope, receive, send) -> None:  # type: ignore[no-untyped-def]
+        console = scope["type"] == "http" and scope["path"].startswith(CONSOLE_PREFIX)
         if (
             scope["type"] != "http"
             or scope["method"] not in BODY_METHODS
-            or not scope["path"].startswith("/v1")
+            or not (scope["path"].startswith("/v1") or console)
         ):
             await self.app(scope, receive, send)
             return
@@ -82,6 +88,8 @@ class BodyGuard:
         settings = app.state.settings
         upload = scope["path"] in UPLOAD_PATHS
         limit = settings.upload_max_bytes if upload else settings.json_max_bytes
+        if console:
+            limit = CONSOLE_FORM_MAX_BYTES
         headers = dict(scope["headers"])
         started = [False]
 
@@ -91,7 +99,8 @@ class BodyGuard:
             await send(message)
 
         try:
-            await self._authenticate(app, headers)
+            if not console:  # the console's forms are what signs a browser in: no token yet
+                await self._authenticate(app, headers)
             declared = headers.get(b"content-length")
             if declared is not None and declared.isdigit() and int(declared) > limit:
                 raise _Refused(413, f"body: {int(declared)} bytes exceeds the limit of {limit} bytes")
