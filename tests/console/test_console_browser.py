@@ -298,3 +298,10 @@ def test_a_console_form_over_the_size_limit_is_refused_before_it_is_read(demo: D
     )
     assert response.status_code == 413 and "limit" in response.json()["detail"]
     assert httpx.get(demo.server.base_url + "/console/sign-in", timeout=30).status_code == 200
+
+
+def test_signing_out_is_a_post_only(demo: Demo):
+    import httpx
+
+    response = httpx.get(demo.server.base_url + "/console/sign-out", timeout=30)
+    assert response.status_code == 405 and response.headers["allow"] == "POST"

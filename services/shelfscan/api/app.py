@@ -10,6 +10,7 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from sqlalchemy import Engine
 from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
@@ -27,7 +28,8 @@ log = logging.getLogger("shelfscan.api")
 def allowed_methods(app: FastAPI, path: str) -> list[str]:
     """Every documented method at ``path``; a static path beats a templated one that also matches.
 
-    Read from the OpenAPI document, which lists every route (included routers too).
+    Read from the OpenAPI document, which lists every route (included routers too), and from the
+    console's router, whose pages are not in it.
     """
     matching = []
     for template, item in app.openapi()["paths"].items():
@@ -36,6 +38,15 @@ def allowed_methods(app: FastAPI, path: str) -> list[str]:
             matching.append((template, item))
     static = [(t, item) for t, item in matching if "{" not in t]
     methods = {m.upper() for _, item in (static or matching) for m in item}
+    # the web console's routes are kept out of the schema: they answer for themselves
+    from shelfscan.api.routers.console import router as console_router
+
+    methods |= {
+        m
+        for route in console_router.routes
+        if isinstance(route, APIRoute) and route.path_regex.match(path)
+        for m in route.methods
+    }
     return sorted(methods | ({"HEAD"} if "GET" in methods else set()))
 
 
