@@ -205,7 +205,8 @@ def _apply(session: Session, layout: LayoutSpec, source_name: str) -> None:
             changed |= _assign(ref, **values)
     session.flush()
 
-    gone_items = [it.id for item_id, it in items.items() if item_id not in {s.item_id for s in layout.items}]
+    wanted_item_ids = {s.item_id for s in layout.items}
+    gone_items = [it.id for item_id, it in items.items() if item_id not in wanted_item_ids]
     if gone_items:
         session.execute(
             delete(Item).where(Item.id.in_(gone_items)), execution_options={"synchronize_session": False}
