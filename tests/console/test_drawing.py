@@ -95,7 +95,9 @@ def test_an_item_is_drawn_inside_the_slot_that_holds_it_and_linked_to_its_assign
         },
     ]
     svg = elevation.face_svg(plus, ids, lo, hi, markers, item_href="/console/items/{item_id}")
-    assert "X<1>" not in svg and 'data-item-id="X&lt;1&gt;"' in svg
+    assert (
+        "X<1>" not in svg and 'data-item-id="X&lt;1&gt;"' in svg and 'href="/console/items/X%3C1%3E"' in svg
+    )
     rects = {
         m.group(1): m.group(0) for m in re.finditer(r'<rect class="slot" data-slot-id="([^"]+)"[^>]*>', svg)
     }

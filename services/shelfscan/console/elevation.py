@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import html
 from collections.abc import Sequence
+from urllib.parse import quote
 from dataclasses import dataclass
 from typing import Any
 
@@ -179,7 +180,7 @@ def face_svg(
     for m in markers:
         status, item = m["status"], _esc(m["item_id"])
         title = f"{item}: {status.replace('_', ' ')}" + (f"; {_esc(m['note'])}" if m.get("note") else "")
-        href = _esc(item_href.format(item_id=m["item_id"]))
+        href = _esc(item_href.format(item_id=quote(m["item_id"], safe="")))
         attrs = f'class="item status-{status}" data-item-id="{item}" data-status="{status}"'
         if m["position_m"] is None:
             i = m["slot_index"]
