@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from sqlalchemy import case, func, or_, select
+from sqlalchemy import case, func, select, union
 from sqlalchemy.orm import Session
 
 from shelfscan.errors import NotFoundError
@@ -50,14 +50,16 @@ def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
     slots = load_slots(session, Slot.aisle_id == aisle_id, order_by=Slot.slot_id)
     if not slots.slot_id:
         raise NotFoundError(f"aisle {aisle_id!r} has no slots in the layout")
-    in_aisle = select(Slot.id).where(Slot.aisle_id == aisle_id)
+    slot_pks = slots.pk.tolist()
+    # each half walks its own index (items.slot_pk, item_positions.slot_pk); an OR across the join
+    # would scan every item of the site
+    item_pks = union(
+        select(Item.id).where(Item.slot_pk.in_(slot_pks)),
+        select(ItemPosition.item_pk).where(ItemPosition.slot_pk.in_(slot_pks)),
+    )
     positions = [
         location_json(r)
-        for r in session.execute(
-            location_query()
-            .where(or_(Item.slot_pk.in_(in_aisle), ItemPosition.slot_pk.in_(in_aisle)))
-            .order_by(Item.item_id)
-        )
+        for r in session.execute(location_query().where(Item.id.in_(item_pks)).order_by(Item.item_id))
     ]
     never_located = [
         {"item_id": item_id, "assigned_slot_id": slot_id}
@@ -65,7 +67,7 @@ def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
             select(Item.item_id, assigned_slot.slot_id)
             .join(assigned_slot, assigned_slot.id == Item.slot_pk)
             .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
-            .where(assigned_slot.aisle_id == aisle_id, ItemPosition.item_pk.is_(None))
+            .where(Item.slot_pk.in_(slot_pks), ItemPosition.item_pk.is_(None))
             .order_by(Item.item_id)
         )
     ]
