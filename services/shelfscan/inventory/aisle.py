@@ -1,8 +1,9 @@
 """What one aisle holds: its slots, the current positions of the items planned for it or found in
 it, and its items that were never located; and a count per aisle and status for the whole site.
 
-The console's aisle page is built from one call of :func:`aisle_contents`, so the page of one aisle
-costs three indexed queries however many aisles the site has.
+The console's aisle page is built from one call of :func:`aisle_contents`: a scan of the slots
+for the aisle's, then index lookups by slot, so one aisle's page costs little more on a site of a
+hundred aisles than on a site of one.
 """
 
 from __future__ import annotations
