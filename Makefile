@@ -14,9 +14,12 @@ PG_TEST_DB ?= shelfscan_ci
 setup: $(VENV)/.installed chromium
 
 # The console's browser tests drive the operating system's Chromium (Playwright's own browser
-# download is not used); CI runs as root on Debian, so apt installs it when it is missing.
+# download is not used); CI runs as root on Debian, so apt installs it when it is missing. Without
+# root it only says so (the demo does not need it; the browser tests then fail and say why).
 chromium:
-	@test -x /usr/bin/chromium || { apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; }
+	@if [ -x /usr/bin/chromium ]; then :; \
+	elif [ "$$(id -u)" = 0 ]; then apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	else echo "make: /usr/bin/chromium is missing; the browser tests need it: sudo apt-get install chromium" >&2; fi
 
 $(VENV)/.installed: $(PROJECT_FILES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
