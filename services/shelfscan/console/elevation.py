@@ -176,8 +176,17 @@ def face_svg(
             f'<text class="slot-label" x="{left[i] + 3:.1f}" y="{top[i] + 11:.1f}">{slot}</text>'
         )
     centre_of = {i: ((left[i] + right[i]) / 2, (top[i] + bottom[i]) / 2) for i in range(len(face.rows))}
+    # every found position projected at once: per marker only text is made
+    placed = [k for k, m in enumerate(markers) if m["position_m"] is not None]
+    xy_px: dict[int, list[float]] = {}
+    sigma_px: dict[int, list[float]] = {}
+    if placed:
+        xy = px(face.project(np.array([markers[k]["position_m"] for k in placed])))
+        sig = face.sigma(np.array([markers[k]["sigma_m"] for k in placed])) * SCALE_PX_M
+        xy_px = dict(zip(placed, xy.tolist(), strict=True))
+        sigma_px = dict(zip(placed, np.maximum(sig, 1.0).tolist(), strict=True))
     empty_in_slot: dict[int, int] = {}
-    for m in markers:
+    for n, m in enumerate(markers):
         status, item = m["status"], _esc(m["item_id"])
         title = f"{item}: {status.replace('_', ' ')}" + (f"; {_esc(m['note'])}" if m.get("note") else "")
         href = _esc(item_href.format(item_id=quote(m["item_id"], safe="")))
@@ -191,10 +200,7 @@ def face_svg(
                 f"<title>{title}</title></rect></a>"
             )
             continue
-        (x, y), (sx, sz) = (
-            px(face.project(np.array(m["position_m"])))[0],
-            face.sigma(np.array(m["sigma_m"]))[0],
-        )
+        (x, y), (sx, sz) = xy_px[n], sigma_px[n]
         parts = [f'<a href="{href}" {attrs}>']
         if status == "misplaced" and m.get("slot_index") is not None:
             cx, cy = centre_of[m["slot_index"]]
@@ -203,8 +209,7 @@ def face_svg(
                 f'<rect class="assigned" x="{cx - 3:.1f}" y="{cy - 3:.1f}" width="6" height="6"/>'
             )
         parts.append(
-            f'<ellipse class="sigma" cx="{x:.1f}" cy="{y:.1f}" rx="{max(sx * SCALE_PX_M, 1.0):.1f}" '
-            f'ry="{max(sz * SCALE_PX_M, 1.0):.1f}"/>'
+            f'<ellipse class="sigma" cx="{x:.1f}" cy="{y:.1f}" rx="{sx:.1f}" ry="{sz:.1f}"/>'
             f'<circle class="mark" cx="{x:.1f}" cy="{y:.1f}" r="3.5"><title>{title}</title></circle></a>'
         )
         out.append("".join(parts))
