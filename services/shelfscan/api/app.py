@@ -10,11 +10,12 @@ from contextlib import asynccontextmanager
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
+from fastapi.routing import APIRoute
 from sqlalchemy import Engine
 from sqlalchemy.exc import DataError, InterfaceError, OperationalError
 from starlette.exceptions import HTTPException as StarletteHTTPException
 
-from shelfscan.api import openapi
+from shelfscan.api import docs_pages, openapi
 from shelfscan.api.body_guard import BodyGuard
 from shelfscan.api.deps import TokenCache
 from shelfscan.api.middleware import RequestContext
@@ -27,7 +28,8 @@ log = logging.getLogger("shelfscan.api")
 def allowed_methods(app: FastAPI, path: str) -> list[str]:
     """Every documented method at ``path``; a static path beats a templated one that also matches.
 
-    Read from the OpenAPI document, which lists every route (included routers too).
+    Read from the OpenAPI document, which lists every route (included routers too), and from the
+    console's router, whose pages are not in it.
     """
     matching = []
     for template, item in app.openapi()["paths"].items():
@@ -36,6 +38,15 @@ def allowed_methods(app: FastAPI, path: str) -> list[str]:
             matching.append((template, item))
     static = [(t, item) for t, item in matching if "{" not in t]
     methods = {m.upper() for _, item in (static or matching) for m in item}
+    # the web console's routes are kept out of the schema: they answer for themselves
+    from shelfscan.api.routers.console import router as console_router
+
+    methods |= {
+        m
+        for route in console_router.routes
+        if isinstance(route, APIRoute) and route.path_regex.match(path)
+        for m in route.methods
+    }
     return sorted(methods | ({"HEAD"} if "GET" in methods else set()))
 
 
@@ -89,9 +100,12 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         version="1",
         lifespan=lifespan,
         description="Where every RFID-tagged item in the warehouse is, from robot passes.",
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     openapi.install(app)
+    docs_pages.install(app)
     app.state.token_cache = TokenCache(settings.token_cache_s)
 
     @app.exception_handler(ShelfscanError)
@@ -145,7 +159,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=422,
         )
 
-    from shelfscan.api.routers import epcis, health, inventory, jobs, layout, passes, plugins, reports
+    from shelfscan.api.routers import console, epcis, health, inventory, jobs, layout, passes, plugins, reports
 
     # Routes are matched in order: fetch-location, the busiest by far, comes first.
     app.include_router(inventory.router, prefix="/v1")
@@ -160,6 +174,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         plugins.router,
     ):
         app.include_router(router, prefix="/v1")
+    console.install(app)
     app.router.routes[0:0] = inventory.FAST_LANES
     app.add_middleware(BodyGuard)
     app.add_middleware(RequestContext, access_log=settings.access_log)
