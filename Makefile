@@ -9,14 +9,22 @@ PROJECT_FILES := pyproject.toml $(wildcard plugins/*/pyproject.toml)
 PG_ADMIN_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/postgres
 PG_TEST_DB ?= shelfscan_ci
 
-.PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks
+.PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks chromium
 
-setup: $(VENV)/.installed
+setup: $(VENV)/.installed chromium
+
+# The console's browser tests drive the operating system's Chromium (Playwright's own browser
+# download is not used); CI runs as root on Debian, so apt installs it when it is missing. Without
+# root it only says so (the demo does not need it; the browser tests then fail and say why).
+chromium:
+	@if [ -x /usr/bin/chromium ]; then :; \
+	elif [ "$$(id -u)" = 0 ]; then apt-get update -q && DEBIAN_FRONTEND=noninteractive apt-get install -y -q chromium; \
+	else echo "make: /usr/bin/chromium is missing; the browser tests need it: sudo apt-get install chromium" >&2; fi
 
 $(VENV)/.installed: $(PROJECT_FILES)
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]' $(foreach p,$(PLUGINS),-e $(p))
+	$(BIN)/python -m pip install --quiet -e '.[test,bench]' $(foreach p,$(PLUGINS),-e $(p))
 	touch $@
 
 demo: setup
@@ -39,8 +47,9 @@ lint:
 test-sqlite:
 	$(BIN)/python -m pytest --backend sqlite
 
-# The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass.
-PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin
+# The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass;
+# so do the console's browser tests (they drive one demo server, which runs on SQLite).
+PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin tests/console
 
 test-postgres:
 	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql $(foreach d,$(PURE_SUITES),--ignore=$(d))

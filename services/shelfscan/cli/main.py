@@ -26,7 +26,9 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.localize", "localize"),
     ("shelfscan.cli.positions", "positions"),
     ("shelfscan.cli.positions", "tags"),
+    ("shelfscan.cli.locate", "locate"),
     ("shelfscan.cli.report", "report"),
+    ("shelfscan.cli.export", "export"),
     ("shelfscan.cli.plugins", "plugins"),
     ("shelfscan.cli.serve", "serve"),
     ("shelfscan.cli.serve", "worker"),
@@ -34,6 +36,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.demo", "demo"),
     ("shelfscan.cli.token", "token"),
     ("shelfscan.cli.prune", "prune"),
+    ("shelfscan.cli.export", "export"),
 )
 
 COMMANDS_GROUP = "shelfscan.commands"

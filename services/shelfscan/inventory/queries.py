@@ -9,6 +9,7 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from shelfscan.epcs.gs1 import normalize_gtin
 from shelfscan.epcs.models import Epc
 from shelfscan.errors import NotFoundError
 from shelfscan.estimates.models import ItemEstimate, TagEstimate
@@ -29,7 +30,7 @@ from shelfscan.passes.models import Pass, Read
 from shelfscan.sites.models import Item, ReferenceTag, Slot, Tag
 
 
-def _newest_then_least_uncertain(row: Any) -> tuple[float, float]:
+def newest_then_least_uncertain(row: Any) -> tuple[float, float]:
     """Rank of an ``(estimate, ..., observed_at)`` row: newest first, then the least uncertain."""
     est, observed = row[0], row[-1]
     return (observed.timestamp() if observed else 0.0, -variance_m2(est))
@@ -42,13 +43,23 @@ def _pass_pk(session: Session, pass_id: str) -> int:
     return pk
 
 
+def items_of_gtin(gtin: str) -> Any:
+    """The item keys with a tag whose EPC is a unit of product ``gtin`` (a GTIN-14), as a subquery."""
+    return select(Tag.item_pk).join(Epc, Epc.epc == Tag.epc).where(Epc.gtin == gtin)
+
+
 def item_positions(
-    session: Session, *, pass_id: str | None = None, plugin: str | None = None
+    session: Session, *, pass_id: str | None = None, plugin: str | None = None, gtin: str | None = None
 ) -> list[dict[str, Any]]:
     """Every located item's position: the current fused one, or with ``pass_id``/``plugin`` the
-    newest estimate from that pass and/or plugin (the least uncertain where a pass has several)."""
+    newest estimate from that pass and/or plugin (the least uncertain where a pass has several);
+    with ``gtin`` (any GTIN length) only the units of that product, as their tags' EPCs say."""
+    units = items_of_gtin(normalize_gtin(gtin)) if gtin is not None else None
     if pass_id is None and plugin is None:
-        return [location_json(r) for r in session.execute(location_query().order_by(Item.item_id))]
+        query = location_query().order_by(Item.item_id)
+        if units is not None:
+            query = query.where(Item.id.in_(units))
+        return [location_json(r) for r in session.execute(query)]
     query = (
         select(
             ItemEstimate,
@@ -63,7 +74,9 @@ def item_positions(
         query = query.where(ItemEstimate.pass_pk == _pass_pk(session, pass_id))
     if plugin is not None:
         query = query.where(ItemEstimate.plugin == plugin)
-    best = best_per_key(session.execute(query), key=lambda r: r[1], rank=_newest_then_least_uncertain)
+    if units is not None:
+        query = query.where(ItemEstimate.item_pk.in_(units))
+    best = best_per_key(session.execute(query), key=lambda r: r[1], rank=newest_then_least_uncertain)
     slots = load_slots(session)
     out = []
     for item_id in sorted(best):
@@ -76,6 +89,8 @@ def item_positions(
         orientation = orientation_json(est.qx, est.qy, est.qz, est.qw, est.yaw_rad, est.up_axis)
         if orientation is not None:
             row["orientation"] = orientation
+        if est.orientation_candidates:
+            row["orientation_candidates"] = est.orientation_candidates
         row.update(
             {
                 "slot_id": slots.containing(np.array([est.x_m, est.y_m, est.z_m])),
@@ -84,7 +99,7 @@ def item_positions(
                 "observed_at": iso(observed),
                 # one pass's evidence, not a decision: that takes the prior and every pass
                 "status": None,
-                "most_probable_slot_id": _most_probable(est.slot_probabilities, est.p_no_slot),
+                "most_probable_slot_id": most_probable_slot(est.slot_probabilities, est.p_no_slot),
                 "slot_probabilities": est.slot_probabilities,
             }
         )
@@ -92,7 +107,7 @@ def item_positions(
     return out
 
 
-def _most_probable(probabilities: dict[str, float] | None, p_no_slot: float | None) -> str | None:
+def most_probable_slot(probabilities: dict[str, float] | None, p_no_slot: float | None) -> str | None:
     if not probabilities:
         return None
     slot, p = max(probabilities.items(), key=lambda sp: (sp[1], sp[0]))
@@ -110,7 +125,7 @@ def tag_positions(
         query = query.where(TagEstimate.pass_pk == _pass_pk(session, pass_id))
     if plugin is not None:
         query = query.where(TagEstimate.plugin == plugin)
-    best = best_per_key(session.execute(query), key=lambda r: r[0].epc, rank=_newest_then_least_uncertain)
+    best = best_per_key(session.execute(query), key=lambda r: r[0].epc, rank=newest_then_least_uncertain)
     # sigma_m is the spread the pass's tag error model says the plugin's estimates had
     models = load_models(session, {e.pass_pk for e, _, _ in best.values()}, subject="tag")
     out = []
