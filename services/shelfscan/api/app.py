@@ -159,7 +159,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             status_code=422,
         )
 
-    from shelfscan.api.routers import console, epcis, health, inventory, jobs, layout, passes, plugins, reports
+    from shelfscan.api.routers import (
+        console,
+        epcis,
+        health,
+        inventory,
+        jobs,
+        layout,
+        passes,
+        plugins,
+        reports,
+    )
 
     # Routes are matched in order: fetch-location, the busiest by far, comes first.
     app.include_router(inventory.router, prefix="/v1")
