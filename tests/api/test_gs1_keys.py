@@ -74,6 +74,8 @@ def test_epcis_events_of_a_night_are_json_ld_and_meet_the_standard(server, seede
         r = c.get("/v1/epcis/events", params={"night": "2026-12-14"})
         empty = c.get("/v1/epcis/events", params={"night": "2026-12-10"})
         bad = c.get("/v1/epcis/events", params={"night": "2026-13-01"})
+        # a number is no date, though pydantic alone would read it as seconds since 1970
+        number = c.get("/v1/epcis/events", params={"night": "0"})
     with server.client("ingest") as c:
         denied = c.get("/v1/epcis/events", params={"night": "2026-12-14"})
     assert r.status_code == 200, r.text
@@ -84,4 +86,5 @@ def test_epcis_events_of_a_night_are_json_ld_and_meet_the_standard(server, seede
     assert sum("shelfscan:misplacement" in e for e in events) == 1
     assert empty.status_code == 200 and empty.json()["epcisBody"]["eventList"] == []
     assert bad.status_code == 422 and "night" in bad.json()["detail"]
+    assert number.status_code == 422 and "night" in number.json()["detail"]
     assert denied.status_code == 403

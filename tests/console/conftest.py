@@ -53,10 +53,22 @@ def demo(backend: str, _template: str, tmp_path_factory: pytest.TempPathFactory)
     db = work / "shelfscan.db"
     shutil.copyfile(_template, db)
     db_url = f"sqlite:///{db}"
+    # a short aisle (4 bays) read by a fixed-frequency reader: on one hopping pass this short the
+    # service, honestly, calls no item misplaced with confidence, and the pages must show one
     done = run_shelfscan(
-        "demo", "--no-serve", "--set", "n_bays=4", "--workdir", str(work / "files"), db_url=db_url, cwd=work
+        "demo",
+        "--no-serve",
+        "--set",
+        "n_bays=4",
+        "--set",
+        "frequency_plan=fixed",
+        "--workdir",
+        str(work / "files"),
+        db_url=db_url,
+        cwd=work,
     )
     summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["misplaced_item_ids"] and summary["uncertain_item_ids"], summary
     run_shelfscan("nightly", "--date", DEMO_NIGHT, db_url=db_url, cwd=work)
     server = start_server(db_url, work / "serve.log")
     server.tokens = make_tokens(db_url)

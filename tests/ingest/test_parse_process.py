@@ -113,12 +113,18 @@ def test_a_child_that_dies_is_an_error_not_a_short_pass():
 
 
 def test_closing_early_stops_the_child(tmp_path):
+    # other tests' servers (a session's fixtures) may be children of this process too
+    before = _children()
     batches = parse_process.batches_in_child(_slow_batches, (10_000,))
     next(batches)
-    child_pids = [int(p) for p in os.listdir("/proc") if p.isdigit() and _is_child(int(p))]
+    child_pids = sorted(_children() - before)
     assert child_pids
     batches.close()
     assert all(_gone(pid) for pid in child_pids)
+
+
+def _children() -> set[int]:
+    return {int(p) for p in os.listdir("/proc") if p.isdigit() and _is_child(int(p))}
 
 
 def _is_child(pid: int) -> bool:
