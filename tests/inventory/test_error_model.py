@@ -106,3 +106,9 @@ def test_a_position_reports_the_mixtures_spread() -> None:
     # (1 - eps) (s sigma)^2 + eps 2 ((s sigma)^2 + t^2)
     np.testing.assert_allclose(heavy.total_sigma_m(sigma), np.sqrt([0.03 + 0.10, 0.12 + 0.08, 0.27 + 0.90]))
     assert IDENTITY.total_sigma_m(sigma).tolist() == sigma.tolist()
+
+
+def test_a_t_without_variance_reports_the_gaussian_of_its_interquartile_range() -> None:
+    # Cauchy quartiles at +-1 scale; a Gaussian's at +-0.6745 sigma: sigma = 1 / 0.6745
+    cauchy = ErrorModel(sigma_scale=1.0, p_outlier=1.0, outlier_sigma_m=(1.0, 1.0, 1.0), outlier_dof=1.0)
+    np.testing.assert_allclose(cauchy.total_sigma_m(np.zeros(3)), np.full(3, 1.0 / 0.6744897501960817))

@@ -9,7 +9,6 @@ import click
 
 from shelfscan.cli.common import emit, engine_for, progress
 from shelfscan.errors import InputError
-from shelfscan.flows.localize_pass import run_localization
 from shelfscan.localize.runner import AUTO
 
 
@@ -81,6 +80,8 @@ def localize(
     engine = engine_for(ctx)
     job_id = start_job(engine, pass_id, plugin, params, owner="cli")
     try:
+        from shelfscan.flows.localize_pass import run_localization
+
         summary = run_localization(engine, pass_id, plugin, params, job_pk=job_id)
     except BaseException as exc:
         finish_job(engine, job_id, None, exc)

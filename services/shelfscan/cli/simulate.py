@@ -8,7 +8,6 @@ import click
 
 from shelfscan.cli.common import emit, progress
 from shelfscan.errors import InputError
-from shelfscan.sim.config import parse_override
 
 
 @click.command("simulate")
@@ -33,6 +32,7 @@ def simulate(
     from shelfscan.observability.progress import board
     from shelfscan.sim import PRESETS, write_pass
     from shelfscan.sim import simulate as run
+    from shelfscan.sim.config import parse_override
 
     if preset not in PRESETS:
         raise InputError(f"unknown preset {preset!r}; presets: {', '.join(PRESETS)}")

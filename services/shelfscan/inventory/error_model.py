@@ -42,6 +42,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtri, stdtrit
 
 from shelfscan.inventory import slot_probability
 
@@ -81,13 +82,14 @@ class ErrorModel:
     def total_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
         """What a position reports as its sigma: the mixture's standard deviation per axis,
         ``sqrt((1 - eps) (s sigma)^2 + eps v (s^2 sigma^2 + t^2))`` with ``v = nu / (nu - 2)``
-        the t's variance per unit scale squared. A t with ``nu <= 2`` has no variance; its
-        interquartile range, as a Gaussian's, stands in (``v`` = 1.7 for ``nu`` = 1, 1.2 for 2)."""
+        the t's variance per unit scale squared. A t with ``nu <= 2`` has no variance; the
+        Gaussian of the same interquartile range stands in, ``v = (T_nu^-1(3/4) / Phi^-1(3/4))^2``
+        (2.20 for ``nu`` = 1, 1.47 for 2)."""
         held = self.held_sigma_m(sigma_m)
         lost = self.lost_sigma_m(sigma_m)
-        nu = self.outlier_dof
-        v = 1.0 if nu is None else (nu / (nu - 2.0) if nu > 2 else {1.0: 1.7, 2.0: 1.2}.get(nu, 1.7))
-        return np.sqrt((1.0 - self.p_outlier) * held**2 + self.p_outlier * v * lost**2)
+        return np.sqrt(
+            (1.0 - self.p_outlier) * held**2 + self.p_outlier * _t_variance(self.outlier_dof) * lost**2
+        )
 
     def as_dict(self) -> dict[str, float | int | list[float]]:
         return {
@@ -100,6 +102,16 @@ class ErrorModel:
 
 
 IDENTITY = ErrorModel()
+
+
+def _t_variance(dof: float | None) -> float:
+    """Variance of Student's t with ``dof`` degrees of freedom per unit scale squared (1 for the
+    Gaussian, ``dof`` None); for ``dof <= 2``, that of the Gaussian with its interquartile range."""
+    if dof is None:
+        return 1.0
+    if dof > 2:
+        return dof / (dof - 2.0)
+    return float((stdtrit(dof, 0.75) / ndtri(0.75)) ** 2)
 
 
 def _log_axis_density(
