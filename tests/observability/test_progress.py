@@ -165,4 +165,7 @@ def test_simulate_ingest_localize_show_a_bar_on_a_terminal_and_lines_otherwise(
         assert err == ""  # a small preset says nothing off a terminal, as before
         assert "\x1b" not in err_ingest + err_loc
         assert [line for line in err_ingest.splitlines() if not stored.fullmatch(line)] == []
-        assert re.fullmatch(r"localize SIM-mrl-2d-3: (\d+)/\1", err_loc.strip())
+        # periodic lines while it runs (how many depends on the machine's speed), the count last
+        lines = err_loc.strip().splitlines()
+        assert all(re.fullmatch(r"localize SIM-mrl-2d-3: \d+/\d+", line) for line in lines), lines
+        assert re.fullmatch(r"localize SIM-mrl-2d-3: (\d+)/\1", lines[-1]), lines
