@@ -8,6 +8,7 @@ in one transaction.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from contextlib import nullcontext
 from datetime import UTC, datetime
 from typing import Any
 
@@ -57,15 +58,9 @@ def run_localization(
         layout = layout_dict(session, epcs=set(reads["epc"].tolist()))
     # calibrated once, before any plugin runs, with the robot's last good calibration as prior
     data = calibrate_stored_pass(engine, pass_pk, build_pass_data(pass_id, reads, layout, robot_id=robot_id))
-    task = board().task(f"localize {pass_id}") if progress is None else None
-    try:
+    # the task finishes its bar on success and takes it away on an error
+    with board().task(f"localize {pass_id}") if progress is None else nullcontext() as task:
         outcome = localize_pass_data(data, plugin, params, registry=registry, progress=progress or task)
-    except BaseException:
-        if task is not None:
-            task.abandon()
-        raise
-    if task is not None:
-        task.finish()
     last_read = _last_read_times(reads)
     with Session(engine) as session, session.begin():
         item_epcs: dict[str, list[str]] = {}

@@ -154,24 +154,53 @@ def _observations(session: Session, day: date, passes: dict[int, str]) -> list[d
         xyz = (est.x_m, est.y_m, est.z_m)
         slot_id = places.containing(xyz)
         events.append(
-            {
-                "type": "ObjectEvent",
-                "eventID": _event_id(day, item_id, "observe"),
-                "eventTime": _time(seen),
-                "eventTimeZoneOffset": "+00:00",
-                "epcList": epcs.get(item_pk, []),
-                "action": "OBSERVE",
-                "bizStep": BIZ_STEP,
-                "readPoint": {"id": places.site(site_pk)},
-                "bizLocation": {"id": places.slot(slot_id, site_pk)},
-                "shelfscan:itemID": item_id,
-                "shelfscan:slotID": slot_id,
-                "shelfscan:passID": pass_id,
-                "shelfscan:plugin": est.plugin,
-                "shelfscan:position": _position(xyz, (est.sigma_x_m, est.sigma_y_m, est.sigma_z_m)),
-            }
+            _object_event(
+                day,
+                item_id,
+                "observe",
+                seen,
+                epcs.get(item_pk, []),
+                places,
+                site_pk,
+                slot_id,
+                pass_id,
+                est.plugin,
+                _position(xyz, (est.sigma_x_m, est.sigma_y_m, est.sigma_z_m)),
+            )  # fmt: skip
         )
     return events
+
+
+def _object_event(
+    day: date,
+    item_id: str,
+    kind: str,
+    seen: datetime | None,
+    epc_list: list[str],
+    places: Any,
+    site_pk: int,
+    slot_id: str | None,
+    pass_id: str,
+    plugin: str,
+    position: dict[str, Any],
+) -> dict[str, Any]:
+    """One OBSERVE ObjectEvent of an item at a slot: what an observation and a misplacement share."""
+    return {
+        "type": "ObjectEvent",
+        "eventID": _event_id(day, item_id, kind),
+        "eventTime": _time(seen),
+        "eventTimeZoneOffset": "+00:00",
+        "epcList": epc_list,
+        "action": "OBSERVE",
+        "bizStep": BIZ_STEP,
+        "readPoint": {"id": places.site(site_pk)},
+        "bizLocation": {"id": places.slot(slot_id, site_pk)},
+        "shelfscan:itemID": item_id,
+        "shelfscan:slotID": slot_id,
+        "shelfscan:passID": pass_id,
+        "shelfscan:plugin": plugin,
+        "shelfscan:position": position,
+    }
 
 
 def _position(xyz: tuple[float, float, float], sigma: tuple[float, float, float]) -> dict[str, Any]:
@@ -221,28 +250,15 @@ def _misplacements(session: Session, day: date, passes: dict[int, str]) -> list[
     for pos, item_id, item_pk, site_pk, assigned_slot, probable_slot, pass_id in rows:
         xyz = (pos.x_m, pos.y_m, pos.z_m)
         found_in = probable_slot or places.containing(xyz)
-        events.append(
-            {
-                "type": "ObjectEvent",
-                "eventID": _event_id(day, item_id, "misplaced"),
-                "eventTime": _time(pos.observed_at),
-                "eventTimeZoneOffset": "+00:00",
-                "epcList": epcs.get(item_pk, []),
-                "action": "OBSERVE",
-                "bizStep": BIZ_STEP,
-                "readPoint": {"id": places.site(site_pk)},
-                "bizLocation": {"id": places.slot(found_in, site_pk)},
-                "shelfscan:itemID": item_id,
-                "shelfscan:slotID": found_in,
-                "shelfscan:passID": pass_id,
-                "shelfscan:plugin": pos.plugin,
-                "shelfscan:position": _position(xyz, (pos.sigma_x_m, pos.sigma_y_m, pos.sigma_z_m)),
-                "shelfscan:misplacement": {
-                    "shelfscan:assignedBizLocation": places.slot(assigned_slot, site_pk),
-                    "shelfscan:assignedSlotID": assigned_slot,
-                    "shelfscan:pAssigned": pos.p_assigned,
-                    "shelfscan:passesFused": pos.passes_fused,
-                },
-            }
-        )
+        event = _object_event(
+            day, item_id, "misplaced", pos.observed_at, epcs.get(item_pk, []), places, site_pk, found_in,
+            pass_id, pos.plugin, _position(xyz, (pos.sigma_x_m, pos.sigma_y_m, pos.sigma_z_m)),
+        )  # fmt: skip
+        event["shelfscan:misplacement"] = {
+            "shelfscan:assignedBizLocation": places.slot(assigned_slot, site_pk),
+            "shelfscan:assignedSlotID": assigned_slot,
+            "shelfscan:pAssigned": pos.p_assigned,
+            "shelfscan:passesFused": pos.passes_fused,
+        }
+        events.append(event)
     return events
