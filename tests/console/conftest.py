@@ -129,4 +129,7 @@ def sign_in(demo: Demo, tab: Tab, path: str = "/console/aisles", scope: str = "r
     page = tab.page
     page.goto(demo.server.base_url + path)
     page.fill("#token", demo.server.tokens[scope])
-    page.click("section.sign-in button[type=submit]")
+    # Wait for the page the sign-in redirects to: a test's next goto would otherwise abort it
+    # mid-load, and the aborted request would read as a page error.
+    with page.expect_navigation(wait_until="load"):
+        page.click("section.sign-in button[type=submit]")
