@@ -10,39 +10,86 @@ from __future__ import annotations
 import errno
 import importlib
 import sys
-from importlib.metadata import entry_points
+from importlib.metadata import EntryPoint, entry_points
 
 import click
 from sqlalchemy.exc import OperationalError
 
 from shelfscan.cli.common import CliError
 
-#: (module, attribute) of every built-in command, in help order.
-BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
-    ("shelfscan.cli.db", "migrate"),
-    ("shelfscan.cli.layout", "layout"),
-    ("shelfscan.cli.ingest", "ingest"),
-    ("shelfscan.cli.simulate", "simulate"),
-    ("shelfscan.cli.localize", "localize"),
-    ("shelfscan.cli.positions", "positions"),
-    ("shelfscan.cli.positions", "tags"),
-    ("shelfscan.cli.locate", "locate"),
-    ("shelfscan.cli.report", "report"),
-    ("shelfscan.cli.export", "export"),
-    ("shelfscan.cli.plugins", "plugins"),
-    ("shelfscan.cli.serve", "serve"),
-    ("shelfscan.cli.serve", "worker"),
-    ("shelfscan.cli.serve", "nightly"),
-    ("shelfscan.cli.demo", "demo"),
-    ("shelfscan.cli.token", "token"),
-    ("shelfscan.cli.prune", "prune"),
-    ("shelfscan.cli.export", "export"),
-)
+#: name -> (module, attribute) of every built-in command, in help order.
+BUILTIN_COMMANDS: dict[str, tuple[str, str]] = {
+    "migrate": ("shelfscan.cli.db", "migrate"),
+    "layout": ("shelfscan.cli.layout", "layout"),
+    "ingest": ("shelfscan.cli.ingest", "ingest"),
+    "simulate": ("shelfscan.cli.simulate", "simulate"),
+    "localize": ("shelfscan.cli.localize", "localize"),
+    "positions": ("shelfscan.cli.positions", "positions"),
+    "tags": ("shelfscan.cli.positions", "tags"),
+    "locate": ("shelfscan.cli.locate", "locate"),
+    "report": ("shelfscan.cli.report", "report"),
+    "export": ("shelfscan.cli.export", "export"),
+    "plugins": ("shelfscan.cli.plugins", "plugins"),
+    "serve": ("shelfscan.cli.serve", "serve"),
+    "worker": ("shelfscan.cli.serve", "worker"),
+    "nightly": ("shelfscan.cli.serve", "nightly"),
+    "demo": ("shelfscan.cli.demo", "demo"),
+    "token": ("shelfscan.cli.token", "token"),
+    "prune": ("shelfscan.cli.prune", "prune"),
+}
 
 COMMANDS_GROUP = "shelfscan.commands"
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class LazyGroup(click.Group):
+    """A group that imports a command's module only when that command runs (or help lists it).
+
+    Every command pulls in its own stack (numpy and the localizers, the API server, alembic, an
+    HTTP client); importing them all cost each call about 2 s before it did anything.
+    """
+
+    def __init__(self, *args, **kwargs) -> None:  # type: ignore[no-untyped-def]
+        super().__init__(*args, **kwargs)
+        self._add_ons: dict[str, EntryPoint] | None = None
+
+    def add_ons(self) -> dict[str, EntryPoint]:
+        """Third-party commands by name; a name taken by a built-in command is refused."""
+        if self._add_ons is None:
+            found = {ep.name: ep for ep in entry_points(group=COMMANDS_GROUP)}
+            for name, ep in found.items():
+                if name in BUILTIN_COMMANDS:
+                    raise SystemExit(
+                        f"shelfscan: command {name!r} from {ep.value} clashes with a built-in command"
+                    )
+            self._add_ons = dict(sorted(found.items()))
+        return self._add_ons
+
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        return [*BUILTIN_COMMANDS, *self.add_ons()]
+
+    def get_command(self, ctx: click.Context, cmd_name: str) -> click.Command | None:
+        if cmd_name in self.commands:
+            return self.commands[cmd_name]
+        if cmd_name in BUILTIN_COMMANDS:
+            module_name, attr = BUILTIN_COMMANDS[cmd_name]
+            command = getattr(importlib.import_module(module_name), attr)
+        elif cmd_name in self.add_ons():
+            ep = self.add_ons()[cmd_name]
+            try:
+                command = ep.load()
+            except Exception as exc:  # a broken add-on must not take the whole CLI down
+                print(
+                    f"shelfscan: warning: command {cmd_name!r} ({ep.value}) failed to load: {exc}",
+                    file=sys.stderr,
+                )
+                return None
+        else:
+            return None
+        self.add_command(command, cmd_name)
+        return command
+
+
+@click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option(
     "--db",
     "db_url",
@@ -55,25 +102,6 @@ COMMANDS_GROUP = "shelfscan.commands"
 def cli(ctx: click.Context, db_url: str | None) -> None:
     """shelfscan: RFID shelf scans to 3D item positions."""
     ctx.obj = {"db_url": db_url}
-
-
-def _register() -> None:
-    for module_name, attr in BUILTIN_COMMANDS:
-        cli.add_command(getattr(importlib.import_module(module_name), attr))
-    for ep in sorted(entry_points(group=COMMANDS_GROUP), key=lambda e: e.name):
-        if ep.name in cli.commands:
-            raise SystemExit(
-                f"shelfscan: command {ep.name!r} from {ep.value} clashes with a built-in command"
-            )
-        try:
-            cli.add_command(ep.load(), ep.name)
-        except Exception as exc:  # a broken add-on must not take the whole CLI down
-            print(
-                f"shelfscan: warning: command {ep.name!r} ({ep.value}) failed to load: {exc}", file=sys.stderr
-            )
-
-
-_register()
 
 
 def main() -> None:
