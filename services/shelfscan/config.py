@@ -90,6 +90,21 @@ class Settings(BaseSettings):
     #: Log one line per HTTP request.
     access_log: bool = True
 
+    # --- coverage (docs/service.md, "Coverage") ---
+    #: A slot is covered by an antenna pose within this distance of its centre (m): the forward
+    #: link's range with a 10 dB fade margin (a Rayleigh fade is deeper only 10 % of the time) for
+    #: a 30 dBm reader, 1 dB cable, 8.5 dBic antenna and a -18 dBm tag behind 6 dB of cardboard.
+    coverage_range_m: float = Field(2.2, gt=0.0)
+    #: ... and within this angle of the antenna's boresight (degrees): half the half-power
+    #: beamwidth of the 70-degree circularly polarised panels the robots carry.
+    coverage_beam_half_width_deg: float = Field(35.0, gt=0.0, le=180.0)
+    #: Slots and reference tags within this distance of a slot's box are its neighbours, whose reads
+    #: cross-check its coverage (m): inside the beam's footprint, +-0.63 m at 0.9 m and 35 degrees.
+    coverage_neighbourhood_m: float = Field(0.5, ge=0.0)
+    #: An item whose slot was covered but whose tags were not read is "unread" until it stayed
+    #: unread in this many covered passes in a row, then "missing" (one pass may be an RF null).
+    missing_after_passes: int = Field(2, ge=1)
+
     # --- retention ---
     #: Raw reads of passes older than this age (``30d``, ``12h``, ``2w``) are dropped by the nightly
     #: job, as ``shelfscan prune --older-than`` does; unset keeps raw reads forever.

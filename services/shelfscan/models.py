@@ -6,6 +6,7 @@ It sits above the domains and nothing in the service imports it (as the FastAPI 
 
 from shelfscan.auth.models import ApiToken
 from shelfscan.calibration.models import PassCalibrationRow
+from shelfscan.coverage.models import SlotCoverage
 from shelfscan.db.base import Base
 from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
@@ -31,6 +32,7 @@ __all__ = [
     "ReferenceTag",
     "Site",
     "Slot",
+    "SlotCoverage",
     "Surface",
     "Tag",
     "TagEstimate",

@@ -161,6 +161,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     from shelfscan.api.routers import (
         console,
+        coverage,
         epcis,
         health,
         inventory,
@@ -180,6 +181,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         jobs.router,
         reports.router,
         epcis.router,
+        coverage.router,
         layout.router,
         plugins.router,
     ):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import threading
 import time
 from collections.abc import Awaitable, Callable, Iterator
@@ -137,3 +138,11 @@ ReadAccess = Depends(require("read"))
 IngestAccess = Depends(require("ingest"))
 AdminAccess = Depends(require("admin"))
 ReadOrIngestAccess = Depends(require("read", "ingest"))
+
+
+def iso_date_only(value: object) -> object:
+    """Only ``YYYY-MM-DD``: pydantic alone would also take a number as seconds since 1970
+    (``night=0`` as 1970-01-01), which the schema's ``format: date`` does not allow."""
+    if isinstance(value, str) and not re.fullmatch(r"[0-9]{4}-[0-9]{2}-[0-9]{2}", value):
+        raise ValueError("night must be a date, YYYY-MM-DD")
+    return value

@@ -28,6 +28,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.positions", "tags"),
     ("shelfscan.cli.locate", "locate"),
     ("shelfscan.cli.report", "report"),
+    ("shelfscan.cli.coverage", "coverage"),
     ("shelfscan.cli.export", "export"),
     ("shelfscan.cli.plugins", "plugins"),
     ("shelfscan.cli.serve", "serve"),

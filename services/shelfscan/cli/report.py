@@ -1,4 +1,4 @@
-"""``shelfscan report misplaced|uncertain [--format json|csv|html]``."""
+"""``shelfscan report misplaced|uncertain [--format json|csv|html]``, ``shelfscan report missing``."""
 
 from __future__ import annotations
 
@@ -36,6 +36,23 @@ def uncertain(ctx: click.Context, fmt: str) -> None:
     from shelfscan.reports.service import render_uncertain
 
     _write(ctx, render_uncertain, fmt)
+
+
+@report.command()
+@click.option("--pass-id", default=None, help="The pass (default: the newest).")
+@click.pass_context
+def missing(ctx: click.Context, pass_id: str | None) -> None:
+    """Items the pass's coverage calls missing (covered, unread in N covered passes in a row),
+    unread (fewer so far) and not covered, as GET /v1/inventory/missing answers."""
+    from shelfscan.cli.common import emit
+    from shelfscan.db.engine import session_scope
+    from shelfscan.inventory.queries import missing_items
+
+    engine = engine_for(ctx)
+    with session_scope(engine) as session:
+        value = missing_items(session, pass_id=pass_id)
+    engine.dispose()
+    emit(value)
 
 
 def _write(ctx: click.Context, render, fmt: str) -> None:  # type: ignore[no-untyped-def]

@@ -1,4 +1,5 @@
-"""The flow "localize a stored pass": load its reads and layout, localize, store, refresh positions.
+"""The flow "localize a stored pass": load its reads and layout, localize, store, refresh positions,
+decide which slots the pass covered.
 
 The localization itself is pure (``shelfscan.localize.runner.localize_pass_data``); this flow adds
 the database on both sides, so that the estimates and the fetch-location answer behind them change
@@ -16,6 +17,8 @@ import numpy as np
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
+from shelfscan.config import get_settings
+from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.errors import InputError
 from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
@@ -91,6 +94,8 @@ def run_localization(
         error_models = fit_pass_error_models(session, pass_pk)
         # the fetch-location answer must change in the same transaction as the estimates behind it
         items_positioned = refresh_positions(session, pass_pk=pass_pk)
+        # which slots the antennas looked at, from the reads already in memory
+        coverage = store_pass_coverage(session, pass_pk, get_settings(), reads)
     return {
         "pass_id": pass_id,
         **outcome.summary(),
@@ -100,6 +105,7 @@ def run_localization(
             for subject, models in error_models.items()
         },
         "calibration": summary(data.calibration) if data.calibration is not None else None,
+        "coverage": coverage,
     }
 
 

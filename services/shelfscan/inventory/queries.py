@@ -1,5 +1,5 @@
 """Inventory questions: positions and tags as listed, what a slot holds, the decisions, the missing
-and the unexpected. The CLI's ``positions``/``tags``, the reports and the API call these."""
+(by the passes' coverage) and the unexpected. The CLI's ``positions``/``tags``, the reports and the API call these."""
 
 from __future__ import annotations
 
@@ -9,6 +9,9 @@ import numpy as np
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session
 
+from shelfscan.config import get_settings
+from shelfscan.coverage.models import SlotCoverage
+from shelfscan.coverage.service import MISSING, NOT_COVERED, UNREAD, item_states
 from shelfscan.epcs.gs1 import normalize_gtin
 from shelfscan.epcs.models import Epc
 from shelfscan.errors import NotFoundError
@@ -253,40 +256,41 @@ def _latest_pass_pk(session: Session) -> int:
 
 
 def missing_items(session: Session, *, pass_id: str | None = None) -> dict[str, Any]:
-    """Items assigned to a slot the pass scanned that the pass did not locate.
-
-    A slot counts as scanned by a pass when the pass located at least one item inside it or
-    assigned to it; ``pass_id`` defaults to the newest pass.
+    """What the pass's coverage makes of the items it did not read (``pass_id`` defaults to the
+    newest pass): ``missing``, assigned to a slot the pass covered and unread in
+    ``missing_after_passes`` covered passes in a row; ``unread``, covered but unread in fewer so
+    far; ``not_covered``, assigned to a slot the pass did not cover (never missing).
+    ``slots_scanned`` is the number of slots the pass covered; ``coverage_known`` is false for a
+    pass whose coverage was never decided (``shelfscan coverage compute``), which then lists none.
     """
+    settings = get_settings()
     pass_pk = _pass_pk(session, pass_id) if pass_id else _latest_pass_pk(session)
-    located = select(ItemEstimate.item_pk).where(ItemEstimate.pass_pk == pass_pk).distinct()
-    located_pks = set(session.scalars(located))
-    scanned = set(
-        session.scalars(select(Item.slot_pk).where(Item.id.in_(located), Item.slot_pk.is_not(None)))
-    )
-    boxes = load_slots(session)
-    slot_pk_of = dict(zip(boxes.slot_id, boxes.pk.tolist(), strict=True))
-    for est in session.scalars(select(ItemEstimate).where(ItemEstimate.pass_pk == pass_pk)):
-        inside = boxes.containing(np.array([est.x_m, est.y_m, est.z_m]))
-        if inside is not None:
-            scanned.add(slot_pk_of[inside])
-    rows = (
+    counts = dict(
         session.execute(
-            select(Item.id, Item.item_id, Slot.slot_id)
-            .join(Slot, Slot.id == Item.slot_pk)
-            .where(Item.slot_pk.in_(scanned))
+            select(SlotCoverage.covered, func.count())
+            .where(SlotCoverage.pass_pk == pass_pk)
+            .group_by(SlotCoverage.covered)
         ).all()
-        if scanned
-        else []
     )
-    missing = [
-        {"item_id": item_id, "assigned_slot_id": slot_id}
-        for pk, item_id, slot_id in rows
-        if pk not in located_pks
-    ]
-    missing.sort(key=lambda m: m["item_id"])
+    states = item_states(session, settings, window=[pass_pk])
+    grouped: dict[str, list[dict[str, Any]]] = {MISSING: [], UNREAD: [], NOT_COVERED: []}
+    for state in sorted(states.values(), key=lambda s: s["item_id"]):
+        if state["coverage"] in grouped:
+            row = {"item_id": state["item_id"], "assigned_slot_id": state["assigned_slot_id"]}
+            if state["coverage"] != NOT_COVERED:
+                row["unread_passes"] = state["unread_passes"]
+            grouped[state["coverage"]].append(row)
     pass_name = session.scalar(select(Pass.pass_id).where(Pass.id == pass_pk))
-    return {"pass_id": pass_name, "slots_scanned": len(scanned), "missing": missing}
+    return {
+        "pass_id": pass_name,
+        "slots_scanned": counts.get(True, 0),
+        "missing": grouped[MISSING],
+        "unread": grouped[UNREAD],
+        "not_covered": grouped[NOT_COVERED],
+        "slots_not_covered": counts.get(False, 0),
+        "coverage_known": bool(counts),
+        "missing_after_passes": settings.missing_after_passes,
+    }
 
 
 def unexpected_epcs(session: Session, *, pass_id: str | None = None) -> dict[str, Any]:

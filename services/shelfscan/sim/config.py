@@ -77,6 +77,9 @@ class SimConfig:
     gyro_drift_rad_s: float = 2e-4  #: sigma of the heading drift rate
     odometry_noise_m: float = 0.002  #: white noise on the reported position
     tf_rate_hz: float = 50.0
+    #: aisle / warehouse: where the drive along each aisle turns back or stops, map x (m); None:
+    #: 1.5 m past the last bay (a shorter value leaves the far bays unvisited)
+    track_end_x_m: float | None = None
 
     # --- scene sizes (each preset reads the ones it uses) ---
     n_tags: int | None = None

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import re
 from datetime import date
 from typing import Annotated
 
@@ -11,18 +10,10 @@ from fastapi import APIRouter, Query
 from fastapi.responses import Response
 from pydantic import BeforeValidator
 
-from shelfscan.api.deps import ReadAccess, SessionDep, SettingsDep
+from shelfscan.api.deps import ReadAccess, SessionDep, SettingsDep, iso_date_only
 from shelfscan.reports import epcis
 
 router = APIRouter(prefix="/epcis", tags=["epcis"], dependencies=[ReadAccess])
-
-
-def _iso_date_only(value: object) -> object:
-    """Only ``YYYY-MM-DD``: pydantic alone would also take a number as seconds since 1970
-    (``night=0`` as 1970-01-01), which the schema's ``format: date`` does not allow."""
-    if isinstance(value, str) and not re.fullmatch(r"[0-9]{4}-[0-9]{2}-[0-9]{2}", value):
-        raise ValueError("night must be a date, YYYY-MM-DD")
-    return value
 
 
 @router.get(
@@ -33,7 +24,7 @@ def night_events(
     settings: SettingsDep,
     night: Annotated[
         date | None,
-        BeforeValidator(_iso_date_only),
+        BeforeValidator(iso_date_only),
         Query(description="the night's date, YYYY-MM-DD (the night ending that morning); default today"),
     ] = None,
 ) -> Response:

@@ -19,6 +19,7 @@ import math
 
 import numpy as np
 
+from shelfscan.errors import InputError
 from shelfscan.sim.config import SimConfig
 from shelfscan.sim.motion import Route
 from shelfscan.sim.presets.tag_array import array_tags, layout_tag
@@ -433,7 +434,9 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
             AntennaMount(2, False, (0.0, 0.25, 1.55), (0.0, 1.0, 0.0)),
         )
     )
-    x_end = n_bays * BAY_M + 1.5
+    x_end = n_bays * BAY_M + 1.5 if config.track_end_x_m is None else float(config.track_end_x_m)
+    if x_end <= -1.5:
+        raise InputError(f"override track_end_x_m {x_end} must be past the track's start at x = -1.5 m")
     route = Route.start(-1.5, 0.0)
     for aisle in range(n_aisles):
         y_c = aisle * AISLE_PITCH_M

@@ -1,0 +1,279 @@
+"""Which slots a pass's antennas looked at: pure functions on numpy arrays.
+
+A pass keeps its antennas' trajectory in its reads (formats.md section 1): every read carries the
+antenna's position and boresight in ``map`` at that instant. A slot is **geometrically covered**
+by a pass when some antenna pose ``(a, b)`` (position, unit boresight) has the slot's centre
+``c`` within range and within the beam, and no opaque surface (a metal shelf back, a wall) lies
+on the line of sight:
+
+    |c - a| <= R                                            (range)
+    angle(b, c - a) = arccos(b . (c - a) / |c - a|) <= theta  (beam half-width)
+    no plane n . (x - p) = 0 within its bounds crosses the segment a -> c   (line of sight)
+
+``R`` and ``theta`` are settings (``coverage_range_m``, ``coverage_beam_half_width_deg``; their
+physical defaults are argued in docs/service.md). A pose without a boresight (a CSV pass
+without ``antenna_b*``) is tested for range and line of sight only.
+
+The pose x slot test is vectorized: a k-d tree (``scipy.spatial.cKDTree``) gives the pose/slot
+pairs within range, the beam and line-of-sight tests run on those pairs at once.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+#: Antenna positions are merged onto this grid before testing (m): the robot moves about 1 mm
+#: between reads, and 2 cm changes no slot's range or angle by more than 1.3 degrees at 0.9 m.
+POSE_GRID_M = 0.02
+#: Boresight components are merged onto this step (about 0.6 degrees).
+BORESIGHT_STEP = 0.01
+#: Pairs tested against the opaque planes at once (bounds the memory of one step).
+_PAIR_CHUNK = 200_000
+
+
+@dataclass(frozen=True)
+class Occluders:
+    """Opaque planes: ``point_m`` and unit ``normal`` (m, 3); extents ``min_m``/``max_m`` (m, 3),
+    NaN on an axis where the plane is unbounded."""
+
+    point_m: np.ndarray
+    normal: np.ndarray
+    min_m: np.ndarray
+    max_m: np.ndarray
+
+    @classmethod
+    def none(cls) -> Occluders:
+        empty = np.zeros((0, 3))
+        return cls(empty, empty, empty, empty)
+
+    def __len__(self) -> int:
+        return int(self.point_m.shape[0])
+
+
+@dataclass(frozen=True)
+class SlotGeometry:
+    """Per slot (S,): ``covered``; ``poses`` the number of (merged) poses that saw it;
+    ``range_m`` and ``off_axis_rad`` of the nearest of those (NaN when none saw it;
+    ``off_axis_rad`` NaN also when that pose had no boresight)."""
+
+    covered: np.ndarray
+    poses: np.ndarray
+    range_m: np.ndarray
+    off_axis_rad: np.ndarray
+
+
+def thin_poses(xyz_m: np.ndarray, boresight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct poses of ``xyz_m`` (n, 3) and ``boresight`` (n, 3, NaN = unknown), merged onto
+    a ``POSE_GRID_M`` grid and a ``BORESIGHT_STEP`` step: a pass's 10^5..10^7 reads become the few
+    thousand places its antennas actually were. Returns the merged grid values, unit boresights."""
+    xyz = np.asarray(xyz_m, dtype=float).reshape(-1, 3)
+    bore = np.asarray(boresight, dtype=float).reshape(-1, 3)
+    known = np.all(np.isfinite(bore), axis=1) & (np.linalg.norm(np.nan_to_num(bore), axis=1) > 1e-9)
+    unit = np.zeros_like(bore)
+    unit[known] = bore[known] / np.linalg.norm(bore[known], axis=1, keepdims=True)
+    keys = np.column_stack(
+        [
+            np.round(xyz / POSE_GRID_M),
+            np.where(known[:, None], np.round(unit / BORESIGHT_STEP), 0.0),
+            known.astype(float),
+        ]
+    ).astype(np.int64)
+    if keys.shape[0] == 0:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    distinct = np.unique(keys, axis=0)
+    out_xyz = distinct[:, :3] * POSE_GRID_M
+    out_bore = distinct[:, 3:6].astype(float)
+    norm = np.linalg.norm(out_bore, axis=1, keepdims=True)
+    has = distinct[:, 6] == 1
+    out_bore[has] /= norm[has]
+    out_bore[~has] = np.nan
+    return out_xyz, out_bore
+
+
+def off_axis_rad(boresight: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """``arccos(b . d / |d|)`` per row for unit ``b`` (k, 3) and ``d`` (k, 3); NaN where ``b`` is
+    unknown (NaN) or ``d`` is zero."""
+    d = np.asarray(direction, dtype=float)
+    norm = np.linalg.norm(d, axis=1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.einsum("ij,ij->i", np.asarray(boresight, dtype=float), d) / norm
+    return np.arccos(np.clip(cos, -1.0, 1.0))
+
+
+def in_beam(
+    antenna_xyz_m: np.ndarray,
+    boresight: np.ndarray,
+    target_xyz_m: np.ndarray,
+    range_m: float,
+    half_width_rad: float,
+) -> np.ndarray:
+    """(P, S) bool: pose ``p`` has target ``s`` within ``range_m`` and within ``half_width_rad`` of
+    its boresight (poses without a boresight: range only). Dense, for small inputs and tests;
+    :func:`slot_geometry` does the same through a k-d tree."""
+    a = np.asarray(antenna_xyz_m, dtype=float).reshape(-1, 1, 3)
+    b = np.asarray(boresight, dtype=float).reshape(-1, 1, 3)
+    d = np.asarray(target_xyz_m, dtype=float).reshape(1, -1, 3) - a
+    dist = np.linalg.norm(d, axis=2)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = np.sum(b * d, axis=2) / dist
+    angle = np.arccos(np.clip(cos, -1.0, 1.0))
+    known = np.all(np.isfinite(b), axis=2)
+    return (dist <= range_m) & (~known | (angle <= half_width_rad) | (dist == 0.0))
+
+
+def segments_blocked(
+    start_m: np.ndarray, end_m: np.ndarray, occluders: Occluders, candidates: np.ndarray | None = None
+) -> np.ndarray:
+    """(k,) bool: the segment ``start -> end`` crosses one of the opaque planes within its bounds.
+
+    With ``d0 = n . (start - p)`` and ``d1 = n . (end - p)``, the segment crosses the plane where
+    ``d0 d1 < 0``, at ``x = start + t (end - start)``, ``t = d0 / (d0 - d1)``; it is blocked when
+    ``x`` lies inside the plane's extent (1 mm tolerance; NaN bounds: unbounded). An end on the
+    plane is not a crossing (a slot's back panel is its own boundary). ``candidates`` (k, K),
+    plane indices per segment (-1: none), limits each segment to the planes near it.
+    """
+    a = np.asarray(start_m, dtype=float).reshape(-1, 3)
+    e = np.asarray(end_m, dtype=float).reshape(-1, 3)
+    k = a.shape[0]
+    if len(occluders) == 0 or k == 0:
+        return np.zeros(k, dtype=bool)
+    if candidates is None:
+        candidates = np.broadcast_to(np.arange(len(occluders)), (k, len(occluders)))
+    valid = candidates >= 0
+    idx = np.where(valid, candidates, 0)
+    p, n = occluders.point_m[idx], occluders.normal[idx]  # (k, K, 3)
+    d0 = np.einsum("kjc,kjc->kj", a[:, None, :] - p, n)
+    d1 = np.einsum("kjc,kjc->kj", e[:, None, :] - p, n)
+    crosses = valid & (d0 * d1 < 0.0)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = np.where(crosses, d0 / (d0 - d1), 0.0)
+    x = a[:, None, :] + t[..., None] * (e - a)[:, None, :]
+    lo, hi = occluders.min_m[idx], occluders.max_m[idx]
+    inside = np.all((np.isnan(lo) | (x >= lo - 1e-3)) & (np.isnan(hi) | (x <= hi + 1e-3)), axis=2)
+    return np.any(crosses & inside, axis=1)
+
+
+def _near_planes(target_xyz_m: np.ndarray, occluders: Occluders, range_m: float) -> np.ndarray:
+    """(S, K) indices of the planes whose extent comes within ``range_m`` of each target (-1 pads):
+    only those can stand between the target and a pose in range."""
+    if len(occluders) == 0:
+        return np.full((target_xyz_m.shape[0], 0), -1, dtype=np.int64)
+    lo = np.where(np.isnan(occluders.min_m), -np.inf, occluders.min_m)
+    hi = np.where(np.isnan(occluders.max_m), np.inf, occluders.max_m)
+    c = target_xyz_m[:, None, :]
+    gap = np.maximum(0.0, np.maximum(lo[None] - c, c - hi[None]))  # (S, m, 3)
+    box_near = np.linalg.norm(gap, axis=2) <= range_m
+    plane_near = np.abs(np.einsum("smc,mc->sm", c - occluders.point_m[None], occluders.normal)) <= range_m
+    near = box_near & plane_near
+    width = int(near.sum(axis=1).max(initial=0))
+    out = np.full((target_xyz_m.shape[0], width), -1, dtype=np.int64)
+    rows, cols = np.nonzero(near)
+    rank = np.arange(rows.size) - np.searchsorted(rows, rows)
+    out[rows, rank] = cols
+    return out
+
+
+def slot_geometry(
+    pose_xyz_m: np.ndarray,
+    pose_boresight: np.ndarray,
+    target_xyz_m: np.ndarray,
+    range_m: float,
+    half_width_rad: float,
+    occluders: Occluders | None = None,
+) -> SlotGeometry:
+    """The coverage of each target (slot centre, (S, 3)) by the poses ((P, 3) positions, (P, 3)
+    unit boresights, NaN unknown): the three tests of the module docstring on every pose/target
+    pair within ``range_m``."""
+    targets = np.asarray(target_xyz_m, dtype=float).reshape(-1, 3)
+    poses = np.asarray(pose_xyz_m, dtype=float).reshape(-1, 3)
+    bore = np.asarray(pose_boresight, dtype=float).reshape(-1, 3)
+    s_count = targets.shape[0]
+    covered = np.zeros(s_count, dtype=bool)
+    count = np.zeros(s_count, dtype=np.int64)
+    best_range = np.full(s_count, np.nan)
+    best_angle = np.full(s_count, np.nan)
+    if s_count == 0 or poses.shape[0] == 0:
+        return SlotGeometry(covered, count, best_range, best_angle)
+    occluders = occluders or Occluders.none()
+    near = _near_planes(targets, occluders, range_m)
+    pairs = cKDTree(targets).sparse_distance_matrix(cKDTree(poses), range_m, output_type="ndarray")
+    slot, pose = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+    for start in range(0, slot.size, _PAIR_CHUNK):
+        s, p = slot[start : start + _PAIR_CHUNK], pose[start : start + _PAIR_CHUNK]
+        d = targets[s] - poses[p]
+        angle = off_axis_rad(bore[p], d)
+        unknown = np.isnan(bore[p, 0])
+        dist = np.linalg.norm(d, axis=1)
+        ok = (dist <= range_m) & (unknown | (angle <= half_width_rad) | (dist == 0.0))
+        s, p, d, angle, dist = s[ok], p[ok], d[ok], angle[ok], dist[ok]
+        if near.shape[1]:
+            clear = ~segments_blocked(poses[p], targets[s], occluders, near[s])
+            s, angle, dist = s[clear], angle[clear], dist[clear]
+        np.add.at(count, s, 1)
+        # the nearest seeing pose per target: sort by distance, keep the first of each target
+        order = np.lexsort((dist, s))
+        s, angle, dist = s[order], angle[order], dist[order]
+        first = np.r_[True, s[1:] != s[:-1]] if s.size else np.zeros(0, dtype=bool)
+        s, angle, dist = s[first], angle[first], dist[first]
+        better = np.isnan(best_range[s]) | (dist < best_range[s])
+        best_range[s[better]] = dist[better]
+        best_angle[s[better]] = angle[better]
+    covered = count > 0
+    return SlotGeometry(covered, count, best_range, best_angle)
+
+
+def box_gaps_m(min_a: np.ndarray, max_a: np.ndarray, min_b: np.ndarray, max_b: np.ndarray) -> np.ndarray:
+    """Euclidean gap between axis-aligned boxes row by row (0 where they touch or overlap):
+    ``|max(0, lo_b - hi_a, lo_a - hi_b)|`` over the three axes."""
+    gap = np.maximum(0.0, np.maximum(min_b - max_a, min_a - max_b))
+    return np.linalg.norm(gap, axis=-1)
+
+
+def neighbour_pairs(min_m: np.ndarray, max_m: np.ndarray, distance_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(i, j)``, i != j, of the boxes (S, 3 corners) that lie within ``distance_m`` of each other:
+    candidates from a k-d tree on the centres (radius ``distance_m`` plus the two largest
+    half-diagonals), then the exact gap of :func:`box_gaps_m`."""
+    lo, hi = np.asarray(min_m, dtype=float), np.asarray(max_m, dtype=float)
+    if lo.shape[0] < 2:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    centre = 0.5 * (lo + hi)
+    reach = distance_m + np.linalg.norm(hi - lo, axis=1).max()
+    candidates = cKDTree(centre).query_pairs(reach, output_type="ndarray")
+    i, j = candidates[:, 0], candidates[:, 1]
+    close = box_gaps_m(lo[i], hi[i], lo[j], hi[j]) <= distance_m
+    i, j = i[close], j[close]
+    return np.concatenate([i, j]), np.concatenate([j, i])
+
+
+def points_near_boxes(
+    points_m: np.ndarray, min_m: np.ndarray, max_m: np.ndarray, distance_m: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """``(box, point)`` index pairs of the points (n, 3) within ``distance_m`` of each box."""
+    pts = np.asarray(points_m, dtype=float).reshape(-1, 3)
+    lo, hi = np.asarray(min_m, dtype=float), np.asarray(max_m, dtype=float)
+    if pts.shape[0] == 0 or lo.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    centre = 0.5 * (lo + hi)
+    reach = distance_m + 0.5 * np.linalg.norm(hi - lo, axis=1).max()
+    near = cKDTree(centre).sparse_distance_matrix(cKDTree(pts), reach, output_type="ndarray")
+    box, point = near["i"].astype(np.int64), near["j"].astype(np.int64)
+    close = box_gaps_m(lo[box], hi[box], pts[point], pts[point]) <= distance_m
+    return box[close], point[close]
+
+
+def suspicious(
+    covered: np.ndarray, own_read: np.ndarray, around_tags: np.ndarray, around_read: np.ndarray
+) -> np.ndarray:
+    """(S,) bool: geometrically covered, yet neither the slot's own tags nor any of the tags around
+    it (its neighbour slots' and its reference tags, ``around_tags`` of them, ``around_read`` read)
+    were read, though there were some to read: the reads do not confirm the geometry (a reader
+    off, an antenna unplugged, a pose stream that lies)."""
+    return (
+        np.asarray(covered, dtype=bool)
+        & (np.asarray(own_read) == 0)
+        & (np.asarray(around_tags) > 0)
+        & (np.asarray(around_read) == 0)
+    )
