@@ -1,5 +1,6 @@
-"""The nightly run: localize what the night's passes still lack, then make, store and send the
-misplacement report with its "needs a look" (uncertain) items.
+"""The nightly run: localize what the night's passes still lack, decide the coverage of those that
+have none, then make, store and send the misplacement report with its "needs a look" (uncertain)
+items and the night's coverage (uncovered slots, share of the site covered).
 
 The night of date ``D`` is as :mod:`shelfscan.reports.nights` defines it. A pass "lacks" a plugin
 of ``auto_localize_plugins`` when no localize job of that plugin on it has succeeded.
@@ -16,6 +17,8 @@ from typing import Any
 from sqlalchemy import Engine, func, select
 
 from shelfscan.config import Settings
+from shelfscan.coverage.models import SlotCoverage
+from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.db.base import utcnow
 from shelfscan.db.engine import session_scope
 from shelfscan.errors import ShelfscanError
@@ -24,6 +27,7 @@ from shelfscan.jobs.models import Job
 from shelfscan.jobs.service import create_job, mark_failed, mark_running, mark_succeeded
 from shelfscan.observability.progress import board
 from shelfscan.passes.models import Pass
+from shelfscan.reports.coverage import coverage_summary, night_coverage_report
 from shelfscan.reports.epcis import night_document
 from shelfscan.reports.models import Report
 from shelfscan.reports.nights import night_window, parse_date
@@ -95,11 +99,27 @@ def run_nightly(
                 )
         task.update(len(todo))
 
+    # passes localized before coverage existed, or whose localization failed: decided from their reads
+    with session_scope(engine) as session:
+        decided = set(
+            session.scalars(
+                select(SlotCoverage.pass_pk).where(SlotCoverage.pass_pk.in_([p for p, _ in passes]))
+            )
+        )
+    for pass_pk, pass_id in passes:
+        if pass_pk not in decided:
+            try:
+                with session_scope(engine) as session:
+                    store_pass_coverage(session, pass_pk, settings)
+            except ShelfscanError as exc:
+                log.warning("nightly coverage failed", extra={"pass_id": pass_id, "error": str(exc)})
     with session_scope(engine) as session:
         report = misplacement_report(session)
+        coverage = night_coverage_report(session, settings, day, records=False)
     rows, uncertain = report["rows"], report["uncertain"]
     summary = {
         **report["summary"],
+        "coverage": coverage_summary(coverage),
         "date": day.isoformat(),
         "passes": [p for _, p in passes],
         "localized": localized,
@@ -120,6 +140,7 @@ def run_nightly(
                 "summary": summary,
                 "rows": rows,
                 "uncertain": uncertain,
+                "coverage": coverage,
             },
         )
     with session_scope(engine) as session:
@@ -143,6 +164,7 @@ def run_nightly(
                     rows,
                     uncertain=uncertain,
                     title=f"misplaced items, night of {day.isoformat()}",
+                    coverage=coverage,
                 )
                 path = folder / f"misplaced-{day.isoformat()}.{fmt}"
                 path.write_text(text)
@@ -153,6 +175,9 @@ def run_nightly(
                 path = folder / f"uncertain-{day.isoformat()}.{fmt}"
                 path.write_text(text)
                 files.append(str(path))
+            path = folder / f"coverage-{day.isoformat()}.json"
+            path.write_text(json.dumps(coverage, indent=1) + "\n")
+            files.append(str(path))
             # the night's EPCIS 2.0 events beside the report, for a WMS that takes EPCIS
             path = folder / f"epcis-{day.isoformat()}.jsonld"
             path.write_text(json.dumps(night_document(session, settings, day), indent=1) + "\n")
@@ -165,6 +190,9 @@ def run_nightly(
         "localization_failures": len(failures),
         "misplaced": len(rows),
         "uncertain": len(uncertain),
+        "share_covered": coverage["share_covered"],
+        "slots_not_covered": len(coverage["slots_not_covered"]),
+        "items_missing": len(coverage["items_missing"]),
         "files": files,
         "webhook": webhook,
         "pruned": pruned.as_json() if pruned is not None else None,

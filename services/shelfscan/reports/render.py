@@ -149,9 +149,12 @@ def to_html(
     *,
     title: str,
     uncertain: Sequence[dict[str, Any]] | None = None,
+    coverage: dict[str, Any] | None = None,
 ) -> str:
     """A page with an SVG plan (top view, map x to the right, map y up) and the table of rows;
-    with ``uncertain``, a "needs a look" section for the items the passes could not decide.
+    with ``uncertain``, a "needs a look" section for the items the passes could not decide; with
+    ``coverage`` (a night's, ``reports.coverage``), the share of the site covered, the uncovered
+    slots and the items missing, unread and not covered.
 
     Each misplaced item is drawn at its assigned slot's centre (square) and at its observed
     position (dot), joined by a line.
@@ -163,7 +166,47 @@ def to_html(
             "place with confidence: neither clearly in their assigned slot nor clearly elsewhere.</p>\n"
             f"{_uncertain_table(uncertain)}"
         )
+    if coverage is not None:
+        body += "\n" + coverage_html(coverage)
     return _page(title, body)
+
+
+def coverage_html(coverage: dict[str, Any]) -> str:
+    """The coverage section: share covered, uncovered slots, and the items it leaves unsettled."""
+    share = coverage["share_covered"]
+    lines = [
+        '<h2 id="coverage">Coverage</h2>',
+        f"<p>{coverage['slots_covered']} of {coverage['slots']} slot(s) covered"
+        + (f" ({100 * share:.1f} % of the site)" if share is not None else "")
+        + f" by {len(coverage['passes'])} pass(es).</p>",
+    ]
+    if coverage["slots_not_covered"]:
+        ids = ", ".join(html.escape(s) for s in coverage["slots_not_covered"])
+        lines.append(f'<p id="not-covered">Not covered: {ids}</p>')
+    if coverage["suspicious"]:
+        ids = ", ".join(html.escape(s) for s in coverage["suspicious"])
+        lines.append(f'<p id="suspicious">Covered, but nothing around them was read (check): {ids}</p>')
+    rows = [
+        (state, item)
+        for state, key in (
+            ("missing", "items_missing"),
+            ("unread", "items_unread"),
+            ("not covered", "items_not_covered"),
+        )
+        for item in coverage[key]
+    ]
+    if rows:
+        lines.append(
+            '<table id="coverage-items"><thead><tr><th>item</th><th>status</th><th>assigned slot</th>'
+            "<th>unread passes</th></tr></thead><tbody>"
+        )
+        lines += [
+            f"<tr><td>{html.escape(item['item_id'])}</td><td>{state}</td>"
+            f"<td>{html.escape(item['assigned_slot_id'])}</td><td>{item['unread_passes']}</td></tr>"
+            for state, item in rows
+        ]
+        lines.append("</tbody></table>")
+    return "\n".join(lines)
 
 
 def uncertain_html(rows: Sequence[dict[str, Any]], slots: Sequence[dict[str, Any]], *, title: str) -> str:

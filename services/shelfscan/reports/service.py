@@ -52,10 +52,11 @@ def render_report(
     *,
     uncertain: list[dict[str, Any]] | None = None,
     title: str = "shelfscan: misplaced items",
+    coverage: dict[str, Any] | None = None,
 ) -> tuple[str, str]:
     """The misplacement report as ``(text, media type)`` in ``fmt``; the HTML page has a "needs a
     look" section with the uncertain items (``uncertain``, or the current ones with ``rows``
-    None)."""
+    None); with ``coverage`` (a night's coverage report), its coverage section."""
     import json
 
     _check_format(fmt)
@@ -66,7 +67,7 @@ def render_report(
         return json.dumps(rows), "application/json"
     if fmt == "csv":
         return render.to_csv(rows), "text/csv; charset=utf-8"
-    page = render.to_html(rows, slot_boxes(session), title=title, uncertain=uncertain)
+    page = render.to_html(rows, slot_boxes(session), title=title, uncertain=uncertain, coverage=coverage)
     return page, "text/html; charset=utf-8"
 
 
