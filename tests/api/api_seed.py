@@ -6,6 +6,8 @@ from __future__ import annotations
 from datetime import UTC, datetime
 
 import shelfscan.models  # noqa: F401
+from shelfscan.config import Settings
+from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.db.engine import create, session_scope
 from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate, TagEstimate
@@ -23,7 +25,8 @@ def seed(db_url: str, prefix: str = "S") -> dict[str, str]:
       approach normal -y.
     - ``{p}-OUT``: assigned A, seen at (1.5, 0.5, 0.5) in B, sigma 0.02 -> misplaced by 0.5 m.
     - ``{p}-EDGE``: assigned A, seen 0.06 m outside it with sigma 0.05 -> within margin + 2 sigma.
-    - ``{p}-GONE``: assigned B, not seen by the pass (missing; B was scanned since OUT is in it).
+    - ``{p}-GONE``: assigned B, not read by the pass, which covered B (the antenna at (0.5, -1,
+      0.5), no boresight, is 1.8 m from B's centre): unread after one pass, not yet missing.
     - EPC ``{p}FFFF`` read by the pass but not in the layout (unexpected), located at (3, 0.5, 0.5).
     """
     engine = create(db_url)
@@ -74,11 +77,12 @@ def seed(db_url: str, prefix: str = "S") -> dict[str, str]:
         )
         s.add(p)
         s.flush()
-        epc_in = Epc(epc=f"{prefix}EIN".upper())
+        # the pass read the tags of the items it located (IN, OUT, EDGE) and the unknown EPC
+        read = [Epc(epc=f"{prefix}E{key}".upper()) for key in ("IN", "OUT", "EDGE")]
         epc_x = Epc(epc=f"{prefix}FFFF".upper())
-        s.add_all([epc_in, epc_x])
+        s.add_all([*read, epc_x])
         s.flush()
-        for seq, epc in enumerate((epc_in, epc_x)):
+        for seq, epc in enumerate((*read, epc_x)):
             s.add(
                 Read(
                     pass_pk=p.id,
@@ -128,6 +132,8 @@ def seed(db_url: str, prefix: str = "S") -> dict[str, str]:
         )
         s.flush()
         refresh_positions(s, pass_pk=p.id)
+        # as the localize flow does after the estimates
+        store_pass_coverage(s, p.id, Settings())
     engine.dispose()
     return {k: v.item_id for k, v in items.items()} | {
         "A": f"{prefix}-A",

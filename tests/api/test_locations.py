@@ -95,7 +95,9 @@ def test_misplaced_missing_unexpected_and_slot_contents(server, ids):
     assert [row["item_id"] for row in mine] == [ids["OUT"]]  # EDGE is uncertain, not misplaced
     assert mine[0]["assigned_slot_id"] == ids["A"] and mine[0]["observed_slot_id"] == ids["B"]
     assert mine[0]["distance_m"] == pytest.approx(0.5) and mine[0]["confidence"] > 0.999
-    assert [m["item_id"] for m in missing["missing"]] == [ids["GONE"]]
+    # GONE's slot was covered and it went unread once: unread, missing only after a second such pass
+    assert missing["missing"] == [] and missing["slots_scanned"] == 2 and missing["coverage_known"]
+    assert missing["unread"] == [{"item_id": ids["GONE"], "assigned_slot_id": ids["B"], "unread_passes": 1}]
     assert [u["epc"] for u in unexpected["unexpected"]] == [ids["unexpected"]]
     assert sorted(slot["assigned_item_ids"]) == sorted([ids["IN"], ids["OUT"], ids["EDGE"]])
     assert [o["item_id"] for o in slot["observed"]] == [ids["IN"]]

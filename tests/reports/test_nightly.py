@@ -61,6 +61,7 @@ def test_nightly_stores_writes_and_posts_the_report_once_per_night(shelfscan, db
     assert (out["passes"], out["misplaced"], out["uncertain"], out["webhook"]) == (0, 1, 1, "200")
     files = sorted(Path(f).name for f in out["files"])
     assert files == [
+        "coverage-2026-12-20.json",
         "epcis-2026-12-20.jsonld",
         "misplaced-2026-12-20.csv",
         "misplaced-2026-12-20.html",
@@ -79,10 +80,27 @@ def test_nightly_stores_writes_and_posts_the_report_once_per_night(shelfscan, db
     assert hook.received[0]["date"] == "2026-12-20" and hook.received[0]["rows"][0]["item_id"] == ids["OUT"]
     assert [r["item_id"] for r in hook.received[0]["uncertain"]] == [ids["EDGE"]]
     assert hook.received[0]["summary"]["uncertain"] == 1
+    # no pass that night: nothing covered, nothing can be missing
+    assert (out["share_covered"], out["slots_not_covered"], out["items_missing"]) == (None, 0, 0)
+    assert hook.received[0]["coverage"]["passes"] == [] and hook.received[0]["coverage"]["slots"] == 0
 
     shelfscan("nightly", "--date", "2026-12-20", env=env)
     assert _reports(db_url) == [("manual", "2026-12-20", "done", 1, 1)]  # replaced, not duplicated
     assert len(hook.received) == 2
+
+
+def test_the_nights_report_lists_its_coverage_and_the_items_it_leaves_unread(shelfscan, db_url, tmp_path):
+    ids = seed(db_url, prefix="NGC")
+    env = {"SHELFSCAN_REPORT_DIR": str(tmp_path / "reports")}
+    # the seed's pass started 2026-12-13 02:00 UTC: the night of 2026-12-13
+    out = json.loads(shelfscan("nightly", "--date", "2026-12-13", env=env).stdout)
+    assert (out["share_covered"], out["slots_not_covered"], out["items_missing"]) == (1.0, 0, 0)
+    coverage = json.loads((tmp_path / "reports" / "coverage-2026-12-13.json").read_text())
+    assert coverage["passes"] == [ids["pass"]] and coverage["slots_covered"] == 2
+    assert [i["item_id"] for i in coverage["items_unread"]] == [ids["GONE"]]
+    page = (tmp_path / "reports" / "misplaced-2026-12-13.html").read_text()
+    assert 'id="coverage"' in page and "2 of 2 slot(s) covered (100.0 % of the site)" in page
+    assert ids["GONE"] in page.split('id="coverage"')[1] and 'id="not-covered"' not in page
 
 
 def test_a_failing_webhook_fails_the_run_and_stores_nothing(shelfscan, db_url, webhook):
