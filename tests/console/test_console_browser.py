@@ -74,14 +74,25 @@ def test_signing_in_sets_an_http_only_strict_cookie_and_the_pages_render_cleanly
     assert tab.errors == [] and tab.offsite == []
 
 
+#: what an item without a position shows for its coverage state (read: read, never located)
+_UNPLACED = {"read": "not_located", "unknown": "not_covered"}
+
+
 def _aisle_items_by_status(demo: Demo) -> Counter:
-    """Per status, the items planned for aisle A01, from the API alone."""
+    """Per status, the items planned for aisle A01, from the API alone: the slot decision of a
+    located item unless the passes that covered its slot since did not read it, else coverage."""
     positions = {r["item_id"]: r for r in api(demo, "/v1/positions")}
-    planned = set()
+    coverage = {}
     for slot in {r["assigned_slot_id"] for r in positions.values() if r["assigned_slot_id"]}:
-        planned |= set(api(demo, f"/v1/slots/{slot}/items")["assigned_item_ids"])
-    counts = Counter(positions[i]["status"] if i in positions else "missing" for i in planned)
-    return counts
+        coverage |= {i["item_id"]: i["coverage"] for i in api(demo, f"/v1/slots/{slot}/coverage")["items"]}
+
+    def status(item_id: str) -> str:
+        state = coverage[item_id]
+        if item_id in positions and state not in ("unread", "missing"):
+            return positions[item_id]["status"]
+        return _UNPLACED.get(state, state) if item_id not in positions else state
+
+    return Counter(status(i) for i in coverage)
 
 
 def test_the_aisle_page_draws_every_item_of_the_aisle_with_the_status_the_api_gives(demo: Demo, tab: Tab):
@@ -92,7 +103,7 @@ def test_the_aisle_page_draws_every_item_of_the_aisle_with_the_status_the_api_gi
     drawn = Counter(
         page.locator("svg.elevation a.item").evaluate_all("els => els.map(e => e.dataset.status)")
     )
-    for status in ("in_place", "misplaced", "uncertain", "missing"):
+    for status in ("in_place", "misplaced", "uncertain", "unread", "missing", "not_covered", "not_located"):
         assert drawn[status] == expected[status], status
         shown = page.locator(f'#counts li[data-status="{status}"] b').inner_text()
         assert int(shown) == expected[status], status

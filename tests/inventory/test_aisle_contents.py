@@ -7,6 +7,7 @@ from datetime import UTC, datetime
 
 import pytest
 from shelfscan.console import pages
+from shelfscan.coverage.models import SlotCoverage
 from shelfscan.db.engine import session_scope
 from shelfscan.errors import NotFoundError
 from shelfscan.estimates.models import ItemEstimate
@@ -28,7 +29,7 @@ def seeded(engine, db_url):  # type: ignore[no-untyped-def]
     return ids
 
 
-def test_the_aisle_holds_its_planned_items_and_the_never_located_one_as_missing(engine, seeded):
+def test_the_aisle_holds_its_planned_items_and_the_never_located_one_as_unread(engine, seeded):
     with session_scope(engine) as session:
         contents = aisle_contents(session, "S01")
         counts = status_counts_by_aisle(session)
@@ -37,7 +38,9 @@ def test_the_aisle_holds_its_planned_items_and_the_never_located_one_as_missing(
     assert sorted(by_id) == ["S-EDGE", "S-IN", "S-OUT"]
     assert by_id["S-OUT"]["status"] == "misplaced" and by_id["S-OUT"]["slot_id"] == "S-B"
     assert contents.never_located == [{"item_id": "S-GONE", "assigned_slot_id": "S-B"}]
-    expected = {"missing": 1}
+    # its slot was covered, its tag unread once: unread (missing only after a second such pass)
+    assert contents.coverage["S-GONE"]["coverage"] == "unread"
+    expected = {"unread": 1}
     for row in by_id.values():
         expected[row["status"]] = expected.get(row["status"], 0) + 1
     assert counts == {"S01": expected}
@@ -54,9 +57,26 @@ def test_the_aisle_page_draws_each_item_once_with_its_status(engine, seeded):
     svg = "".join(f["svg"] for f in page["faces"])
     for item_id in ("S-IN", "S-OUT", "S-EDGE", "S-GONE"):
         assert svg.count(f'data-item-id="{item_id}"') == 1, item_id
-    assert 'data-item-id="S-GONE" data-status="missing"' in svg
+    assert 'data-item-id="S-GONE" data-status="unread"' in svg
     assert 'data-item-id="S-OUT" data-status="misplaced"' in svg
-    assert page["counts"]["missing"] == 1 and page["counts"]["misplaced"] == 1
+    assert page["counts"]["unread"] == 1 and page["counts"]["misplaced"] == 1
+    assert page["counts"]["missing"] == 0 and page["missing"][0]["note"].startswith(
+        "never located; unread in 1"
+    )
+
+
+def test_without_a_pass_that_covered_its_slot_an_unread_item_is_not_covered_never_missing(engine, seeded):
+    with session_scope(engine) as session:
+        b = session.scalar(select(Slot.id).where(Slot.slot_id == "S-B"))
+        session.execute(update(SlotCoverage).where(SlotCoverage.slot_pk == b).values(covered=False))
+    with session_scope(engine) as session:
+        page = pages.aisle_page(session, "S01")
+        counts = status_counts_by_aisle(session)
+    svg = "".join(f["svg"] for f in page["faces"])
+    assert 'data-item-id="S-GONE" data-status="not_covered"' in svg
+    assert page["counts"]["not_covered"] == 1 and page["counts"]["missing"] == 0
+    assert counts["S01"].get("not_covered") == 1 and "missing" not in counts["S01"]
+    assert "no pass covered its slot" in page["missing"][0]["note"]
     # the misplaced item is joined to its assigned slot
     out = svg[svg.index('data-item-id="S-OUT"') :]
     assert out.index('class="assigned-link"') < out.index("</a>")

@@ -21,7 +21,18 @@ import numpy as np
 #: pixels per metre of the drawing
 SCALE_PX_M = 90.0
 MARGIN_PX = 24.0
-STATUSES = ("in_place", "misplaced", "uncertain", "missing", "unassigned")
+#: the slot decision's statuses, then coverage's (an item unread by the passes that covered its slot,
+#: missing after enough of them, in a slot no pass covered, read but never located), then no slot
+STATUSES = (
+    "in_place",
+    "misplaced",
+    "uncertain",
+    "unread",
+    "missing",
+    "not_covered",
+    "not_located",
+    "unassigned",
+)
 
 
 @dataclass(frozen=True)

@@ -11,7 +11,16 @@ from sqlalchemy.orm import Session
 from shelfscan.calibration.service import calibration_json
 from shelfscan.console import charts, elevation
 from shelfscan.errors import NotFoundError
-from shelfscan.inventory.aisle import MISSING, aisle_contents, aisle_ids, status_counts_by_aisle
+from shelfscan.inventory.aisle import (
+    MISSING,
+    NOT_COVERED,
+    NOT_LOCATED,
+    UNREAD,
+    aisle_contents,
+    aisle_ids,
+    coverage_status,
+    status_counts_by_aisle,
+)
 from shelfscan.inventory.history import item_history
 from shelfscan.inventory.locate import locate
 from shelfscan.inventory.slot_table import load_slots
@@ -29,7 +38,7 @@ def aisles_index(session: Session) -> dict[str, Any]:
     counts = status_counts_by_aisle(session)
     return {
         "aisles": [{"aisle_id": a, "counts": c, "items": sum(c.values())} for a, c in counts.items()],
-        "statuses": (*elevation.STATUSES[:3], MISSING),
+        "statuses": (*elevation.STATUSES[:3], UNREAD, MISSING, NOT_COVERED, NOT_LOCATED),
     }
 
 
@@ -49,16 +58,22 @@ def aisle_page(session: Session, aisle_id: str) -> dict[str, Any]:
     own = set(slots.slot_id)
     markers: list[list[dict[str, Any]]] = [[] for _ in faces]
     attention = []
-    counts = dict.fromkeys((*elevation.STATUSES, MISSING), 0)
+    counts = dict.fromkeys(elevation.STATUSES, 0)
 
     def where_assigned(slot_id: str | None) -> tuple[int, int] | None:
         return face_of.get(row_of[slot_id]) if slot_id in row_of else None
 
     for row in contents.positions:
         status = row["status"] or "unassigned"
+        note = ""
+        coverage = contents.coverage.get(row["item_id"])
+        # located once, but the passes that covered its slot since did not read it
+        if coverage is not None and coverage["coverage"] in (UNREAD, MISSING):
+            status = coverage["coverage"]
+            note = _unread_note(coverage)
         counts[status] += 1
         assigned = where_assigned(row["assigned_slot_id"])
-        marker = {"item_id": row["item_id"], "status": status, "note": "", "slot_index": None}
+        marker = {"item_id": row["item_id"], "status": status, "note": note, "slot_index": None}
         if _found_here(row, own):
             k = (
                 face_of[row_of[row["slot_id"]]][0]
@@ -70,27 +85,34 @@ def aisle_page(session: Session, aisle_id: str) -> dict[str, Any]:
                 marker["slot_index"] = assigned[1]
             elif row["assigned_slot_id"] is not None and status != "in_place":
                 other = contents.other_aisles.get(row["assigned_slot_id"], aisle_id)
-                marker["note"] = f"assigned {row['assigned_slot_id']} (aisle {other})"
+                marker["note"] = "; ".join(
+                    n for n in (note, f"assigned {row['assigned_slot_id']} (aisle {other})") if n
+                )
         else:
             # planned here, found in another aisle: drawn in its assigned slot, with where it is
             k, marker["slot_index"] = assigned  # type: ignore[misc]
             marker.update(position_m=None, sigma_m=None)
             where = f"{row['slot_id']} (aisle {contents.other_aisles.get(row['slot_id'])})"
-            marker["note"] = f"found in {where}"
+            marker["note"] = "; ".join(n for n in (note, f"found in {where}") if n)
         markers[k].append(marker)
-        if status in ("misplaced", "uncertain"):
+        if status in ("misplaced", "uncertain", UNREAD, MISSING):
             attention.append({**row, "status": status, "note": marker["note"]})
+    unplaced = []
     for item in contents.never_located:
-        counts[MISSING] += 1
+        state = contents.coverage.get(item["item_id"])
+        status = coverage_status(state["coverage"]) if state is not None else NOT_COVERED
+        note = _never_located_note(status, state)
+        counts[status] += 1
+        unplaced.append({**item, "status": status, "note": note})
         k, j = where_assigned(item["assigned_slot_id"])  # type: ignore[misc]
         markers[k].append(
             {
                 "item_id": item["item_id"],
-                "status": MISSING,
+                "status": status,
                 "position_m": None,
                 "sigma_m": None,
                 "slot_index": j,
-                "note": "never located",
+                "note": note,
             }
         )
     svgs = [
@@ -109,12 +131,28 @@ def aisle_page(session: Session, aisle_id: str) -> dict[str, Any]:
         "faces": svgs,
         "counts": {s: n for s, n in counts.items() if n or s != "unassigned"},
         "attention": attention,
-        "missing": contents.never_located,
+        "missing": unplaced,
         "slots": len(slots.slot_id),
         "previous": aisles[i - 1] if i > 0 else None,
         "next": aisles[i + 1] if i + 1 < len(aisles) else None,
         "aisles": aisles,
     }
+
+
+def _unread_note(state: dict[str, Any]) -> str:
+    last = state["last_read_pass_id"]
+    return f"unread in {state['unread_passes']} covered pass(es)" + (f" since {last}" if last else "")
+
+
+def _never_located_note(status: str, state: dict[str, Any] | None) -> str:
+    """Why an item without a position shows the status it does, in words."""
+    if status == NOT_LOCATED:
+        return f"read (last in {state['last_read_pass_id']}) but never located" if state else "never located"
+    if status == NOT_COVERED:
+        if state is None or state["coverage"] != NOT_COVERED:
+            return "never located; no pass's coverage of its slot is known"
+        return "never located; no pass covered its slot"
+    return f"never located; {_unread_note(state)}" if state else "never located"
 
 
 def item_page(session: Session, item_id: str) -> dict[str, Any]:

@@ -1,5 +1,6 @@
 """What one aisle holds: its slots, the current positions of the items planned for it or found in
-it, and its items that were never located; and a count per aisle and status for the whole site.
+it, its items that were never located, and what the passes' coverage says of its unread items;
+and a count per aisle and status for the whole site.
 
 The console's aisle page is built from one call of :func:`aisle_contents`: a scan of the slots
 for the aisle's, then index lookups by slot, so one aisle's page costs little more on a site of a
@@ -14,14 +15,31 @@ from typing import Any
 from sqlalchemy import case, func, select, union
 from sqlalchemy.orm import Session
 
+from shelfscan.config import get_settings
+from shelfscan.coverage.service import MISSING as COVERAGE_MISSING
+from shelfscan.coverage.service import NOT_COVERED as COVERAGE_NOT_COVERED
+from shelfscan.coverage.service import READ, UNKNOWN, item_states
+from shelfscan.coverage.service import UNREAD as COVERAGE_UNREAD
 from shelfscan.errors import NotFoundError
 from shelfscan.inventory.locate import assigned_slot, location_json, location_query
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.slot_table import SlotTable, load_slots
 from shelfscan.sites.models import Item, Slot
 
-#: The status of an item planned for a slot that has no current position.
-MISSING = "missing"
+#: Coverage states an aisle shows beside the slot decision (``shelfscan.coverage.service``).
+MISSING = COVERAGE_MISSING
+UNREAD = COVERAGE_UNREAD
+NOT_COVERED = COVERAGE_NOT_COVERED
+#: An item without a position whose tags a pass did read (too few reads to place it).
+NOT_LOCATED = "not_located"
+
+
+def coverage_status(state: str) -> str:
+    """The status an item without a position shows for its coverage state: ``missing``, ``unread``,
+    ``not_covered`` (also when no pass's coverage of its slot is known), or ``not_located``."""
+    if state == READ:
+        return NOT_LOCATED
+    return NOT_COVERED if state == UNKNOWN else state
 
 
 @dataclass(frozen=True)
@@ -35,6 +53,8 @@ class AisleContents:
     never_located: list[dict[str, Any]]
     #: slot id -> aisle id, for the slots the rows name outside this aisle
     other_aisles: dict[str, str | None]
+    #: item id -> coverage state now (``coverage.service.item_states``) of the items assigned here
+    coverage: dict[str, dict[str, Any]]
 
 
 def aisle_ids(session: Session) -> list[str]:
@@ -86,13 +106,17 @@ def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
         if named
         else {}
     )
-    return AisleContents(aisle_id, slots, positions, never_located, other)
+    states = item_states(session, get_settings(), slot_pks=slot_pks)
+    coverage = {state["item_id"]: state for state in states.values()}
+    return AisleContents(aisle_id, slots, positions, never_located, other, coverage)
 
 
 def status_counts_by_aisle(session: Session) -> dict[str, dict[str, int]]:
     """``{aisle_id: {status: n}}`` over the items planned for each aisle: their current status
-    (``in_place``, ``misplaced``, ``uncertain``) or :data:`MISSING` without a position."""
-    status = case((ItemPosition.item_pk.is_(None), MISSING), else_=ItemPosition.status)
+    (``in_place``, ``misplaced``, ``uncertain``), or for those without a position what coverage
+    says (:func:`coverage_status`: ``missing``, ``unread``, ``not_covered``, ``not_located``)."""
+    unplaced = "unplaced"
+    status = case((ItemPosition.item_pk.is_(None), unplaced), else_=ItemPosition.status)
     rows = session.execute(
         select(Slot.aisle_id, status, func.count())
         .select_from(Item)
@@ -103,5 +127,18 @@ def status_counts_by_aisle(session: Session) -> dict[str, dict[str, int]]:
     ).all()
     out: dict[str, dict[str, int]] = {a: {} for a in aisle_ids(session)}
     for aisle, key, n in rows:
-        out[aisle][key] = n
+        if key != unplaced:
+            out[aisle][key] = n
+    # only the items without a position need their slots' coverage history
+    unplaced_rows = session.execute(
+        select(Item.id, Slot.id, Slot.aisle_id)
+        .join(Slot, Slot.id == Item.slot_pk)
+        .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
+        .where(Slot.aisle_id.is_not(None), ItemPosition.item_pk.is_(None))
+    ).all()
+    if unplaced_rows:
+        states = item_states(session, get_settings(), slot_pks={r[1] for r in unplaced_rows})
+        for item_pk, _, aisle in unplaced_rows:
+            key = coverage_status(states[item_pk]["coverage"])
+            out[aisle][key] = out[aisle].get(key, 0) + 1
     return out
