@@ -77,8 +77,9 @@ class Settings(BaseSettings):
     night_ends_hour_utc: int = 6
     #: When the workers run the nightly job themselves (a cron expression, UTC); unset disables.
     nightly_cron: str | None = None
-    #: Folder the nightly job writes ``misplaced-<date>.{json,csv,html}`` and
-    #: ``uncertain-<date>.{json,csv,html}`` into; unset skips writing.
+    #: Folder the nightly job writes ``misplaced-<date>.{json,csv,html}``,
+    #: ``uncertain-<date>.{json,csv,html}``, ``epcis-<date>.jsonld`` and ``coverage-<date>.json``
+    #: into; unset skips writing.
     report_dir: str | None = None
     #: URL the nightly job POSTs its report to as JSON; unset skips posting.
     report_webhook_url: str | None = None
@@ -95,8 +96,8 @@ class Settings(BaseSettings):
     #: link's range with a 10 dB fade margin (a Rayleigh fade is deeper only 10 % of the time) for
     #: a 30 dBm reader, 1 dB cable, 8.5 dBic antenna and a -18 dBm tag behind 6 dB of cardboard.
     coverage_range_m: float = Field(2.2, gt=0.0)
-    #: ... and within this angle of the antenna's boresight (degrees): half the half-power
-    #: beamwidth of the 70-degree circularly polarised panels the robots carry.
+    #: ... and within this angle of the antenna's boresight (degrees): half the 70-degree
+    #: half-power beamwidth of the 8.5 dBic circularly polarised panel the reader model assumes.
     coverage_beam_half_width_deg: float = Field(35.0, gt=0.0, le=180.0)
     #: Slots and reference tags within this distance of a slot's box are its neighbours, whose reads
     #: cross-check its coverage (m): inside the beam's footprint, +-0.63 m at 0.9 m and 35 degrees.

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
+from datetime import UTC
 from typing import Any
 
 import numpy as np
@@ -288,7 +289,10 @@ def slot_coverage(session: Session, slot_id: str, settings: Settings) -> dict[st
         .where(SlotCoverage.slot_pk == slot_pk)
         .order_by(_started().desc(), Pass.id.desc())
     ).all()
-    passes = [{**_record_json(r, slot_id, pass_id), "started_at": t.isoformat()} for r, pass_id, t in rows]
+    passes = [
+        {**_record_json(r, slot_id, pass_id), "started_at": t.astimezone(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")}
+        for r, pass_id, t in rows
+    ]
     states = item_states(session, settings, slot_pks=[slot_pk])
     return {
         "slot_id": slot_id,

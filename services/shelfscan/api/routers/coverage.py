@@ -40,7 +40,7 @@ def compute_pass_coverage(pass_id: str, session: SessionDep, settings: SettingsD
 
 
 @router.get("/coverage", dependencies=[ReadAccess])
-def night(
+def night_coverage(
     session: SessionDep,
     settings: SettingsDep,
     night: Annotated[

@@ -176,7 +176,9 @@ def uncertain(session: SessionDep) -> list[dict[str, Any]]:
 
 @router.get("/inventory/missing")
 def missing(session: SessionDep, pass_id: str | None = None) -> dict[str, Any]:
-    """Items expected in a slot the pass scanned that it did not see (newest pass by default)."""
+    """Items the pass did not read, by its coverage (newest pass by default): missing (their slot
+    covered and they unread in N covered passes in a row), unread (fewer so far) and not covered
+    (their slot not covered: never missing)."""
     return queries.missing_items(session, pass_id=pass_id)
 
 
