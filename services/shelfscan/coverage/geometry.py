@@ -30,8 +30,10 @@ from scipy.spatial import cKDTree
 POSE_GRID_M = 0.02
 #: Boresight components are merged onto this step (about 0.6 degrees).
 BORESIGHT_STEP = 0.01
-#: Pairs tested against the opaque planes at once (bounds the memory of one step).
+#: Pairs tested against the opaque planes at once, and targets whose pairs are found at once
+#: (both bound the memory of one step).
 _PAIR_CHUNK = 200_000
+_TARGET_CHUNK = 1_024
 
 
 @dataclass(frozen=True)
@@ -67,29 +69,38 @@ class SlotGeometry:
 
 def thin_poses(xyz_m: np.ndarray, boresight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The distinct poses of ``xyz_m`` (n, 3) and ``boresight`` (n, 3, NaN = unknown), merged onto
-    a ``POSE_GRID_M`` grid and a ``BORESIGHT_STEP`` step: a pass's 10^5..10^7 reads become the few
-    thousand places its antennas actually were. Returns the merged grid values, unit boresights."""
+    a ``POSE_GRID_M`` grid and a ``BORESIGHT_STEP`` step: a pass's 10^5..10^7 reads become the
+    places its antennas actually were. Returns the merged grid values, unit boresights (NaN rows
+    where unknown).
+
+    Each pose is packed into two integer keys, 21 bits per grid axis (+-21 km) and 8 bits per
+    boresight component, and one lexsort finds the distinct ones: two int64 columns per read
+    instead of the seven a row-wise ``np.unique`` would sort.
+    """
     xyz = np.asarray(xyz_m, dtype=float).reshape(-1, 3)
     bore = np.asarray(boresight, dtype=float).reshape(-1, 3)
-    known = np.all(np.isfinite(bore), axis=1) & (np.linalg.norm(np.nan_to_num(bore), axis=1) > 1e-9)
-    unit = np.zeros_like(bore)
-    unit[known] = bore[known] / np.linalg.norm(bore[known], axis=1, keepdims=True)
-    keys = np.column_stack(
-        [
-            np.round(xyz / POSE_GRID_M),
-            np.where(known[:, None], np.round(unit / BORESIGHT_STEP), 0.0),
-            known.astype(float),
-        ]
-    ).astype(np.int64)
-    if keys.shape[0] == 0:
+    if xyz.shape[0] == 0:
         return np.zeros((0, 3)), np.zeros((0, 3))
-    distinct = np.unique(keys, axis=0)
-    out_xyz = distinct[:, :3] * POSE_GRID_M
-    out_bore = distinct[:, 3:6].astype(float)
-    norm = np.linalg.norm(out_bore, axis=1, keepdims=True)
-    has = distinct[:, 6] == 1
-    out_bore[has] /= norm[has]
-    out_bore[~has] = np.nan
+    norm = np.linalg.norm(np.nan_to_num(bore), axis=1)
+    known = np.all(np.isfinite(bore), axis=1) & (norm > 1e-9)
+    grid = np.round(xyz / POSE_GRID_M).astype(np.int64)
+    half = np.int64(1 << 20)
+    if np.abs(grid).max() >= half:
+        raise ValueError(f"antenna positions beyond +-{half * POSE_GRID_M / 1000:.0f} km of the map origin")
+    shifted = grid + half
+    key_xyz = (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
+    step = np.zeros((xyz.shape[0], 3), dtype=np.int64)
+    step[known] = np.round(bore[known] / norm[known, None] / BORESIGHT_STEP).astype(np.int64) + 128
+    # known components lie in 28..228, so an unknown boresight (all 0) is its own key
+    key_bore = (step[:, 0] << 16) | (step[:, 1] << 8) | step[:, 2]
+    order = np.lexsort((key_bore, key_xyz))
+    a, b = key_xyz[order], key_bore[order]
+    first = order[np.r_[True, (a[1:] != a[:-1]) | (b[1:] != b[:-1])]]
+    out_xyz = grid[first] * POSE_GRID_M
+    out_bore = np.full((first.size, 3), np.nan)
+    has = known[first]
+    direction = (step[first][has] - 128).astype(float)
+    out_bore[has] = direction / np.linalg.norm(direction, axis=1, keepdims=True)
     return out_xyz, out_bore
 
 
@@ -186,43 +197,46 @@ def slot_geometry(
 ) -> SlotGeometry:
     """The coverage of each target (slot centre, (S, 3)) by the poses ((P, 3) positions, (P, 3)
     unit boresights, NaN unknown): the three tests of the module docstring on every pose/target
-    pair within ``range_m``."""
+    pair within ``range_m``, ``_TARGET_CHUNK`` targets at a time (a warehouse's 10^4 slots and
+    10^6 merged poses make 10^7 pairs: memory stays bounded)."""
     targets = np.asarray(target_xyz_m, dtype=float).reshape(-1, 3)
     poses = np.asarray(pose_xyz_m, dtype=float).reshape(-1, 3)
     bore = np.asarray(pose_boresight, dtype=float).reshape(-1, 3)
     s_count = targets.shape[0]
-    covered = np.zeros(s_count, dtype=bool)
     count = np.zeros(s_count, dtype=np.int64)
     best_range = np.full(s_count, np.nan)
     best_angle = np.full(s_count, np.nan)
     if s_count == 0 or poses.shape[0] == 0:
-        return SlotGeometry(covered, count, best_range, best_angle)
+        return SlotGeometry(count > 0, count, best_range, best_angle)
     occluders = occluders or Occluders.none()
-    near = _near_planes(targets, occluders, range_m)
-    pairs = cKDTree(targets).sparse_distance_matrix(cKDTree(poses), range_m, output_type="ndarray")
-    slot, pose = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
-    for start in range(0, slot.size, _PAIR_CHUNK):
-        s, p = slot[start : start + _PAIR_CHUNK], pose[start : start + _PAIR_CHUNK]
-        d = targets[s] - poses[p]
-        angle = off_axis_rad(bore[p], d)
-        unknown = np.isnan(bore[p, 0])
-        dist = np.linalg.norm(d, axis=1)
-        ok = (dist <= range_m) & (unknown | (angle <= half_width_rad) | (dist == 0.0))
-        s, p, d, angle, dist = s[ok], p[ok], d[ok], angle[ok], dist[ok]
-        if near.shape[1]:
-            clear = ~segments_blocked(poses[p], targets[s], occluders, near[s])
-            s, angle, dist = s[clear], angle[clear], dist[clear]
-        np.add.at(count, s, 1)
-        # the nearest seeing pose per target: sort by distance, keep the first of each target
-        order = np.lexsort((dist, s))
-        s, angle, dist = s[order], angle[order], dist[order]
-        first = np.r_[True, s[1:] != s[:-1]] if s.size else np.zeros(0, dtype=bool)
-        s, angle, dist = s[first], angle[first], dist[first]
-        better = np.isnan(best_range[s]) | (dist < best_range[s])
-        best_range[s[better]] = dist[better]
-        best_angle[s[better]] = angle[better]
-    covered = count > 0
-    return SlotGeometry(covered, count, best_range, best_angle)
+    pose_tree = cKDTree(poses)
+    for first in range(0, s_count, _TARGET_CHUNK):
+        chunk = targets[first : first + _TARGET_CHUNK]
+        near = _near_planes(chunk, occluders, range_m)
+        pairs = cKDTree(chunk).sparse_distance_matrix(pose_tree, range_m, output_type="ndarray")
+        slot, pose = pairs["i"].astype(np.int64), pairs["j"].astype(np.int64)
+        for start in range(0, slot.size, _PAIR_CHUNK):
+            s, p = slot[start : start + _PAIR_CHUNK], pose[start : start + _PAIR_CHUNK]
+            d = chunk[s] - poses[p]
+            angle = off_axis_rad(bore[p], d)
+            unknown = np.isnan(bore[p, 0])
+            dist = np.linalg.norm(d, axis=1)
+            ok = (dist <= range_m) & (unknown | (angle <= half_width_rad) | (dist == 0.0))
+            s, p, angle, dist = s[ok], p[ok], angle[ok], dist[ok]
+            if near.shape[1]:
+                clear = ~segments_blocked(poses[p], chunk[s], occluders, near[s])
+                s, angle, dist = s[clear], angle[clear], dist[clear]
+            s = s + first
+            np.add.at(count, s, 1)
+            # the nearest seeing pose per target: sort by distance, keep the first of each target
+            order = np.lexsort((dist, s))
+            s, angle, dist = s[order], angle[order], dist[order]
+            keep = np.r_[True, s[1:] != s[:-1]] if s.size else np.zeros(0, dtype=bool)
+            s, angle, dist = s[keep], angle[keep], dist[keep]
+            better = np.isnan(best_range[s]) | (dist < best_range[s])
+            best_range[s[better]] = dist[better]
+            best_angle[s[better]] = angle[better]
+    return SlotGeometry(count > 0, count, best_range, best_angle)
 
 
 def box_gaps_m(min_a: np.ndarray, max_a: np.ndarray, min_b: np.ndarray, max_b: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ before, from its raw reads while retention has kept them.
 
 from __future__ import annotations
 
+from collections import Counter
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
 from datetime import UTC
@@ -136,8 +137,8 @@ def decide(site: SiteGeometry, reads: ReadTable, settings: Settings) -> list[dic
         np.radians(settings.coverage_beam_half_width_deg),
         site.occluders,
     )
-    epcs, counts = np.unique(np.asarray(reads["epc"], dtype=object).astype(str), return_counts=True)
-    reads_of = dict(zip(epcs.tolist(), counts.tolist(), strict=True))
+    # a Counter over the EPC objects: no fixed-width string copy of 10^7 EPCs
+    reads_of = Counter(np.asarray(reads["epc"], dtype=object).tolist())
     own_tags = np.array([len(e) for e in site.own_epcs], dtype=np.int64)
     own_read = np.array(
         [sum(1 for e in tags if reads_of.get(e, 0)) for tags in site.own_epcs], dtype=np.int64
