@@ -34,6 +34,8 @@ MISSING = "missing"
 NOT_COVERED = "not_covered"
 #: the pass (or night) has no coverage record for the item's slot
 UNKNOWN = "unknown"
+#: keys per ``IN (...)`` list: below SQLite's bound-parameter limit
+_IN_BATCH = 5_000
 #: Surface kinds that stop UHF: metal shelf backs and walls (a floor is never between).
 OPAQUE_KINDS = ("shelf_back", "wall")
 
@@ -383,23 +385,33 @@ def item_states(
     ``unread_passes`` is that count.
     """
     window_set = None if window is None else set(window)
-    query = (
-        select(Item.id, Item.item_id, Item.slot_pk, Slot.slot_id)
-        .join(Slot, Slot.id == Item.slot_pk)
-        .order_by(Item.item_id)
-    )
-    if slot_pks is not None:
-        query = query.where(Item.slot_pk.in_(list(slot_pks)))
-    items = session.execute(query).all()
+    wanted = None if slot_pks is None else set(slot_pks)
+    # a long list of slots is filtered here rather than bound into one IN (...) list
+    slot_list = None if wanted is None or len(wanted) > _IN_BATCH else sorted(wanted)
+
+    def of_slots(column: Any, keys: list[int] | None) -> list[Any]:
+        return [] if keys is None else [column.in_(keys)]
+
+    items = [
+        row
+        for row in session.execute(
+            select(Item.id, Item.item_id, Item.slot_pk, Slot.slot_id)
+            .join(Slot, Slot.id == Item.slot_pk)
+            .where(*of_slots(Item.slot_pk, slot_list))
+            .order_by(Item.item_id)
+        )
+        if wanted is None or row[2] in wanted
+    ]
     if not items:
         return {}
     epcs: dict[int, list[str]] = {}
     for item_pk, epc in session.execute(
-        select(Tag.item_pk, Tag.epc).where(Tag.item_pk.in_([i[0] for i in items]))
+        select(Tag.item_pk, Tag.epc)
+        .join(Item, Item.id == Tag.item_pk)
+        .where(Item.slot_pk.is_not(None), *of_slots(Item.slot_pk, slot_list))
     ):
         epcs.setdefault(item_pk, []).append(epc)
-    wanted_slots = sorted({i[2] for i in items})
-    history_q = (
+    rows_q = (
         select(
             SlotCoverage.slot_pk,
             SlotCoverage.pass_pk,
@@ -409,28 +421,42 @@ def item_states(
             Pass.pass_id,
         )
         .join(Pass, Pass.id == SlotCoverage.pass_pk)
-        .where(SlotCoverage.slot_pk.in_(wanted_slots))
         .order_by(_started().desc(), Pass.id.desc())
     )
-    if window_set is not None:
-        newest = (
-            session.scalar(select(func.max(_started())).where(Pass.id.in_(window_set)))
-            if window_set
-            else None
+
+    def grouped(query: Any) -> dict[int, list[Any]]:
+        out: dict[int, list[Any]] = {}
+        for row in session.execute(query):
+            out.setdefault(row.slot_pk, []).append(row)
+        return out
+
+    if window_set is None:
+        history = grouped(rows_q.where(*of_slots(SlotCoverage.slot_pk, slot_list)))
+    elif not window_set:
+        history = {}
+    else:
+        newest = session.scalar(select(func.max(_started())).where(Pass.id.in_(window_set)))
+        history = grouped(
+            rows_q.where(SlotCoverage.pass_pk.in_(window_set), *of_slots(SlotCoverage.slot_pk, slot_list))
         )
-        if newest is None:
-            window_set = set()
-        else:
-            history_q = history_q.where(_started() <= newest)
-    history: dict[int, list[Any]] = {}
-    for row in session.execute(history_q):
-        history.setdefault(row.slot_pk, []).append(row)
+        # only the slots with an item the window did not read need the passes before it
+        deeper = sorted(
+            {
+                slot_pk
+                for item_pk, _, slot_pk, _ in items
+                if slot_pk in history
+                and not any(_was_read(r.reads_per_tag, epcs.get(item_pk, [])) for r in history[slot_pk])
+            }
+        )
+        for start in range(0, len(deeper), _IN_BATCH):
+            batch = deeper[start : start + _IN_BATCH]
+            history.update(grouped(rows_q.where(SlotCoverage.slot_pk.in_(batch), _started() <= newest)))
     need = settings.missing_after_passes
     out = {}
     for item_pk, item_id, slot_pk, slot_id in items:
-        tags = epcs.get(item_pk, [])
-        rows = history.get(slot_pk, [])
-        state, streak, last_read, last_covered = _walk(rows, tags, window_set, need)
+        state, streak, last_read, last_covered = _walk(
+            history.get(slot_pk, []), epcs.get(item_pk, []), window_set, need
+        )
         out[item_pk] = {
             "item_id": item_id,
             "assigned_slot_id": slot_id,
