@@ -130,3 +130,16 @@ def test_3dloc_rooms_share_the_boxes_and_differ_in_their_reflectors() -> None:
         return float(np.std(np.concatenate(d)))
 
     assert phase_spread("3dloc-metal-wall") > phase_spread("3dloc-multipath") > 0.05
+
+
+def test_a_shortened_track_stops_the_robot_where_it_is_told_and_a_bad_one_is_refused() -> None:
+    from shelfscan.errors import InputError
+
+    full = simulate("aisle", 2, n_bays=3)
+    short = simulate("aisle", 2, n_bays=3, track_end_x_m=1.0)
+    assert full.trajectory.commanded[:, 0].max() == pytest.approx(4.5)
+    assert short.trajectory.commanded[:, 0].max() == pytest.approx(1.0)
+    assert short.true_antenna_xyz_m[:, 0].max() < 1.2 < full.true_antenna_xyz_m[:, 0].max()
+    assert short.layout["slots"] == full.layout["slots"]  # the same aisle, a shorter drive
+    with pytest.raises(InputError, match="track_end_x_m"):
+        simulate("aisle", 2, n_bays=3, track_end_x_m=-2.0)
