@@ -218,10 +218,10 @@ def store_pass_coverage(
     session.execute(delete(SlotCoverage).where(SlotCoverage.pass_pk == pass_pk))
     if rows:
         session.execute(insert(SlotCoverage), [{"pass_pk": pass_pk, **r} for r in rows])
-    return _summary(stored.pass_id, rows, site.slot_id)
+    return _summary(stored.pass_id, rows)
 
 
-def _summary(pass_id: str, rows: list[dict[str, Any]], slot_ids: list[str]) -> dict[str, Any]:
+def _summary(pass_id: str, rows: list[dict[str, Any]]) -> dict[str, Any]:
     covered = sum(1 for r in rows if r["covered"])
     return {
         "pass_id": pass_id,
@@ -271,7 +271,7 @@ def pass_coverage(session: Session, pass_id: str) -> dict[str, Any]:
         .order_by(Slot.slot_id)
     ).all()
     records = [_record_json(r, slot_id) for r, slot_id in rows]
-    summary = _summary(pass_id, records, [])
+    summary = _summary(pass_id, records)
     return {
         **summary,
         "coverage_known": bool(records),
@@ -305,7 +305,7 @@ def slot_coverage(session: Session, slot_id: str, settings: Settings) -> dict[st
     }
 
 
-def night_coverage(session: Session, passes: list[tuple[int, str]], settings: Settings) -> dict[str, Any]:
+def night_coverage(session: Session, passes: list[tuple[int, str]]) -> dict[str, Any]:
     """Per slot over the night's ``passes`` (``(pass_pk, pass_id)``): covered when one of them
     covered it, the passes that did, the reads per tag summed over them, suspicious when every
     pass that covered it was; the share of the site covered; and the uncovered slots."""

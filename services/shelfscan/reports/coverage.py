@@ -22,7 +22,7 @@ def night_coverage_report(
     ``not_covered`` over the night's passes (formats.md, "Coverage")."""
     night = parse_date(day)
     passes = night_passes(session, night, settings)
-    report = night_coverage(session, passes, settings)
+    report = night_coverage(session, passes)
     states = item_states(session, settings, window=[pk for pk, _ in passes]) if passes else {}
     items: dict[str, list[dict[str, Any]]] = {MISSING: [], UNREAD: [], NOT_COVERED: []}
     for state in sorted(states.values(), key=lambda s: s["item_id"]):
