@@ -28,6 +28,7 @@ BUILTIN_COMMANDS: dict[str, tuple[str, str]] = {
     "tags": ("shelfscan.cli.positions", "tags"),
     "locate": ("shelfscan.cli.locate", "locate"),
     "report": ("shelfscan.cli.report", "report"),
+    "coverage": ("shelfscan.cli.coverage", "coverage"),
     "export": ("shelfscan.cli.export", "export"),
     "plugins": ("shelfscan.cli.plugins", "plugins"),
     "serve": ("shelfscan.cli.serve", "serve"),
