@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from shelfscan.inventory import geometry
 from shelfscan.inventory.fusion import fuse
 from shelfscan.inventory.geometry import (
     agreed_approach_normal,
@@ -95,3 +96,20 @@ def test_candidate_orientations_give_an_approach_normal_only_where_they_agree():
     assert agreed_approach_normal(toward, [_yaw(0), _yaw(5)]) is not None  # within 10 degrees
     assert agreed_approach_normal(toward, [_yaw(0), _yaw(35)]) is None
     assert agreed_approach_normal(toward, []) is None
+
+
+def test_the_box_index_finds_the_box_a_scan_of_every_box_finds():
+    rng = np.random.default_rng(7)
+    # a rack of shelf slots, some nested (a tote inside a bay), some points on faces and corners
+    lo = rng.uniform(0, 10, size=(400, 3))
+    hi = lo + rng.uniform(0.05, 1.5, size=(400, 3))
+    nested_lo = lo[:50] + 0.1 * (hi[:50] - lo[:50])
+    lo = np.vstack([lo, nested_lo])
+    hi = np.vstack([hi, nested_lo + 0.5 * (hi[:50] - nested_lo)])
+    points = np.vstack([rng.uniform(-1, 12, size=(2000, 3)), lo[:100], hi[100:200], 0.5 * (lo + hi)[:100]])
+    index = geometry.BoxIndex(lo, hi)
+    found = [index.containing(p) for p in points]
+    assert found == [geometry.containing_box(p, lo, hi) for p in points]
+    assert sum(f is not None for f in found) > 300  # the check is not vacuous
+    assert any(f is not None and f >= 400 for f in found)  # the nested boxes win where they hold the point
+    assert geometry.BoxIndex(np.zeros((0, 3)), np.zeros((0, 3))).containing(np.zeros(3)) is None

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 
 def containing_box(position_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray) -> int | None:
@@ -15,6 +16,39 @@ def containing_box(position_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.
         return None
     volume = np.prod(box_max_m[idx] - box_min_m[idx], axis=1)
     return int(idx[np.argmin(volume)])
+
+
+class BoxIndex:
+    """Axis-aligned boxes (rows of ``(n, 3)`` corner arrays) with a k-d tree on their centres.
+
+    A box that contains a point has its centre within its own half-diagonal of the point, so
+    only the centres within the largest half-diagonal need testing: which box contains a point
+    costs a tree query, not a scan of every box (a warehouse has tens of thousands).
+    """
+
+    def __init__(self, box_min_m: np.ndarray, box_max_m: np.ndarray) -> None:
+        self.min_m = np.asarray(box_min_m, dtype=float).reshape(-1, 3)
+        self.max_m = np.asarray(box_max_m, dtype=float).reshape(-1, 3)
+        self.tree = cKDTree(0.5 * (self.min_m + self.max_m))
+        half = 0.5 * np.linalg.norm(self.max_m - self.min_m, axis=1)
+        #: the largest half-diagonal: a box reaches this far from its centre
+        self.reach_m = float(half.max()) if half.size else 0.0
+
+    def __len__(self) -> int:
+        return int(self.min_m.shape[0])
+
+    def containing(self, position_m: np.ndarray) -> int | None:
+        """:func:`containing_box` over the boxes near the point: the same answer."""
+        if len(self) == 0:
+            return None
+        point = np.asarray(position_m, dtype=float)
+        near = np.asarray(
+            sorted(self.tree.query_ball_point(point, self.reach_m * (1 + 1e-9))), dtype=np.int64
+        )
+        if near.size == 0:
+            return None
+        i = containing_box(point, self.min_m[near], self.max_m[near])
+        return None if i is None else int(near[i])
 
 
 def distance_to_box(

@@ -198,7 +198,7 @@ def _position_row(
 
     position = fused.position_m
     slots = site.slots
-    slot_index = geometry.containing_box(position, slots.min_m, slots.max_m)
+    slot_index = slots.containing(position)
     assigned = site.row_of_pk.get(item.slot_pk) if item.slot_pk is not None else None
     decision = decide_slot(
         slots,

@@ -14,10 +14,10 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from shelfscan.inventory import error_model, slot_fusion, slot_probability
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel
+from shelfscan.inventory.geometry import BoxIndex
 
 #: Slots kept in a stored posterior besides the assigned one: those at least this probable.
 KEEP_P = 1e-6
@@ -33,9 +33,8 @@ class SiteSlots:
     max_m: np.ndarray
     #: Volume of the bounding box of the site's slots: the "site's extent" of the elsewhere model.
     volume_m3: float
-    tree: cKDTree
-    #: Largest half-diagonal of a slot: a box can reach this far from its centre.
-    reach_m: float
+    #: The boxes with a k-d tree on their centres, for candidates and containment.
+    boxes: BoxIndex
 
     @classmethod
     def build(
@@ -44,15 +43,13 @@ class SiteSlots:
         min_m = np.asarray(min_m, dtype=float).reshape(-1, 3)
         max_m = np.asarray(max_m, dtype=float).reshape(-1, 3)
         extent = max_m.max(axis=0) - min_m.min(axis=0) if len(pk) else np.zeros(3)
-        half = 0.5 * np.linalg.norm(max_m - min_m, axis=1)
         return cls(
             pk=np.asarray(pk, dtype=np.int64),
             slot_id=tuple(slot_id),
             min_m=min_m,
             max_m=max_m,
             volume_m3=float(np.prod(extent)),
-            tree=cKDTree(0.5 * (min_m + max_m)) if len(pk) else cKDTree(np.zeros((0, 3))),
-            reach_m=float(half.max()) if len(pk) else 0.0,
+            boxes=BoxIndex(min_m, max_m),
         )
 
     def index_of_pk(self) -> dict[int, int]:
@@ -63,6 +60,10 @@ class SiteSlots:
         """Slot id -> index; built once per site, not once per item."""
         return {s: i for i, s in enumerate(self.slot_id)}
 
+    def containing(self, position_m: np.ndarray) -> int | None:
+        """Index of the smallest slot that contains the point, or None."""
+        return self.boxes.containing(position_m)
+
     def candidates(self, position_m: np.ndarray, sigma_m: np.ndarray) -> list[np.ndarray]:
         """Per estimate, the indices (sorted) of the slots within ``CANDIDATE_N_SIGMA`` sigmas."""
         position_m = np.asarray(position_m, dtype=float).reshape(-1, 3)
@@ -71,7 +72,7 @@ class SiteSlots:
             return [np.zeros(0, dtype=np.int64) for _ in range(position_m.shape[0])]
         n_sigma = slot_probability.CANDIDATE_N_SIGMA
         radius = n_sigma * np.linalg.norm(np.maximum(sigma_m, slot_probability.MIN_SIGMA_M), axis=1)
-        near = self.tree.query_ball_point(position_m, radius + self.reach_m)
+        near = self.boxes.tree.query_ball_point(position_m, radius + self.boxes.reach_m)
         out = []
         for i, idx in enumerate(near):
             idx = np.asarray(sorted(idx), dtype=np.int64)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -25,9 +26,13 @@ class SlotTable:
     min_m: np.ndarray
     max_m: np.ndarray
 
+    @cached_property
+    def boxes(self) -> geometry.BoxIndex:
+        return geometry.BoxIndex(self.min_m, self.max_m)
+
     def containing(self, position_m: np.ndarray) -> str | None:
         """The id of the smallest slot that contains the point, or None."""
-        i = geometry.containing_box(np.asarray(position_m, dtype=float), self.min_m, self.max_m)
+        i = self.boxes.containing(position_m)
         return None if i is None else self.slot_id[i]
 
     def by_site(self) -> dict[int, SiteSlots]:
