@@ -233,10 +233,13 @@ def test_other_mcap_layouts_read_the_same(engine, tmp_path, monkeypatch, layout)
     }[layout]
     reference = load_reads(engine, ingest_file(engine, write_pass(tmp_path / "ref.mcap", n_reads=25)).pass_pk)
 
-    def writer(*args, **kwargs):  # type: ignore[no-untyped-def]
-        return Writer(*args, **{**kwargs, **options})
+    def writer(stream, *, library, **kwargs):  # type: ignore[no-untyped-def]
+        # the mcap library's own writer in place of shelfscan's (same calls, other layouts)
+        out = Writer(stream, **{**kwargs, **options})
+        out.start(profile="", library=library)
+        return out
 
-    monkeypatch.setattr(mcap_pass, "Writer", functools.partial(writer))
+    monkeypatch.setattr(mcap_pass, "McapWriter", functools.partial(writer))
     other = write_pass(tmp_path / f"{layout}.mcap", n_reads=25, metadata={"pass_id": layout})
     table = load_reads(engine, ingest_file(engine, other).pass_pk)
     for name in ("t_s", "antenna_x_m", "boresight_x", "phase_rad"):

@@ -3,18 +3,27 @@
 Everything that writes a pass MCAP (the simulator, the LLRP collector, tests) goes through
 :class:`PassMcapWriter`, so the schemas live in exactly one place. Reading is in
 ``shelfscan.ingest.mcap``.
+
+Messages are added one at a time (``add_read``, ``add_transforms``) or, for a whole simulated
+pass, encoded from columns in bulk (:func:`encode_reads`, :func:`encode_transforms`) and added with
+:meth:`PassMcapWriter.add_encoded`. Both give the same bytes: the bulk encoders fill a template
+whose numbers are formatted as ``json.dumps`` formats them (``repr`` of the float, ``%d`` of the
+int), in the same key order.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import IO, Any
 
-from mcap.writer import CompressionType, Writer
+import numpy as np
+from mcap.writer import CompressionType
+
+from shelfscan.formats.mcap_writer import McapWriter
 
 READS_TOPIC = "/rfid/reads"
 TF_TOPIC = "/tf"
@@ -97,6 +106,148 @@ def to_ns(t_s: float) -> int:
     return stamp["sec"] * 1_000_000_000 + stamp["nsec"]
 
 
+def to_ns_array(t_s: np.ndarray) -> np.ndarray:
+    """:func:`to_ns` of every element (int64 ns): the same floor, the same round half to even."""
+    t = np.asarray(t_s, dtype=np.float64)
+    if not np.isfinite(t).all():
+        raise ValueError("a time is not finite")
+    sec = np.floor(t)
+    nsec = np.round((t - sec) * 1e9)
+    return sec.astype(np.int64) * 1_000_000_000 + nsec.astype(np.int64)
+
+
+def _float_texts(values: np.ndarray, field: str) -> list[str]:
+    """``json.dumps`` of each float (its ``repr``), formatting each distinct value once.
+
+    Reads repeat few values (phase in 4096 steps, RSSI in 0.5 dB, 50 channels), and ``repr`` of a
+    float is the costly part of encoding a read; values are told apart by their bits, so ``-0.0``
+    keeps its sign.
+    """
+    v = np.ascontiguousarray(values, dtype=np.float64)
+    if not np.isfinite(v).all():
+        raise ValueError(f"{field}: a value is not finite (JSON has no NaN or infinity)")
+    bits, inverse = np.unique(v.view(np.int64), return_inverse=True)
+    if bits.shape[0] * 4 > v.shape[0]:  # mostly distinct values: formatting them all is cheaper
+        return list(map(float.__repr__, v.tolist()))
+    texts = list(map(float.__repr__, bits.view(np.float64).tolist()))
+    return [texts[i] for i in inverse.reshape(-1).tolist()]
+
+
+def _string_texts(values: Sequence[str] | np.ndarray, field: str) -> list[str]:
+    """``json.dumps`` of each string (quotes, escapes): plain ASCII text needs only its quotes."""
+    items = values.tolist() if isinstance(values, np.ndarray) else list(values)
+    try:
+        joined = "".join(items)
+    except TypeError:
+        raise ValueError(f"{field}: a value is not a string") from None
+    if joined.isascii() and joined.isprintable() and '"' not in joined and "\\" not in joined:
+        return [f'"{v}"' for v in items]
+    cache: dict[str, str] = {}
+    texts = []
+    for v in items:
+        text = cache.get(v)
+        if text is None:
+            text = cache[v] = json.dumps(v)
+        texts.append(text)
+    return texts
+
+
+def _int_column(values: np.ndarray, field: str, n: int) -> list[int]:
+    v = np.asarray(values)
+    if v.shape != (n,):
+        raise ValueError(f"{field}: {v.shape[0] if v.ndim else 1} values for {n} reads")
+    if not np.issubdtype(v.dtype, np.integer):
+        if not (np.isfinite(v).all() and (v == np.round(v)).all()):
+            raise ValueError(f"{field}: a value is not an integer")
+        v = v.astype(np.int64)
+    return v.tolist()
+
+
+def encode_reads(
+    t_ns: np.ndarray,
+    epc: Sequence[str] | np.ndarray,
+    antenna_port: np.ndarray,
+    phase_rad: np.ndarray,
+    rssi_dbm: np.ndarray,
+    frequency_hz: np.ndarray,
+    *,
+    reader_id: Sequence[str] | np.ndarray | None = None,
+    channel_index: np.ndarray | None = None,
+    doppler_hz: np.ndarray | None = None,
+) -> list[bytes]:
+    """The ``shelfscan.RfidRead`` JSON of each read: what :meth:`PassMcapWriter.add_read` writes
+    for it, byte for byte (an optional field is given for every read or for none)."""
+    ns = np.asarray(t_ns, dtype=np.int64)
+    n = ns.shape[0]
+    fields: list[tuple[str, str, list[Any]]] = [
+        ("epc", "%s", _string_texts(epc, "epc")),
+        ("antenna_port", "%d", _int_column(antenna_port, "antenna_port", n)),
+        ("phase_rad", "%s", _float_texts(phase_rad, "phase_rad")),
+        ("rssi_dbm", "%s", _float_texts(rssi_dbm, "rssi_dbm")),
+        ("frequency_hz", "%s", _float_texts(frequency_hz, "frequency_hz")),
+    ]
+    if reader_id is not None:
+        fields.append(("reader_id", "%s", _string_texts(reader_id, "reader_id")))
+    if channel_index is not None:
+        fields.append(("channel_index", "%d", _int_column(channel_index, "channel_index", n)))
+    if doppler_hz is not None:
+        fields.append(("doppler_hz", "%s", _float_texts(doppler_hz, "doppler_hz")))
+    for name, _, column in fields:
+        if len(column) != n:
+            raise ValueError(f"{name}: {len(column)} values for {n} reads")
+    template = (
+        '{"timestamp":{"sec":%d,"nsec":%d}' + "".join(f',"{name}":{fmt}' for name, fmt, _ in fields) + "}"
+    )
+    columns = [(ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()] + [c for _, _, c in fields]
+    return [text.encode() for text in map(template.__mod__, zip(*columns, strict=True))]
+
+
+@dataclass(frozen=True)
+class TransformSeries:
+    """``parent -> child`` sampled at a series of times: translations (n, 3) in m, rotations (n, 4)
+    as quaternions (x, y, z, w)."""
+
+    parent: str
+    child: str
+    translation_m: np.ndarray
+    rotation_xyzw: np.ndarray
+
+    def rows(self, lo: int, hi: int) -> TransformSeries:
+        """Samples ``lo`` to ``hi - 1``."""
+        return TransformSeries(self.parent, self.child, self.translation_m[lo:hi], self.rotation_xyzw[lo:hi])
+
+
+def encode_transforms(t_ns: np.ndarray, series: Sequence[TransformSeries]) -> list[bytes]:
+    """One ``foxglove.FrameTransforms`` JSON per time, holding sample ``i`` of every series: what
+    :meth:`PassMcapWriter.add_transforms` writes for the same :class:`Transform` batches."""
+    ns = np.asarray(t_ns, dtype=np.int64)
+    n = ns.shape[0]
+    sec, nsec = (ns // 1_000_000_000).tolist(), (ns % 1_000_000_000).tolist()
+    columns: list[list[Any]] = []
+    parts = []
+    for s in series:
+        xyz = np.asarray(s.translation_m, dtype=np.float64)
+        q = np.asarray(s.rotation_xyzw, dtype=np.float64)
+        if xyz.shape != (n, 3) or q.shape != (n, 4):
+            raise ValueError(
+                f"{s.parent} -> {s.child}: translations {xyz.shape} and rotations {q.shape} for {n} times"
+            )
+        columns += [sec, nsec]
+        columns += [_float_texts(xyz[:, k], f"{s.child} translation") for k in range(3)]
+        columns += [_float_texts(q[:, k], f"{s.child} rotation") for k in range(4)]
+        parts.append(
+            '{"timestamp":{"sec":%d,"nsec":%d},'
+            f'"parent_frame_id":{_json_text(s.parent)},"child_frame_id":{_json_text(s.child)},'
+            '"translation":{"x":%s,"y":%s,"z":%s},"rotation":{"x":%s,"y":%s,"z":%s,"w":%s}}'
+        )
+    template = '{"transforms":[' + ",".join(parts) + "]}"
+    return [text.encode() for text in map(template.__mod__, zip(*columns, strict=True))]
+
+
+def _json_text(value: str) -> str:
+    return json.dumps(value).replace("%", "%%")  # it goes into a %-template
+
+
 @dataclass(frozen=True)
 class Transform:
     """``parent -> child`` at time ``t_s``: translation (m) and rotation quaternion (x, y, z, w)."""
@@ -135,8 +286,9 @@ class PassMcapWriter:
     ) -> None:
         self._own = isinstance(output, (str, Path))
         self._stream: IO[bytes] = open(output, "wb") if self._own else output  # type: ignore[assignment]
-        self._writer = Writer(self._stream, compression=compression, chunk_size=chunk_size)
-        self._writer.start(profile="", library="shelfscan")
+        self._writer = McapWriter(
+            self._stream, compression=compression, chunk_size=chunk_size, library="shelfscan"
+        )
         self._channels: dict[str, int] = {}
         self._sequence = 0
         self._closed = False
@@ -174,6 +326,43 @@ class PassMcapWriter:
             data=json.dumps(message, separators=(",", ":")).encode(),
             sequence=self._sequence,
         )
+
+    def add_encoded(
+        self, topics: Sequence[str], topic_index: np.ndarray, t_ns: np.ndarray, data: Sequence[bytes]
+    ) -> None:
+        """Messages already encoded (:func:`encode_reads`, :func:`encode_transforms`), in file
+        order: ``data[i]`` on topic ``topics[topic_index[i]]`` at ``t_ns[i]`` (publish and log time).
+
+        The file is what adding them one by one would write (a topic's schema and channel records
+        go in just before its first message, sequence numbers count on).
+        """
+        n = len(data)
+        topic_index = np.asarray(topic_index, dtype=np.int64)
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        if topic_index.shape != (n,) or t_ns.shape != (n,):
+            raise ValueError("add_encoded: topic_index, t_ns and data differ in length")
+        channel_of = np.zeros(len(topics), dtype=np.int64)
+        lo = 0
+        while lo < n:
+            # up to the first message of a topic without a channel yet
+            known = np.array([t in self._channels for t in topics], dtype=bool)
+            new = np.flatnonzero(~known[topic_index[lo:]])
+            hi = lo + int(new[0]) if new.size else n
+            if hi == lo:
+                self._channel(topics[int(topic_index[lo])])
+                continue
+            for k, topic in enumerate(topics):
+                if known[k]:
+                    channel_of[k] = self._channels[topic]
+            self._writer.add_messages(
+                channel_of[topic_index[lo:hi]],
+                t_ns[lo:hi],
+                t_ns[lo:hi],
+                self._sequence + 1 + np.arange(hi - lo),
+                data[lo:hi],
+            )
+            self._sequence += hi - lo
+            lo = hi
 
     def add_metadata(self, name: str, data: Mapping[str, str]) -> None:
         self._writer.add_metadata(name, {str(k): str(v) for k, v in data.items()})

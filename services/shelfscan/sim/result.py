@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from shelfscan.formats.mcap_pass import Transform, antenna_frame
+from shelfscan.formats.mcap_pass import Transform, TransformSeries, antenna_frame
 from shelfscan.passes.table import ReadTable
 from shelfscan.sim.config import SimConfig
 from shelfscan.sim.motion import Trajectory
@@ -64,31 +64,28 @@ class SimulatedPass:
             for m in self.rig.mounts
         ]
 
-    def dynamic_transforms(self) -> list[list[Transform]]:
-        """One batch per tf sample: map -> base_link from odometry, and base_link -> lift if any."""
-        t_s = self.t0_s + self.trajectory.t_s
+    def dynamic_transform_series(self) -> list[TransformSeries]:
+        """For every tf sample: map -> base_link from odometry, and base_link -> lift if any."""
         reported = self.trajectory.reported
-        q = yaw_quaternion(reported[:, 2])
-        batches = []
+        n = reported.shape[0]
+        series = [
+            TransformSeries(
+                MAP_FRAME,
+                BASE_FRAME,
+                np.column_stack([reported[:, 0], reported[:, 1], reported[:, 4]]),
+                yaw_quaternion(reported[:, 2]),
+            )
+        ]
         lift_xy = self.rig.lift_xy_m
-        for i in range(t_s.shape[0]):
-            batch = [
-                Transform(
-                    float(t_s[i]),
-                    MAP_FRAME,
+        if lift_xy is not None:
+            series.append(
+                TransformSeries(
                     BASE_FRAME,
-                    (float(reported[i, 0]), float(reported[i, 1]), float(reported[i, 4])),
-                    tuple(float(v) for v in q[i]),
+                    LIFT_FRAME,
+                    np.column_stack(
+                        [np.full(n, float(lift_xy[0])), np.full(n, float(lift_xy[1])), reported[:, 3]]
+                    ),
+                    np.tile([0.0, 0.0, 0.0, 1.0], (n, 1)),
                 )
-            ]
-            if lift_xy is not None:
-                batch.append(
-                    Transform(
-                        float(t_s[i]),
-                        BASE_FRAME,
-                        LIFT_FRAME,
-                        (float(lift_xy[0]), float(lift_xy[1]), float(reported[i, 3])),
-                    )
-                )
-            batches.append(batch)
-        return batches
+            )
+        return series

@@ -13,7 +13,14 @@ from pathlib import Path
 
 import numpy as np
 
-from shelfscan.formats.mcap_pass import PassMcapWriter
+from shelfscan.formats.mcap_pass import (
+    READS_TOPIC,
+    TF_TOPIC,
+    PassMcapWriter,
+    encode_reads,
+    encode_transforms,
+    to_ns_array,
+)
 from shelfscan.observability.progress import ProgressBoard
 from shelfscan.sim.result import SimulatedPass
 
@@ -57,10 +64,19 @@ def write_csv(sim: SimulatedPass, path: Path, progress: ProgressBoard | None = N
 
 
 def write_mcap(sim: SimulatedPass, path: Path, progress: ProgressBoard | None = None) -> Path:
+    """pass.mcap: the static transforms, then /tf samples and reads interleaved in time order (tf
+    sample ``i`` goes before the reads at or after its time), encoded and written ``_CHUNK`` reads
+    at a time."""
     r = sim.reads
+    n = sim.n_reads
     tf_t_s = sim.t0_s + sim.trajectory.t_s
-    batches = sim.dynamic_transforms()
+    tf_ns = to_ns_array(tf_t_s)
+    read_ns = to_ns_array(r["t_s"])
+    series = sim.dynamic_transform_series()
+    tf_before = np.searchsorted(r["t_s"], tf_t_s, side="left")
     started = datetime.fromtimestamp(sim.t0_s, tz=UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+    topics = (TF_TOPIC, READS_TOPIC)
+    task = None if progress is None else progress.task(path.name, total=n, unit="reads")
     with PassMcapWriter(path) as writer:
         writer.add_pass_metadata(
             pass_id=sim.pass_id,
@@ -70,45 +86,37 @@ def write_mcap(sim: SimulatedPass, path: Path, progress: ProgressBoard | None = 
             started_at=started,
         )
         writer.add_transforms(sim.static_transforms(), static=True)
-        # interleave transforms and reads in time order: tf sample i goes before reads at t >= its time
-        tf_before = np.searchsorted(r["t_s"], tf_t_s, side="left")
-        cols = [
-            r[name].tolist()
-            for name in (
-                "t_s",
-                "epc",
-                "antenna_port",
-                "phase_rad",
-                "rssi_dbm",
-                "frequency_hz",
-                "channel_index",
+        for lo in range(0, max(n, 1), _CHUNK):
+            hi = min(lo + _CHUNK, n)
+            # the tf samples that go before read lo .. hi-1 (the last slice: all that are left)
+            tf_lo = int(np.searchsorted(tf_before, lo, side="left"))
+            tf_hi = int(np.searchsorted(tf_before, hi, side="left")) if hi < n else tf_before.shape[0]
+            sl = slice(lo, hi)
+            reads = encode_reads(
+                read_ns[sl],
+                r["epc"][sl],
+                r["antenna_port"][sl],
+                r["phase_rad"][sl],
+                r["rssi_dbm"][sl],
+                r["frequency_hz"][sl],
+                channel_index=r["channel_index"][sl],
             )
-        ]
-        next_read = 0
-        task = None if progress is None else progress.task(path.name, total=sim.n_reads, unit="reads")
-
-        def add_reads(lo: int, hi: int) -> None:
-            for k in range(lo, hi):
-                writer.add_read(
-                    t_s=cols[0][k],
-                    epc=cols[1][k],
-                    antenna_port=cols[2][k],
-                    phase_rad=cols[3][k],
-                    rssi_dbm=cols[4][k],
-                    frequency_hz=cols[5][k],
-                    channel_index=cols[6][k],
-                )
-
-        for i, batch in enumerate(batches):
-            add_reads(next_read, int(tf_before[i]))
-            next_read = max(next_read, int(tf_before[i]))
-            writer.add_transforms(batch)
+            tfs = encode_transforms(tf_ns[tf_lo:tf_hi], [s.rows(tf_lo, tf_hi) for s in series])
+            # file order: by the read a message goes before (tf) or is (read); tf first on ties
+            key = np.concatenate([tf_before[tf_lo:tf_hi], np.arange(lo, hi)])
+            topic_index = np.repeat(np.array([0, 1]), [tf_hi - tf_lo, hi - lo])
+            order = np.lexsort((topic_index, key))
+            data = tfs + reads
+            writer.add_encoded(
+                topics,
+                topic_index[order],
+                np.concatenate([tf_ns[tf_lo:tf_hi], read_ns[sl]])[order],
+                [data[k] for k in order.tolist()],
+            )
             if task is not None:
-                task.update(next_read)
-        add_reads(next_read, sim.n_reads)  # none: reads never outlast the transforms
-        if task is not None:
-            task.update(sim.n_reads)
-            task.finish()
+                task.update(hi)
+    if task is not None:
+        task.finish()
     return path
 
 
