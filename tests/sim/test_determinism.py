@@ -52,3 +52,18 @@ def test_unknown_preset_lists_the_presets() -> None:
         simulate("nowhere", 1)
     for name in PRESETS:
         assert name in str(info.value)
+
+
+def test_worker_processes_give_the_same_pass_bit_for_bit(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import shelfscan.sim.reader as reader
+
+    monkeypatch.setattr(reader, "BLOCKS_PER_CHUNK", 10)  # many chunks on a small aisle
+    one = simulate("aisle", 7, n_bays=4)
+    chunks: list[tuple[int, int]] = []
+    two = simulate("aisle", 7, lambda done, total: chunks.append((done, total)), workers=2, n_bays=4)
+    assert _same(one, two)
+    np.testing.assert_array_equal(one.tag_index, two.tag_index)
+    np.testing.assert_array_equal(one.true_antenna_xyz_m, two.true_antenna_xyz_m)
+    # progress came chunk by chunk, in order, from the pool
+    total = chunks[-1][1]
+    assert total >= 8 and chunks == [(k, total) for k in range(1, total + 1)]

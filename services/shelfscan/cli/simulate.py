@@ -23,12 +23,26 @@ from shelfscan.errors import InputError
     metavar="KEY=VALUE",
     help="Override a simulator setting (docs/simulator.md), e.g. --set n_boxes=5 --set multipath=false.",
 )
-@click.option("--no-mcap", is_flag=True, help="Skip pass.mcap (the slowest file for big presets).")
+@click.option("--no-mcap", is_flag=True, help="Skip pass.mcap.")
 @click.option("--no-csv", is_flag=True, help="Skip pass.csv.")
+@click.option(
+    "--workers",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Processes simulating inventory rounds at once [default: the CPUs this process may use]; "
+    "the pass is the same for any number.",
+)
 def simulate(
-    preset: str, seed: int, out_dir: str, overrides: tuple[str, ...], no_mcap: bool, no_csv: bool
+    preset: str,
+    seed: int,
+    out_dir: str,
+    overrides: tuple[str, ...],
+    no_mcap: bool,
+    no_csv: bool,
+    workers: int | None,
 ) -> None:
     """Simulate a robot pass of PRESET and write pass.mcap, pass.csv, layout.json and truth.json."""
+    from shelfscan.ingest.parse_process import usable_cores
     from shelfscan.observability.progress import board
     from shelfscan.sim import PRESETS, write_pass
     from shelfscan.sim import simulate as run
@@ -42,7 +56,7 @@ def simulate(
     bar = board().is_terminal()
     started = time.perf_counter()
     with board().task(f"simulate {preset}", unit="chunks of inventory rounds", lines=big) as task:
-        sim = run(preset, seed, progress=task, **settings)
+        sim = run(preset, seed, progress=task, workers=workers or usable_cores(), **settings)
     if big:
         progress(f"simulate {preset}: {sim.n_reads} reads generated in {time.perf_counter() - started:.1f} s")
     paths = write_pass(

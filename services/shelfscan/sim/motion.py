@@ -135,5 +135,16 @@ def sample_trajectory(route: Route, config: SimConfig, rng: np.random.Generator)
 
 
 def interpolate_states(trajectory_t_s: np.ndarray, states: np.ndarray, t_s: np.ndarray) -> np.ndarray:
-    """States at ``t_s``, linear between grid samples (yaw is unwrapped, so this equals slerp)."""
-    return np.column_stack([np.interp(t_s, trajectory_t_s, states[:, k]) for k in range(states.shape[1])])
+    """States at ``t_s``, linear between grid samples (yaw is unwrapped, so this equals slerp).
+
+    Only the samples from the last one at or before ``min(t_s)`` to the first one at or after
+    ``max(t_s)`` go to ``np.interp``: each value depends on its two neighbouring samples alone, so
+    the result is the same, and a chunk of a long pass no longer copies the whole track.
+    """
+    t_s = np.asarray(t_s, dtype=float)
+    lo, hi = 0, trajectory_t_s.shape[0]
+    if t_s.size:
+        lo = max(int(np.searchsorted(trajectory_t_s, t_s.min(), side="right")) - 1, 0)
+        hi = min(int(np.searchsorted(trajectory_t_s, t_s.max(), side="left")) + 1, hi)
+    grid, window = trajectory_t_s[lo:hi], states[lo:hi]
+    return np.column_stack([np.interp(t_s, grid, window[:, k]) for k in range(states.shape[1])])

@@ -27,7 +27,9 @@ quantised to 4096 steps, RSSI :math:`P_{rx} = P_{tx} - 2L_c - L_{bs} + 20\\log_{
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import multiprocessing as mp
+from collections.abc import Callable, Iterator
+from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -224,6 +226,28 @@ def _power_dbm(config: SimConfig, h: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return forward, rssi
 
 
+@dataclass(frozen=True)
+class _Pass:
+    """Everything a chunk of inventory rounds needs: the same for every chunk of one pass."""
+
+    scene: Scene
+    config: SimConfig
+    trajectory: Trajectory
+    offsets: Offsets
+    seed: int
+    starts: np.ndarray
+    ports: np.ndarray
+    channels: np.ndarray
+    wavelengths: np.ndarray
+    range_m: float
+    face_key: np.ndarray
+    switches: PatternSwitches
+
+    @property
+    def n_chunks(self) -> int:
+        return -(-self.starts.shape[0] // BLOCKS_PER_CHUNK)
+
+
 def simulate_reads(
     scene: Scene,
     config: SimConfig,
@@ -231,107 +255,36 @@ def simulate_reads(
     offsets: Offsets,
     seed: int,
     progress: Callable[[int, int], None] | None = None,
+    workers: int = 1,
 ) -> RawReads:
-    """All reads of the pass, in time order (see the module docstring for the model)."""
+    """All reads of the pass, in time order (see the module docstring for the model).
+
+    The rounds are simulated in chunks of ``BLOCKS_PER_CHUNK``, each with its own random stream
+    (``[seed, 202, chunk]``), so a chunk's reads depend on nothing but the pass and the chunk's
+    number: ``workers`` > 1 simulates chunks in that many processes at once and gives the same
+    reads, bit for bit, as one process.
+    """
     rng_rounds = np.random.default_rng([seed, 101])
     duration_s = float(trajectory.t_s[-1])
     starts, ports, channels = _rounds(scene, config, duration_s, rng_rounds)
-    wavelengths = C_M_S / offsets.channels_hz
-    range_m = max_range_m(config, float(offsets.channels_hz.min()))
-    face_key = scene.face_id * _FACE_STRIDE + scene.tag_xyz_m[:, 0]
-    sw = _switches(config)
+    ctx = _Pass(
+        scene=scene,
+        config=config,
+        trajectory=trajectory,
+        offsets=offsets,
+        seed=seed,
+        starts=starts,
+        ports=ports,
+        channels=channels,
+        wavelengths=C_M_S / offsets.channels_hz,
+        range_m=max_range_m(config, float(offsets.channels_hz.min())),
+        face_key=scene.face_id * _FACE_STRIDE + scene.tag_xyz_m[:, 0],
+        switches=_switches(config),
+    )
+    n_chunks = ctx.n_chunks
     out: list[RawReads] = []
-    n_chunks = -(-starts.shape[0] // BLOCKS_PER_CHUNK)
-    for chunk in range(n_chunks):
-        rng = np.random.default_rng([seed, 202, chunk])
-        sl = slice(chunk * BLOCKS_PER_CHUNK, (chunk + 1) * BLOCKS_PER_CHUNK)
-        c_start, c_port, c_channel = starts[sl], ports[sl], channels[sl]
-        mid_states = interpolate_states(
-            trajectory.t_s, trajectory.true, c_start + 0.5 * config.antenna_dwell_s
-        )
-        a_xyz, a_bore, a_up = scene.rig.antenna_pose(c_port, mid_states)
-        pr, pt = _candidates(scene, a_xyz, range_m, face_key)
-        # powered in this round: direct-path forward power (the exact, multipath check is per read)
-        if pr.size:
-            reach = _within_reach(
-                config, a_xyz[pr], a_bore[pr], scene.tag_xyz_m[pt], wavelengths[c_channel[pr]]
-            )
-            pr, pt = pr[reach], pt[reach]
-            h = one_way_channel(
-                Rig(a_xyz[pr], a_bore[pr], a_up[pr]),
-                _tag_rows(scene, pt, False),
-                wavelengths[c_channel[pr]],
-                sw,
-                multipath=False,
-            )
-            powered = _power_dbm(config, h)[0] >= config.tag_sensitivity_dbm
-            pr, pt = pr[powered], pt[powered]
-        n_rounds = c_start.shape[0]
-        m = np.bincount(pr, minlength=n_rounds)
-        first = np.concatenate([[0], np.cumsum(m)[:-1]])
-        flips = rng.random(pr.shape[0]) < config.pi_flip_prob
-        n_reads = np.where(m > 0, rng.poisson(config.read_rate_hz * config.antenna_dwell_s, n_rounds), 0)
-        read_round = np.repeat(np.arange(n_rounds), n_reads)
-        pick = first[read_round] + np.floor(rng.random(read_round.shape[0]) * m[read_round]).astype(np.int64)
-        t_s = c_start[read_round] + rng.random(read_round.shape[0]) * config.antenna_dwell_s
-        noise = rng.standard_normal(read_round.shape[0])
-        rssi_noise = rng.standard_normal(read_round.shape[0])
-        order = np.argsort(t_s, kind="stable")
-        read_round, pick, t_s, noise, rssi_noise = (
-            v[order] for v in (read_round, pick, t_s, noise, rssi_noise)
-        )
-        tag = pt[pick]
-        port = c_port[read_round]
-        channel = c_channel[read_round]
-        wavelength = wavelengths[channel]
-
-        true_states = interpolate_states(trajectory.t_s, trajectory.true, t_s)
-        t_xyz, t_bore, t_up = scene.rig.antenna_pose(port, true_states)
-        h = one_way_channel(
-            Rig(t_xyz, t_bore, t_up),
-            _tag_rows(scene, tag, config.multipath),
-            wavelength,
-            sw,
-            config.multipath,
-        )
-        forward_dbm, rssi_dbm = _power_dbm(config, h)
-        keep = forward_dbm >= config.tag_sensitivity_dbm
-
-        port_index = np.searchsorted(offsets.ports, port)  # ports are sorted
-        phase = (
-            -np.angle(h * h)
-            + offsets.reader_phase_rad[port_index, channel]
-            + offsets.tag_phase_rad[tag, channel]
-        )
-        if config.phase_noise:
-            sigma = config.noise_rad * np.sqrt(1.0 + 10.0 ** ((config.noise_knee_dbm - rssi_dbm) / 10.0))
-            phase = phase + sigma * noise
-        if config.pi_ambiguity:
-            phase = phase + np.pi * flips[pick]
-        phase = np.mod(phase, 2.0 * np.pi)
-        rssi = rssi_dbm + (config.rssi_noise_db * rssi_noise if config.rssi_noise else 0.0)
-        if config.quantization:
-            step = 2.0 * np.pi / config.phase_steps
-            phase = np.mod(np.round(phase / step), config.phase_steps) * step
-            rssi = np.round(rssi / config.rssi_step_db) * config.rssi_step_db
-        keep &= rssi >= config.reader_sensitivity_dbm  # the reader reports nothing below its floor
-
-        reported_states = interpolate_states(trajectory.t_s, trajectory.reported, t_s[keep])
-        r_xyz, r_bore, _ = scene.rig.antenna_pose(port[keep], reported_states, phase_centre=False)
-        out.append(
-            RawReads(
-                t_s=t_s[keep],
-                tag=tag[keep],
-                antenna_port=port[keep],
-                channel=channel[keep],
-                frequency_hz=offsets.channels_hz[channel[keep]],
-                phase_rad=phase[keep],
-                rssi_dbm=rssi[keep],
-                reported_xyz_m=r_xyz,
-                reported_boresight=r_bore,
-                true_xyz_m=t_xyz[keep],
-            )
-        )
+    for chunk, reads in enumerate(_chunks(ctx, workers)):
+        out.append(reads)
         if progress is not None:
             progress(chunk + 1, n_chunks)
     if not out:
@@ -350,4 +303,116 @@ def simulate_reads(
         )
     return RawReads(
         **{name: np.concatenate([getattr(r, name) for r in out]) for name in RawReads.__dataclass_fields__}
+    )
+
+
+#: The pass a worker process simulates chunks of (set before the pool forks, so it is inherited,
+#: not pickled: the scene of a warehouse is large).
+_WORKER_PASS: _Pass | None = None
+
+
+def _chunk_in_worker(chunk: int) -> RawReads:
+    assert _WORKER_PASS is not None
+    return _simulate_chunk(_WORKER_PASS, chunk)
+
+
+def _chunks(ctx: _Pass, workers: int) -> Iterator[RawReads]:
+    """The chunks' reads in chunk order, from this process or from a pool of ``workers``."""
+    n_chunks = ctx.n_chunks
+    # a pool pays for itself only with a few chunks per worker; fork shares the pass's memory
+    if workers <= 1 or n_chunks < 2 * workers or "fork" not in mp.get_all_start_methods():
+        for chunk in range(n_chunks):
+            yield _simulate_chunk(ctx, chunk)
+        return
+    global _WORKER_PASS
+    _WORKER_PASS = ctx
+    try:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
+            yield from pool.map(_chunk_in_worker, range(n_chunks))
+    finally:
+        _WORKER_PASS = None
+
+
+def _simulate_chunk(ctx: _Pass, chunk: int) -> RawReads:
+    """The reads of rounds ``chunk * BLOCKS_PER_CHUNK`` up to the next chunk's first round."""
+    scene, config, trajectory, offsets = ctx.scene, ctx.config, ctx.trajectory, ctx.offsets
+    wavelengths, range_m, face_key, sw = ctx.wavelengths, ctx.range_m, ctx.face_key, ctx.switches
+    rng = np.random.default_rng([ctx.seed, 202, chunk])
+    sl = slice(chunk * BLOCKS_PER_CHUNK, (chunk + 1) * BLOCKS_PER_CHUNK)
+    c_start, c_port, c_channel = ctx.starts[sl], ctx.ports[sl], ctx.channels[sl]
+    mid_states = interpolate_states(trajectory.t_s, trajectory.true, c_start + 0.5 * config.antenna_dwell_s)
+    a_xyz, a_bore, a_up = scene.rig.antenna_pose(c_port, mid_states)
+    pr, pt = _candidates(scene, a_xyz, range_m, face_key)
+    # powered in this round: direct-path forward power (the exact, multipath check is per read)
+    if pr.size:
+        reach = _within_reach(config, a_xyz[pr], a_bore[pr], scene.tag_xyz_m[pt], wavelengths[c_channel[pr]])
+        pr, pt = pr[reach], pt[reach]
+        h = one_way_channel(
+            Rig(a_xyz[pr], a_bore[pr], a_up[pr]),
+            _tag_rows(scene, pt, False),
+            wavelengths[c_channel[pr]],
+            sw,
+            multipath=False,
+        )
+        powered = _power_dbm(config, h)[0] >= config.tag_sensitivity_dbm
+        pr, pt = pr[powered], pt[powered]
+    n_rounds = c_start.shape[0]
+    m = np.bincount(pr, minlength=n_rounds)
+    first = np.concatenate([[0], np.cumsum(m)[:-1]])
+    flips = rng.random(pr.shape[0]) < config.pi_flip_prob
+    n_reads = np.where(m > 0, rng.poisson(config.read_rate_hz * config.antenna_dwell_s, n_rounds), 0)
+    read_round = np.repeat(np.arange(n_rounds), n_reads)
+    pick = first[read_round] + np.floor(rng.random(read_round.shape[0]) * m[read_round]).astype(np.int64)
+    t_s = c_start[read_round] + rng.random(read_round.shape[0]) * config.antenna_dwell_s
+    noise = rng.standard_normal(read_round.shape[0])
+    rssi_noise = rng.standard_normal(read_round.shape[0])
+    order = np.argsort(t_s, kind="stable")
+    read_round, pick, t_s, noise, rssi_noise = (v[order] for v in (read_round, pick, t_s, noise, rssi_noise))
+    tag = pt[pick]
+    port = c_port[read_round]
+    channel = c_channel[read_round]
+    wavelength = wavelengths[channel]
+
+    true_states = interpolate_states(trajectory.t_s, trajectory.true, t_s)
+    t_xyz, t_bore, t_up = scene.rig.antenna_pose(port, true_states)
+    h = one_way_channel(
+        Rig(t_xyz, t_bore, t_up),
+        _tag_rows(scene, tag, config.multipath),
+        wavelength,
+        sw,
+        config.multipath,
+    )
+    forward_dbm, rssi_dbm = _power_dbm(config, h)
+    keep = forward_dbm >= config.tag_sensitivity_dbm
+
+    port_index = np.searchsorted(offsets.ports, port)  # ports are sorted
+    phase = (
+        -np.angle(h * h) + offsets.reader_phase_rad[port_index, channel] + offsets.tag_phase_rad[tag, channel]
+    )
+    if config.phase_noise:
+        sigma = config.noise_rad * np.sqrt(1.0 + 10.0 ** ((config.noise_knee_dbm - rssi_dbm) / 10.0))
+        phase = phase + sigma * noise
+    if config.pi_ambiguity:
+        phase = phase + np.pi * flips[pick]
+    phase = np.mod(phase, 2.0 * np.pi)
+    rssi = rssi_dbm + (config.rssi_noise_db * rssi_noise if config.rssi_noise else 0.0)
+    if config.quantization:
+        step = 2.0 * np.pi / config.phase_steps
+        phase = np.mod(np.round(phase / step), config.phase_steps) * step
+        rssi = np.round(rssi / config.rssi_step_db) * config.rssi_step_db
+    keep &= rssi >= config.reader_sensitivity_dbm  # the reader reports nothing below its floor
+
+    reported_states = interpolate_states(trajectory.t_s, trajectory.reported, t_s[keep])
+    r_xyz, r_bore, _ = scene.rig.antenna_pose(port[keep], reported_states, phase_centre=False)
+    return RawReads(
+        t_s=t_s[keep],
+        tag=tag[keep],
+        antenna_port=port[keep],
+        channel=channel[keep],
+        frequency_hz=offsets.channels_hz[channel[keep]],
+        phase_rad=phase[keep],
+        rssi_dbm=rssi[keep],
+        reported_xyz_m=r_xyz,
+        reported_boresight=r_bore,
+        true_xyz_m=t_xyz[keep],
     )

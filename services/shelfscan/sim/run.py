@@ -25,20 +25,26 @@ def preset_config(preset: str, **overrides: Any) -> SimConfig:
 
 
 def simulate(
-    preset: str, seed: int, progress: Callable[[int, int], None] | None = None, **overrides: Any
+    preset: str,
+    seed: int,
+    progress: Callable[[int, int], None] | None = None,
+    *,
+    workers: int = 1,
+    **overrides: Any,
 ) -> SimulatedPass:
     """Simulate one pass of ``preset`` with the random stream of ``seed``.
 
     ``overrides`` replace :class:`~shelfscan.sim.config.SimConfig` fields by name (``noise_rad=0.2``,
     ``multipath=False``, ``n_boxes=5``, ...; ``noiseless=True`` turns every random error off).
-    ``progress(done, total)`` is called as chunks of inventory rounds finish.
+    ``progress(done, total)`` is called as chunks of inventory rounds finish. ``workers`` > 1
+    simulates the chunks in that many processes; the pass is the same, bit for bit.
     """
     config = preset_config(preset, **overrides)
     seed = int(seed)
     scene = get_preset(preset).build(config, np.random.default_rng([seed, 1]), seed)
     trajectory = sample_trajectory(scene.route, config, np.random.default_rng([seed, 2]))
     offsets = draw_offsets(scene, config, np.random.default_rng([seed, 3]))
-    raw = simulate_reads(scene, config, trajectory, offsets, seed, progress)
+    raw = simulate_reads(scene, config, trajectory, offsets, seed, progress, workers=workers)
     n = raw.t_s.shape[0]
     reads: ReadTable = {
         "t_s": T0_S + raw.t_s,
