@@ -19,7 +19,13 @@ from tests.sim.mcap_reference import mcap_library_writer, write_mcap_one_by_one
     ("preset", "overrides"),
     [("aisle", {"n_bays": 4}), ("3dloc-free", {}), ("warehouse", {"n_aisles": 1, "n_bays": 3})],
 )
-def test_bulk_pass_mcap_is_the_former_file(preset: str, overrides: dict, tmp_path: Path) -> None:
+@pytest.mark.parametrize("slice_reads", [200_000, 997])
+def test_bulk_pass_mcap_is_the_former_file(
+    preset: str, overrides: dict, slice_reads: int, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import shelfscan.sim.writer as writer
+
+    monkeypatch.setattr(writer, "_CHUNK", slice_reads)  # 997: many slices, /tf samples at their edges
     sim = simulate(preset, 3, **overrides)
     assert sim.n_reads > 1000
     bulk = write_mcap(sim, tmp_path / "bulk.mcap").read_bytes()
