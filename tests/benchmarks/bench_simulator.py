@@ -28,6 +28,7 @@ sys.path.insert(1, str(Path(__file__).resolve().parents[2]))  # for tests.sim.mc
 
 from _report import replace_block  # noqa: E402
 from shelfscan.ingest.parse_process import usable_cores  # noqa: E402
+from shelfscan.observability.progress import board  # noqa: E402
 from shelfscan.sim import simulate  # noqa: E402
 from shelfscan.sim.config import parse_override  # noqa: E402
 from shelfscan.sim.writer import write_csv, write_json, write_mcap  # noqa: E402
@@ -83,7 +84,10 @@ def main() -> None:
     rows = []
     for preset in args.presets:
         print(f"{preset}: generating ...", file=sys.stderr, flush=True)
-        sim, gen_wall, gen_cpu = _timed(simulate, preset, args.seed, workers=args.workers, **settings)
+        with board().task(f"simulate {preset}", unit="chunks of inventory rounds") as task:
+            sim, gen_wall, gen_cpu = _timed(
+                simulate, preset, args.seed, progress=task, workers=args.workers, **settings
+            )
         row = {
             "preset": preset,
             "reads": sim.n_reads,
@@ -97,11 +101,11 @@ def main() -> None:
                 out = Path(tmp)
                 _timed(_write_json_files, sim, out)
                 if not args.no_csv:
-                    _, row["csv_wall"], row["csv_cpu"] = _timed(write_csv, sim, out / "pass.csv")
+                    _, row["csv_wall"], row["csv_cpu"] = _timed(write_csv, sim, out / "pass.csv", board())
                     row["csv_mb"] = (out / "pass.csv").stat().st_size / 1e6
                     (out / "pass.csv").unlink()
                     print(f"{preset}: pass.csv in {row['csv_wall']:.1f} s", file=sys.stderr, flush=True)
-                _, row["mcap_wall"], row["mcap_cpu"] = _timed(write_mcap, sim, out / "pass.mcap")
+                _, row["mcap_wall"], row["mcap_cpu"] = _timed(write_mcap, sim, out / "pass.mcap", board())
                 row["mcap_mb"] = (out / "pass.mcap").stat().st_size / 1e6
                 print(f"{preset}: pass.mcap in {row['mcap_wall']:.1f} s", file=sys.stderr, flush=True)
                 if args.baseline:

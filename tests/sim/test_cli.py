@@ -71,3 +71,49 @@ def test_bad_preset_or_override_fails_in_one_line_and_writes_nothing(
     )
     assert code != 0 and "n_bay" in err
     assert not (tmp_path / "y").exists()
+
+
+def test_a_warehouse_reports_its_progress_on_stderr(tmp_path: Path) -> None:
+    # a small warehouse: the command treats the preset as the big one (lines off a terminal)
+    out = tmp_path / "night"
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "shelfscan.cli.main",
+            "simulate",
+            "warehouse",
+            "--seed",
+            "2",
+            "--out",
+            str(out),
+            "--set",
+            "n_aisles=1",
+            "--set",
+            "n_bays=3",
+            "--workers",
+            "2",
+            "--no-csv",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=300,
+        check=True,
+        cwd=tmp_path,
+        env={**os.environ, "SHELFSCAN_DATABASE_URL": f"sqlite:///{tmp_path / 'unused.db'}"},
+    )
+    summary = json.loads(proc.stdout)
+    lines = proc.stderr.splitlines()
+    assert lines[0] == "simulate warehouse: building the scene, then the inventory rounds in 2 processes"
+    chunks = [line for line in lines if line.startswith("simulate warehouse: ") and "chunks" in line]
+    done, total = chunks[-1].split(": ")[1].split(" ")[0].split("/")
+    assert done == total and int(total) >= 1
+    assert any(
+        line.startswith(f"simulate warehouse: {summary['reads']} reads generated in ") for line in lines
+    )
+    assert lines[-1].startswith(f"pass.mcap: {summary['reads']}/{summary['reads']} reads")
+    assert sorted(Path(p).name for p in summary["files"].values()) == [
+        "layout.json",
+        "pass.mcap",
+        "truth.json",
+    ]

@@ -54,9 +54,12 @@ def simulate(
     # plain lines only for the big preset (the others take seconds); a bar on a terminal for all
     big = preset == "warehouse"
     bar = board().is_terminal()
+    workers = workers or usable_cores()
     started = time.perf_counter()
+    if big:  # the scene is built before the first chunk counts: say what the wait is
+        progress(f"simulate {preset}: building the scene, then the inventory rounds in {workers} processes")
     with board().task(f"simulate {preset}", unit="chunks of inventory rounds", lines=big) as task:
-        sim = run(preset, seed, progress=task, workers=workers or usable_cores(), **settings)
+        sim = run(preset, seed, progress=task, workers=workers, **settings)
     if big:
         progress(f"simulate {preset}: {sim.n_reads} reads generated in {time.perf_counter() - started:.1f} s")
     paths = write_pass(
