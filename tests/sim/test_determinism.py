@@ -67,3 +67,19 @@ def test_worker_processes_give_the_same_pass_bit_for_bit(monkeypatch) -> None:  
     # progress came chunk by chunk, in order, from the pool
     total = chunks[-1][1]
     assert total >= 8 and chunks == [(k, total) for k in range(1, total + 1)]
+
+
+def test_an_error_while_the_pool_runs_stops_it_and_leaves_no_worker(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import multiprocessing
+
+    import shelfscan.sim.reader as reader
+
+    monkeypatch.setattr(reader, "BLOCKS_PER_CHUNK", 10)
+
+    def progress(done: int, total: int) -> None:
+        if done == 2:
+            raise RuntimeError("stop at chunk 2")
+
+    with pytest.raises(RuntimeError, match="chunk 2"):
+        simulate("aisle", 7, progress, workers=2, n_bays=4)
+    assert multiprocessing.active_children() == []

@@ -27,6 +27,7 @@ quantised to 4096 steps, RSSI :math:`P_{rx} = P_{tx} - 2L_c - L_{bs} + 20\\log_{
 
 from __future__ import annotations
 
+import contextlib
 import multiprocessing as mp
 from collections.abc import Callable, Iterator
 from concurrent.futures import ProcessPoolExecutor
@@ -283,10 +284,11 @@ def simulate_reads(
     )
     n_chunks = ctx.n_chunks
     out: list[RawReads] = []
-    for chunk, reads in enumerate(_chunks(ctx, workers)):
-        out.append(reads)
-        if progress is not None:
-            progress(chunk + 1, n_chunks)
+    with contextlib.closing(_chunks(ctx, workers)) as chunks:  # an error here stops the pool now
+        for chunk, reads in enumerate(chunks):
+            out.append(reads)
+            if progress is not None:
+                progress(chunk + 1, n_chunks)
     if not out:
         z = np.zeros(0)
         return RawReads(
@@ -326,10 +328,11 @@ def _chunks(ctx: _Pass, workers: int) -> Iterator[RawReads]:
         return
     global _WORKER_PASS
     _WORKER_PASS = ctx
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork"))
     try:
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("fork")) as pool:
-            yield from pool.map(_chunk_in_worker, range(n_chunks))
+        yield from pool.map(_chunk_in_worker, range(n_chunks))
     finally:
+        pool.shutdown(cancel_futures=True)  # after an error, the chunks not started are dropped
         _WORKER_PASS = None
 
 
