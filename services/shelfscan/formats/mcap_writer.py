@@ -1,8 +1,8 @@
 """A fast MCAP writer: the record layer, with messages added one at a time or a batch at a time.
 
-Why not ``mcap.writer.Writer`` alone: it costs about 8 us of Python per message (a ``Message``
-dataclass, six ``struct.pack`` calls and two seeks into a ``BytesIO``, a tuple appended to the
-message index), which is 90 s of CPU for the 1.1e7 messages of a simulated warehouse night. This
+Why not ``mcap.writer.Writer`` alone: it spends several microseconds of Python on every message (a
+``Message`` dataclass, six ``struct.pack`` calls and two seeks into a ``BytesIO``, a tuple appended
+to the message index), some 80 s of CPU for the 1.2e7 messages of a simulated warehouse night. This
 writer produces the *same file*: the same records in the same order, the same chunking rule (a chunk
 is closed as soon as its records exceed ``chunk_size``), the same compression call, the same
 summary section. A file written through it is byte for byte the one ``mcap.writer.Writer`` writes
