@@ -127,3 +127,37 @@ def test_a_batch_with_mismatched_lengths_is_refused() -> None:
     writer.register_channel("/a", "json", 0)
     with pytest.raises(ValueError, match="differ in length"):
         writer.add_messages(np.array([1, 1]), np.array([1, 2]), np.array([1, 2]), np.array([1]), [b"x", b"y"])
+
+
+class _ShortWrites(io.RawIOBase):
+    """An unbuffered stream that takes at most 1000 bytes a call, as a raw file may."""
+
+    def __init__(self) -> None:
+        self.data = bytearray()
+
+    def writable(self) -> bool:
+        return True
+
+    def write(self, b) -> int:  # type: ignore[no-untyped-def,override]
+        taken = bytes(b[:1000])
+        self.data += taken
+        return len(taken)
+
+
+def test_an_unbuffered_stream_that_writes_short_gets_the_whole_file() -> None:
+    calls = _script(4, 40)
+    raw = _ShortWrites()
+    writer = McapWriter(raw, library="shelfscan", chunk_size=5000)
+    for call in calls:
+        if call[0] == "schema":
+            writer.register_schema(call[1], "jsonschema", call[2])
+        elif call[0] == "channel":
+            writer.register_channel(call[1], "json", call[2])
+        elif call[0] == "metadata":
+            writer.add_metadata(call[1], call[2])
+        elif call[0] == "flush":
+            writer.flush()
+        else:
+            writer.add_messages(call[1], call[2], call[2], call[4], call[3])
+    writer.finish()
+    assert bytes(raw.data) == _with_library(calls, chunk_size=5000)

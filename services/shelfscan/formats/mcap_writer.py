@@ -20,6 +20,7 @@ Footer, magic.
 
 from __future__ import annotations
 
+import io
 import struct
 import zlib
 from array import array
@@ -92,7 +93,8 @@ class McapWriter:
     ) -> None:
         if compression == CompressionType.LZ4:
             import lz4.frame  # noqa: F401  (optional, as in the mcap library: fail now, not at the first chunk)
-        self._stream = stream
+        # an unbuffered stream may write short: buffer it, as mcap.writer.Writer does
+        self._stream: IO[bytes] = io.BufferedWriter(stream) if isinstance(stream, io.RawIOBase) else stream
         self._chunk_size = int(chunk_size)
         self._compression = compression
         self._offset = 0
@@ -396,3 +398,4 @@ class McapWriter:
             )
         )
         self._write(MCAP0_MAGIC)
+        self._stream.flush()
