@@ -61,12 +61,13 @@ test-postgres:
 # An empty database of each kind upgraded to head, then `alembic check`: the models and the
 # migrations must agree exactly.
 migrations-check:
-	rm -f /tmp/shelfscan-migrations-check.db
-	SHELFSCAN_DATABASE_URL=sqlite:////tmp/shelfscan-migrations-check.db $(BIN)/alembic -c alembic.ini upgrade head
-	SHELFSCAN_DATABASE_URL=sqlite:////tmp/shelfscan-migrations-check.db $(BIN)/alembic -c alembic.ini check
-	psql -q -h 127.0.0.1 -U postgres -d postgres -c 'DROP DATABASE IF EXISTS shelfscan_migrations_check WITH (FORCE)' -c 'CREATE DATABASE shelfscan_migrations_check'
-	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_migrations_check $(BIN)/alembic -c alembic.ini upgrade head
-	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_migrations_check $(BIN)/alembic -c alembic.ini check
+	@set -e; dir=$$(mktemp -d); trap 'rm -rf "$$dir"' EXIT; \
+	url=sqlite:///$$dir/check.db; \
+	SHELFSCAN_DATABASE_URL=$$url $(BIN)/alembic -c alembic.ini upgrade head; \
+	SHELFSCAN_DATABASE_URL=$$url $(BIN)/alembic -c alembic.ini check
+	psql -q -h 127.0.0.1 -U postgres -d postgres -c 'DROP DATABASE IF EXISTS $(PG_TEST_DB)_migrations WITH (FORCE)' -c 'CREATE DATABASE $(PG_TEST_DB)_migrations'
+	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)_migrations $(BIN)/alembic -c alembic.ini upgrade head
+	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)_migrations $(BIN)/alembic -c alembic.ini check
 
 deploy-check:
 	@if [ -x deploy/check ]; then deploy/check; else echo "deploy/check missing" >&2; exit 1; fi
