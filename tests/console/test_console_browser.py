@@ -238,6 +238,12 @@ def test_the_pass_page_shows_reads_per_tag_the_calibration_plot_and_the_jobs(dem
     with_residual = [c for c in stored["calibration"]["channels"] if c["residual_rad"] is not None]
     assert page.locator("#residuals svg circle").count() == len(with_residual) > 0
     assert page.locator("#path svg polyline").count() >= 1
+    coverage = api(demo, f"/v1/passes/{pass_id}/coverage")
+    shown = page.locator("#coverage")
+    assert int(shown.get_attribute("data-covered")) == coverage["slots_covered"] > 0
+    assert int(shown.get_attribute("data-slots")) == coverage["slots"]
+    # one plan rectangle per bay, covered where any of its levels was
+    assert page.locator("#path svg rect.box.slot-covered").count() >= 1
     jobs = api(demo, f"/v1/jobs?pass_id={pass_id}")
     shown = page.locator("#jobs tbody tr").evaluate_all("els => els.map(e => +e.dataset.jobId)")
     assert sorted(shown) == sorted(j["job_id"] for j in jobs)

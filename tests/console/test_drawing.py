@@ -158,3 +158,24 @@ def test_the_csv_can_lead_with_each_rows_status():
     with_status = to_csv([row], status_column=True).splitlines()
     assert with_status[0] == "status," + plain.splitlines()[0]
     assert with_status[1] == "misplaced," + plain.splitlines()[1]
+
+
+def test_boxes_under_a_plan_view_are_placed_on_its_axes_and_widen_its_extent():
+    path = charts.Series("antenna 1", np.array([0.0, 4.0]), np.array([0.0, 0.0]))
+    box = charts.Box(1.0, 0.9, 2.0, 1.4, "slot-covered", "A01-B02-L1, A01-B02-L2: covered (1 of 2)")
+    svg = charts.plot_svg(
+        [path], x_label="x", y_label="y", lines=True, equal_aspect=True, aria_label="p", boxes=[box]
+    )
+    rect = re.search(
+        r'<rect class="box slot-covered" x="([\d.]+)" y="([\d.]+)" width="([\d.]+)" height="([\d.]+)">', svg
+    )
+    assert rect is not None and "covered (1 of 2)" in svg
+    x, y, w, h = map(float, rect.groups())
+    # equal aspect: the 1.0 m by 0.5 m slot is twice as wide as it is tall, and sits right of the path's start
+    assert w == pytest.approx(2 * h, rel=0.02)
+    line = re.search(r'points="([\d.]+),([\d.]+) ([\d.]+),', svg)
+    x0, y0, x1 = map(float, line.groups())
+    assert x == pytest.approx(x0 + (x1 - x0) / 4, abs=0.2)  # x = 1 m of a 4 m path
+    assert y + h < y0  # above the track in the drawing: y grows upward in map, downward in SVG
+    without = charts.plot_svg([path], x_label="x", y_label="y", lines=True, equal_aspect=True, aria_label="p")
+    assert '<rect class="box' not in without

@@ -20,6 +20,18 @@ class Series:
     y: np.ndarray
 
 
+@dataclass(frozen=True)
+class Box:
+    """A rectangle drawn under the series (a slot in plan view), its CSS class and hover title."""
+
+    min_x: float
+    min_y: float
+    max_x: float
+    max_y: float
+    css_class: str
+    title: str
+
+
 def nice_ticks(lo: float, hi: float, target: int = 6) -> np.ndarray:
     """Round tick values covering ``[lo, hi]``: a step of 1, 2 or 5 times a power of ten."""
     if not math.isfinite(lo) or not math.isfinite(hi):
@@ -45,11 +57,14 @@ def plot_svg(
     lines: bool = False,
     equal_aspect: bool = False,
     aria_label: str,
+    boxes: Sequence[Box] = (),
 ) -> str:
     """The series as points (or polylines) with axes, ticks and a legend; ``equal_aspect`` keeps one
-    metre the same length on both axes (a plan view)."""
-    xs = np.concatenate([s.x for s in series]) if series else np.array([])
-    ys = np.concatenate([s.y for s in series]) if series else np.array([])
+    metre the same length on both axes (a plan view); ``boxes`` are drawn beneath the series."""
+    box_x = [v for b in boxes for v in (b.min_x, b.max_x)]
+    box_y = [v for b in boxes for v in (b.min_y, b.max_y)]
+    xs = np.concatenate([*(s.x for s in series), np.array(box_x, dtype=float)])
+    ys = np.concatenate([*(s.y for s in series), np.array(box_y, dtype=float)])
     ok = np.isfinite(xs) & np.isfinite(ys)
     if not ok.any():
         return '<p class="empty">nothing to plot</p>'
@@ -87,6 +102,12 @@ def plot_svg(
         f"{html.escape(x_label)}</text>"
         f'<text class="axis-label" transform="translate(14 {py((y0 + y1) / 2):.1f}) rotate(-90)" '
         f'text-anchor="middle">{html.escape(y_label)}</text>'
+    )
+    out.extend(
+        f'<rect class="box {html.escape(b.css_class)}" x="{px(b.min_x):.1f}" y="{py(b.max_y):.1f}" '
+        f'width="{(b.max_x - b.min_x) * sx:.1f}" height="{(b.max_y - b.min_y) * sy:.1f}">'
+        f"<title>{html.escape(b.title)}</title></rect>"
+        for b in boxes
     )
     for k, s in enumerate(series):
         good = np.isfinite(s.x) & np.isfinite(s.y)

@@ -10,6 +10,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.calibration.service import calibration_json
 from shelfscan.console import charts, elevation
+from shelfscan.coverage.service import pass_coverage
 from shelfscan.errors import NotFoundError
 from shelfscan.inventory.aisle import (
     MISSING,
@@ -29,6 +30,7 @@ from shelfscan.passes.service import get_pass, list_passes
 from shelfscan.passes.summary import antenna_track, reads_per_tag
 from shelfscan.reports.changes import report_changes
 from shelfscan.reports.service import get_report, list_reports, misplacement_report
+from shelfscan.sites.models import Slot
 
 ITEM_HREF = "/console/items/{item_id}"
 NIGHT_STATUSES = ("misplaced", "uncertain")
@@ -225,10 +227,33 @@ def passes_index(session: Session) -> dict[str, Any]:
     return {"passes": list_passes(session, limit=200)}
 
 
+def _coverage_boxes(session: Session, records: list[dict[str, Any]]) -> list[charts.Box]:
+    """The pass's slots in plan view, marked covered or not (levels of one bay share a rectangle:
+    a bay is drawn covered where any of its levels was)."""
+    covered = {r["slot_id"]: r["covered"] for r in records}
+    if not covered:
+        return []
+    slots = load_slots(session, Slot.slot_id.in_(sorted(covered)))
+    plan: dict[tuple[float, float, float, float], list[str]] = {}
+    for slot_id, lo, hi in zip(slots.slot_id, slots.min_m, slots.max_m, strict=True):
+        plan.setdefault((float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])), []).append(slot_id)
+    boxes = []
+    for (x0, y0, x1, y1), ids in plan.items():
+        hit = [i for i in ids if covered[i]]
+        css = "slot-covered" if hit else "slot-not-covered"
+        title = f"{', '.join(sorted(ids))}: " + (
+            f"covered ({len(hit)} of {len(ids)})" if hit else "not covered"
+        )
+        boxes.append(charts.Box(x0, y0, x1, y1, css, title))
+    return boxes
+
+
 def pass_page(session: Session, pass_id: str) -> dict[str, Any]:
-    """A pass: the antennas' path (plan view), reads per tag, the calibration residuals, its jobs."""
+    """A pass: the antennas' path over the slots it covered (plan view), reads per tag, the
+    calibration residuals, its jobs."""
     stored = get_pass(session, pass_id)
     track = antenna_track(session, stored)
+    coverage = pass_coverage(session, pass_id)
     path_svg = (
         charts.plot_svg(
             [charts.Series(f"antenna {port}", t[:, 1], t[:, 2]) for port, t in track.items()],
@@ -236,7 +261,8 @@ def pass_page(session: Session, pass_id: str) -> dict[str, Any]:
             y_label="map y (m)",
             lines=True,
             equal_aspect=True,
-            aria_label="antenna path, plan view",
+            aria_label="antenna path and the slots it covered, plan view",
+            boxes=_coverage_boxes(session, coverage["records"]),
         )
         if track
         else None
@@ -267,6 +293,7 @@ def pass_page(session: Session, pass_id: str) -> dict[str, Any]:
     jobs = list_jobs(session, pass_id=pass_id)
     return {
         "pass": stored,
+        "coverage": coverage,
         "path_svg": path_svg,
         "calibration": calibration,
         "residual_svg": residual_svg,
