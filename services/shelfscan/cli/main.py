@@ -23,6 +23,7 @@ BUILTIN_COMMANDS: tuple[tuple[str, str], ...] = (
     ("shelfscan.cli.layout", "layout"),
     ("shelfscan.cli.ingest", "ingest"),
     ("shelfscan.cli.simulate", "simulate"),
+    ("shelfscan.cli.plan", "plan"),
     ("shelfscan.cli.localize", "localize"),
     ("shelfscan.cli.positions", "positions"),
     ("shelfscan.cli.positions", "tags"),

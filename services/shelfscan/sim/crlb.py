@@ -83,16 +83,24 @@ def position_crlb_m(
     if np.asarray(frequency_hz).size == 0:
         return np.full(3, np.inf)
     j = fisher_information(tag_xyz_m, antenna_xyz_m, frequency_hz, group_ids, noise_rad)
+    return axis_sigma_m(j, rtol)
+
+
+def axis_sigma_m(information: np.ndarray, rtol: float = 1e-9) -> np.ndarray:
+    """:math:`\\sqrt{\\mathrm{diag}(J^{-1})}` of one or many 3x3 Fisher informations ``(..., 3, 3)``.
+
+    Eigenvalues below ``rtol`` times the largest count as unobservable: an axis with any component
+    along their eigenvectors gets ``inf`` (so does every axis of a zero information).
+    """
+    j = np.asarray(information, dtype=float)
     eigval, eigvec = np.linalg.eigh(j)
-    top = float(eigval.max(initial=0.0))
-    if top <= 0.0:
-        return np.full(3, np.inf)
-    ok = eigval > rtol * top
-    cov_diag = (eigvec[:, ok] ** 2) @ (1.0 / eigval[ok])
-    sigma = np.sqrt(cov_diag)
-    unresolved = np.any(np.abs(eigvec[:, ~ok]) > 1e-6, axis=1)
-    sigma[unresolved] = np.inf
-    return sigma
+    top = eigval.max(axis=-1, keepdims=True)
+    ok = (eigval > rtol * top) & (top > 0.0)
+    inverse = np.where(ok, 1.0 / np.where(ok, eigval, 1.0), 0.0)
+    # diag(V diag(1/lambda) V^T) over the observable eigenvectors
+    sigma = np.sqrt(np.einsum("...ik,...k->...i", eigvec**2, inverse))
+    unresolved = np.any((np.abs(eigvec) > 1e-6) & ~ok[..., None, :], axis=-1)
+    return np.where(unresolved, np.inf, sigma)
 
 
 def tag_crlb_m(  # type: ignore[no-untyped-def]
