@@ -31,6 +31,7 @@ from _report import replace_block
 from _seeds import parse_seeds
 from planning_runs import auto_tag_errors
 from shelfscan.localize.registry import installed
+from shelfscan.planning.efficiency import stored
 from shelfscan.planning.rig import parse_rig
 from shelfscan.planning.service import plan_site
 from shelfscan.sim import preset_config
@@ -143,6 +144,47 @@ def summary_table(rows: list, eta: float, label: str) -> str:
     return "\n".join(lines) + f"\n\nEfficiency factor {eta:.3g} ({label})."
 
 
+def shares_within(rows: list, scale: float) -> tuple[np.ndarray, float]:
+    """Per-axis and all-axes share of slots within ``FACTOR`` with every prediction times ``scale``."""
+    ratio = np.array([a / (scale * p) for _, a, p, _ in rows])
+    within = (ratio >= 1.0 / FACTOR) & (ratio <= FACTOR)
+    return within.mean(axis=0), float(within.all(axis=1).mean())
+
+
+def sensitivity_table(rows: list, eta: float, others: dict[str, float]) -> str:
+    """The same comparison under other efficiency factors (predictions rescaled), and the best any
+    single factor could do on these slots: how much of a miss is the factor, how much the bound's shape.
+    The best factor is found on the checked slots themselves, so it is a diagnosis, never a plan's factor."""
+    lines = [
+        "| efficiency factor | within 1.5x on x / y / z | on all three axes |",
+        "|---|---|---|",
+    ]
+    for name, value in others.items():
+        axes, all3 = shares_within(rows, value / eta)
+        lines.append(
+            f"| {name}: {value:.3g} | {' / '.join(f'{100 * v:.0f} %' for v in axes)} | {100 * all3:.0f} % |"
+        )
+    grid = np.geomspace(0.05, 2000.0, 400)
+    best = max(grid, key=lambda g: shares_within(rows, g / eta)[1])
+    axes, all3 = shares_within(rows, best / eta)
+    lines.append(
+        f"| best single factor on these slots (diagnosis only): {best:.3g} "
+        f"| {' / '.join(f'{100 * v:.0f} %' for v in axes)} | {100 * all3:.0f} % |"
+    )
+    return "\n".join(lines)
+
+
+def stored_factors() -> dict[str, float]:
+    """Every factor efficiency.json holds: each measurement pooled and per plugin."""
+    data = stored()
+    out = {}
+    for label, m in data["measurements"].items():
+        out[f"{label}, all of auto's tags"] = float(m["factor"])
+        for plugin, v in m.get("per_plugin", {}).items():
+            out[f"{label}, {plugin}"] = float(v["eta"])
+    return out
+
+
 def slot_table(rows: list) -> str:
     lines = [
         "| slot | tags (pooled) | achieved x / y / z (cm) | predicted x / y / z (cm) | achieved / predicted |",
@@ -157,21 +199,9 @@ def slot_table(rows: list) -> str:
     return "\n".join(lines)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--preset", default="aisle", choices=("aisle", "warehouse"))
-    parser.add_argument("--seeds", default="21-40", help="held-out seeds 21-40 by default")
-    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
-    parser.add_argument("--efficiency", type=float, default=None, help="instead of the stored factor")
-    parser.add_argument("--block", default=None, help="docs/planning.md block (default: planning-<preset>)")
-    parser.add_argument("--no-write", action="store_true")
-    parser.add_argument("--save", type=Path, default=None, help="also store the per-slot numbers as JSON")
-    args = parser.parse_args(argv)
-    overrides = dict(parse_override(t) for t in args.overrides)
-    seeds = parse_seeds(args.seeds)
-    command = "python tests/benchmarks/bench_planning.py" + "".join(
-        f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv)
-    )
+def run_passes(
+    args: argparse.Namespace, overrides: dict, seeds: list[int], command: str
+) -> tuple[list, float, str, str]:
     rig = parse_rig(rig_document(args.preset, overrides))
     registry = installed()
     achieved_sq: dict[str, list[np.ndarray]] = {}
@@ -184,6 +214,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         run = auto_tag_errors(args.preset, seed, registry, overrides)
         plan = plan_site(parse_layout(run.layout), rig, args.efficiency)
         eff_label, eta = str(plan.efficiency.source.get("label")), plan.efficiency.factor
+        if plan.efficiency.source.get("plugin"):
+            eff_label += f", {plan.efficiency.source['plugin']}"
         slot_ids = [s.slot_id for s in plan.slots]
         for s in plan.slots:
             predicted_sq.setdefault(s.slot_id, []).append(np.square(np.asarray(s.sigma_m)))
@@ -196,7 +228,48 @@ def main(argv: Sequence[str] | None = None) -> int:
     minutes = (time.perf_counter() - started) / 60
     cpu_min = (time.process_time() - cpu) / 60
     head = f"Command: `.venv/bin/{command}` ({minutes:.1f} min wall, {cpu_min:.1f} min CPU, measured under load)\n\n"
-    body = head + summary_table(rows, eta, eff_label) + "\n\n" + slot_table(rows)
+    return rows, eta, eff_label, head
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="aisle", choices=("aisle", "warehouse"))
+    parser.add_argument("--seeds", default="21-40", help="held-out seeds 21-40 by default")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    parser.add_argument("--efficiency", type=float, default=None, help="instead of the stored factor")
+    parser.add_argument("--block", default=None, help="docs/planning.md block (default: planning-<preset>)")
+    parser.add_argument("--no-write", action="store_true")
+    parser.add_argument("--save", type=Path, default=None, help="also store the per-slot numbers as JSON")
+    parser.add_argument(
+        "--from-saved",
+        type=Path,
+        default=None,
+        metavar="FILE",
+        help="render the tables from a --save file instead of running the passes again",
+    )
+    args = parser.parse_args(argv)
+    overrides = dict(parse_override(t) for t in args.overrides)
+    seeds = parse_seeds(args.seeds)
+    command = "python tests/benchmarks/bench_planning.py" + "".join(
+        f" {shlex.quote(a)}" for a in (sys.argv[1:] if argv is None else argv)
+    )
+    if args.from_saved is not None:
+        saved = json.loads(args.from_saved.read_text())
+        rows = [
+            (r["slot_id"], np.array(r["achieved_m"]), np.array(r["predicted_m"]), r["tags"])
+            for r in saved["rows"]
+        ]
+        eta, eff_label, head = saved["eta"], saved["efficiency"], saved["head"]
+    else:
+        rows, eta, eff_label, head = run_passes(args, overrides, seeds, command)
+    body = (
+        head
+        + summary_table(rows, eta, eff_label)
+        + "\n\nThe same slots under every stored factor, and the best a single factor could do:\n\n"
+        + sensitivity_table(rows, eta, stored_factors())
+        + "\n\n"
+        + slot_table(rows)
+    )
     print(body)
     if args.save is not None:
         args.save.parent.mkdir(parents=True, exist_ok=True)
@@ -204,6 +277,9 @@ def main(argv: Sequence[str] | None = None) -> int:
             json.dumps(
                 {
                     "command": command,
+                    "head": head,
+                    "eta": eta,
+                    "efficiency": eff_label,
                     "rows": [
                         {"slot_id": s, "achieved_m": a.tolist(), "predicted_m": p.tolist(), "tags": n}
                         for s, a, p, n in rows

@@ -33,7 +33,7 @@ def test_a_rig_blind_to_the_upper_levels_predicts_them_undecidable_and_speed_doe
     assert {s.slot_id for s in top} <= set(plan.undecidable)
     by_kind = {s.kind: s for s in suggest(site, blind, plan)}
     assert by_kind["speed"].value is None  # no speed reads a tag the beam never powers
-    assert len(by_kind["speed"].tried) == 4
+    assert len(by_kind["speed"].tried) == 6
 
 
 def test_an_added_antenna_at_the_suggested_height_makes_every_slot_decidable() -> None:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 
 import pytest
@@ -84,3 +85,16 @@ def test_a_file_that_is_not_json_names_its_line(tmp_path: Path) -> None:
         parse_rig(path)
     with pytest.raises(InputError, match="rig.json: cannot read"):
         parse_rig(tmp_path / "missing.json", source_name="rig.json")
+
+
+def test_the_documented_examples_parse() -> None:
+    docs = Path(__file__).resolve().parents[2] / "docs"
+    block = next(
+        b
+        for b in re.findall(r"```json\n(.*?)```", (docs / "formats.md").read_text(), re.DOTALL)
+        if '"antennas"' in b
+    )
+    rig = parse_rig(json.loads(block))
+    assert rig.reader.pi_ambiguity and rig.frequency_plan.plan == "fcc" and len(rig.antennas) == 2
+    example = parse_rig(docs / "examples" / "rig-aisle.json")
+    assert example.route[0].aisle_id == "A01" and example.robot.speed_m_s == 0.3

@@ -20,10 +20,11 @@ from shelfscan.planning.rig import AntennaSpec, RigSpec
 from shelfscan.planning.slots import neighbours
 from shelfscan.sites.layout import LayoutSpec
 
-#: slower speeds tried, as fractions of the rig's
-SPEED_FACTORS = (0.75, 0.5, 0.35, 0.25)
+#: speeds tried, as multiples of the rig's: slower first (more reads), then faster (under the pi
+#: ambiguity each round is its own group and a faster round sweeps a longer aperture)
+SPEED_FACTORS = (0.75, 0.5, 0.35, 0.25, 1.5, 2.0)
 #: heights (m) tried for one added antenna, a copy of the highest mount at another height
-HEIGHT_GRID_M = tuple(round(0.3 + 0.15 * i, 2) for i in range(15))
+HEIGHT_GRID_M = tuple(round(0.3 + 0.3 * i, 2) for i in range(8))
 #: an added antenna this close to an existing one's height is no new height
 MIN_HEIGHT_STEP_M = 0.15
 
@@ -132,7 +133,7 @@ class Suggestion:
 def suggest(layout: LayoutSpec, rig: RigSpec, plan: SitePlan) -> list[Suggestion]:
     """The first slower speed, and the first added antenna height, that leave no slot undecidable.
 
-    Speeds: the rig's times ``SPEED_FACTORS``, fastest first. Heights: ``HEIGHT_GRID_M`` away
+    Speeds: the rig's times ``SPEED_FACTORS``, in that order. Heights: ``HEIGHT_GRID_M`` away
     from the existing mounts, nearest first to the mean height of the undecidable slots (where the
     antenna is missing). Both on the plan's efficiency factor.
     """
