@@ -33,6 +33,7 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from _report import replace_block
 from _seeds import parse_seeds
 from planning_runs import auto_tag_errors
 from shelfscan.errors import InputError
@@ -62,6 +63,34 @@ def efficiency(r: np.ndarray) -> float:
     return float(np.sqrt(np.mean(np.square(r)))) if r.size else float("nan")
 
 
+def stored_table(stored: dict) -> str:
+    """Every stored measurement: per preset and per plugin, and which one each regime uses."""
+    lines = []
+    for label, m in stored["measurements"].items():
+        sets = " ".join(f"--set {k}={v}" for k, v in m["overrides"].items()) or "none"
+        lines.append(
+            f"**{label}** (seeds {m['seeds']}, overrides: {sets}; {m['measured']}): `{m['command']}`\n"
+        )
+        lines.append(
+            "| presets / plugin | tags located / read | resolved axes scored | eta | median abs(error / bound) |"
+        )
+        lines.append("|---|---|---|---|---|")
+        for preset, v in m["presets"].items():
+            lines.append(
+                f"| {preset} | {v['tags_located']}/{v['tags_read']} | {v['axes_scored']} | {v['eta']:.3g} "
+                f"| {v['median_abs_ratio']:.3g} |"
+            )
+        for plugin, v in m.get("per_plugin", {}).items():
+            lines.append(f"| plugin {plugin}, every preset | - | {v['axes_scored']} | {v['eta']:.3g} | - |")
+        lines.append(f"| **all of auto's tags** | - | - | **{m['factor']:.3g}** | - |\n")
+    uses = "; ".join(
+        f"`{regime}` plans: {c['measurement']}, {c.get('plugin') or 'all tags'}"
+        for regime, c in sorted(stored["regimes"].items())
+    )
+    lines.append(f"Used: {uses}.")
+    return "\n".join(lines)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--presets", default=DEFAULT_PRESETS)
@@ -80,7 +109,16 @@ def main(argv: Sequence[str] | None = None) -> int:
         choices=("fixed", "hopping"),
         help=f"write the factor into {STORE.relative_to(ROOT)} and make it the one plans of that frequency regime use",
     )
+    parser.add_argument(
+        "--write-docs",
+        action="store_true",
+        help="only render the stored measurements into docs/planning.md (block planning-efficiency)",
+    )
     args = parser.parse_args(argv)
+    if args.write_docs:
+        replace_block("planning.md", "planning-efficiency", stored_table(json.loads(STORE.read_text())))
+        progress("wrote block planning-efficiency of docs/planning.md")
+        return 0
     presets = [p for p in args.presets.split(",") if p]
     refused = sorted(set(presets) & CHECKED_PRESETS)
     if refused:

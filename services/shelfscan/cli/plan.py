@@ -15,7 +15,7 @@ from pathlib import Path
 
 import click
 
-from shelfscan.cli.common import emit
+from shelfscan.cli.common import emit, progress
 
 
 def _cm(values: tuple[float, float, float]) -> str:
@@ -43,8 +43,9 @@ def plan(
 
     layout = parse_layout(layout_file, source_name=layout_file.name)
     rig = parse_rig(rig_file, source_name=rig_file.name)
+    progress(f"plan: {len(layout.slots)} slots, {len(rig.route)} legs")
     result = plan_site(layout, rig, efficiency)
-    suggestions = [] if no_suggest else suggest(layout, rig, result)
+    suggestions = [] if no_suggest else suggest(layout, rig, result, progress)
     document = plan_document(layout, rig, result, suggestions)
     if as_json:
         emit(document)
@@ -59,7 +60,10 @@ def _table(doc: dict) -> None:
     eff = doc["efficiency"]
     table = Table(
         title=f"{doc['site_id']}: rig {doc['rig_id'] or '-'} at {doc['speed_m_s']} m/s, {doc['frequency_plan']}",
-        caption=f"sigma = {eff['factor']:.2f} x expected CRLB (efficiency: {eff.get('label', '-')})",
+        caption=(
+            f"sigma = {eff['factor']:.3g} x expected CRLB (efficiency: {eff.get('label', '-')}); worst neighbour: "
+            "the chance a misplacement there is flagged; false flag: the chance an item in place is"
+        ),
     )
     for name in (
         "slot",
@@ -67,6 +71,7 @@ def _table(doc: dict) -> None:
         "CRLB x / y / z (cm)",
         "reads/tag",
         "worst neighbour",
+        "false flag",
         "decidable",
     ):
         table.add_column(name, justify="left" if name in ("slot", "worst neighbour") else "right")
@@ -80,6 +85,7 @@ def _table(doc: dict) -> None:
             _cm(crlb),
             f"{s['reads_per_tag']:.0f}",
             "-" if worst is None else f"{worst['slot_id']} ({worst['detection_probability']:.2f})",
+            f"{s['false_flag_probability']:.2f}",
             "yes" if s["decidable"] else "NO",
         )
     console = Console(file=sys.stdout, width=None if sys.stdout.isatty() else 140)

@@ -8,6 +8,7 @@ they read no database and print nothing. The CLI renders what :func:`plan_site` 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -130,7 +131,9 @@ class Suggestion:
     tried: tuple[float, ...]
 
 
-def suggest(layout: LayoutSpec, rig: RigSpec, plan: SitePlan) -> list[Suggestion]:
+def suggest(
+    layout: LayoutSpec, rig: RigSpec, plan: SitePlan, progress: Callable[[str], None] | None = None
+) -> list[Suggestion]:
     """The first slower speed, and the first added antenna height, that leave no slot undecidable.
 
     Speeds: the rig's times ``SPEED_FACTORS``, in that order. Heights: ``HEIGHT_GRID_M`` away
@@ -143,7 +146,9 @@ def suggest(layout: LayoutSpec, rig: RigSpec, plan: SitePlan) -> list[Suggestion
     eta = plan.efficiency.factor
     speeds = tuple(round(rig.robot.speed_m_s * f, 3) for f in SPEED_FACTORS)
     found_speed = None
+    say = progress or (lambda _message: None)
     for v in speeds:
+        say(f"plan: trying {v:g} m/s")
         _, ok = _plan(site, scan_from_rig(with_speed(rig, v)), eta)
         if ok.all():
             found_speed = v
@@ -160,6 +165,7 @@ def suggest(layout: LayoutSpec, rig: RigSpec, plan: SitePlan) -> list[Suggestion
     )
     found_height = None
     for h in heights:
+        say(f"plan: trying an added antenna at {h:g} m")
         _, ok = _plan(site, scan_from_rig(with_added_antenna(rig, h)), eta)
         if ok.all():
             found_height = h
