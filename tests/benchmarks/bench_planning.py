@@ -206,6 +206,8 @@ def run_passes(
     registry = installed()
     achieved_sq: dict[str, list[np.ndarray]] = {}
     predicted_sq: dict[str, list[np.ndarray]] = {}
+    realized_sq: dict[str, list[np.ndarray]] = {}
+    bound_sq: dict[str, list[np.ndarray]] = {}
     slot_ids: list[str] = []
     started = time.perf_counter()
     cpu = time.process_time()
@@ -219,16 +221,37 @@ def run_passes(
         slot_ids = [s.slot_id for s in plan.slots]
         for s in plan.slots:
             predicted_sq.setdefault(s.slot_id, []).append(np.square(np.asarray(s.sigma_m)))
+            bound_sq.setdefault(s.slot_id, []).append(np.square(np.asarray(s.bound_m)))
         where = tag_slots(run.layout, run.truth)
-        for epc, err in zip(run.epcs, run.error_m, strict=True):
+        for epc, err, bound in zip(run.epcs, run.error_m, run.bound_m, strict=True):
             if epc in where:  # reference tags belong to no slot
                 achieved_sq.setdefault(where[epc], []).append(np.square(err)[None, :])
+                if np.all(np.isfinite(bound)):
+                    realized_sq.setdefault(where[epc], []).append(np.square(bound)[None, :])
         progress(f"{args.preset} seed {seed}: {len(run.epcs)}/{run.tags_read} tags located")
     rows = compare(achieved_sq, predicted_sq, slot_ids)["rows"]
+    bound_rows = compare(realized_sq, bound_sq, slot_ids)["rows"]
     minutes = (time.perf_counter() - started) / 60
     cpu_min = (time.process_time() - cpu) / 60
     head = f"Command: `.venv/bin/{command}` ({minutes:.1f} min wall, {cpu_min:.1f} min CPU, measured under load)\n\n"
-    return rows, eta, eff_label, head
+    return rows, eta, eff_label, head, bound_rows
+
+
+def bound_table(rows: list) -> str:
+    """The plan's expected bound against the bound of each pass's own reads (``pass_bound_m``),
+    RMS per slot over its located tags and the seeds: how well the plan knows the reads."""
+    if not rows:
+        return "no bound to compare"
+    axes, all3 = shares_within(rows, 1.0)
+    med = np.median(np.array([a / p for _, a, p, _ in rows]), axis=0)
+    return "\n".join(
+        [
+            "| slots | bound of the reads / expected bound, median x / y / z | within 1.5x on x / y / z | on all three axes |",
+            "|---|---|---|---|",
+            f"| {len(rows)} | {' / '.join(f'{v:.2f}' for v in med)} | {' / '.join(f'{100 * v:.0f} %' for v in axes)} "
+            f"| {100 * all3:.0f} % |",
+        ]
+    )
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -260,15 +283,19 @@ def main(argv: Sequence[str] | None = None) -> int:
             for r in saved["rows"]
         ]
         eta, eff_label, head = saved["eta"], saved["efficiency"], saved["head"]
+        bound_rows = [
+            (r["slot_id"], np.array(r["achieved_m"]), np.array(r["predicted_m"]), r["tags"])
+            for r in saved.get("bound_rows", [])
+        ]
     else:
-        rows, eta, eff_label, head = run_passes(args, overrides, seeds, command)
+        rows, eta, eff_label, head, bound_rows = run_passes(args, overrides, seeds, command)
     body = (
         head
         + summary_table(rows, eta, eff_label)
         + "\n\nThe same slots under every stored factor, and the best a single factor could do:\n\n"
         + sensitivity_table(rows, eta, stored_factors())
-        + "\n\n"
-        + slot_table(rows)
+        + "\n\nThe plan's expected bound against the bound of the passes' own reads (the read model alone, "
+        "no efficiency factor):\n\n" + bound_table(bound_rows) + "\n\n" + slot_table(rows)
     )
     print(body)
     if args.save is not None:
@@ -283,6 +310,10 @@ def main(argv: Sequence[str] | None = None) -> int:
                     "rows": [
                         {"slot_id": s, "achieved_m": a.tolist(), "predicted_m": p.tolist(), "tags": n}
                         for s, a, p, n in rows
+                    ],
+                    "bound_rows": [
+                        {"slot_id": s, "achieved_m": a.tolist(), "predicted_m": p.tolist(), "tags": n}
+                        for s, a, p, n in bound_rows
                     ],
                 }
             )
