@@ -201,7 +201,7 @@ def slot_table(rows: list) -> str:
 
 def run_passes(
     args: argparse.Namespace, overrides: dict, seeds: list[int], command: str
-) -> tuple[list, float, str, str]:
+) -> tuple[list, float, str, str, list, dict]:
     rig = parse_rig(rig_document(args.preset, overrides))
     registry = installed()
     achieved_sq: dict[str, list[np.ndarray]] = {}
@@ -231,27 +231,37 @@ def run_passes(
         progress(f"{args.preset} seed {seed}: {len(run.epcs)}/{run.tags_read} tags located")
     rows = compare(achieved_sq, predicted_sq, slot_ids)["rows"]
     bound_rows = compare(realized_sq, bound_sq, slot_ids)["rows"]
+    medians = {s: np.median(np.sqrt(np.concatenate(v)), axis=0) for s, v in realized_sq.items()}
     minutes = (time.perf_counter() - started) / 60
     cpu_min = (time.process_time() - cpu) / 60
     head = f"Command: `.venv/bin/{command}` ({minutes:.1f} min wall, {cpu_min:.1f} min CPU, measured under load)\n\n"
-    return rows, eta, eff_label, head, bound_rows
+    return rows, eta, eff_label, head, bound_rows, medians
 
 
-def bound_table(rows: list) -> str:
+def bound_table(rows: list, medians: dict[str, np.ndarray]) -> str:
     """The plan's expected bound against the bound of each pass's own reads (``pass_bound_m``),
-    RMS per slot over its located tags and the seeds: how well the plan knows the reads."""
+    per slot over its located tags and the seeds: how well the plan knows the reads. RMS as the
+    prediction is compared (heavy-tailed: a few tags in a fade carry it), and the median tag's."""
     if not rows:
         return "no bound to compare"
     axes, all3 = shares_within(rows, 1.0)
     med = np.median(np.array([a / p for _, a, p, _ in rows]), axis=0)
-    return "\n".join(
-        [
-            "| slots | bound of the reads / expected bound, median x / y / z | within 1.5x on x / y / z | on all three axes |",
-            "|---|---|---|---|",
-            f"| {len(rows)} | {' / '.join(f'{v:.2f}' for v in med)} | {' / '.join(f'{100 * v:.0f} %' for v in axes)} "
-            f"| {100 * all3:.0f} % |",
-        ]
-    )
+    line = [
+        "| slots | per slot | bound of the reads / expected bound, median over slots x / y / z "
+        "| within 1.5x on x / y / z | on all three axes |",
+        "|---|---|---|---|---|",
+        f"| {len(rows)} | RMS over the slot's tags | {' / '.join(f'{v:.2f}' for v in med)} "
+        f"| {' / '.join(f'{100 * v:.0f} %' for v in axes)} | {100 * all3:.0f} % |",
+    ]
+    if medians:
+        typical = [(s, medians[s], p, n) for s, _, p, n in rows if s in medians]
+        axes, all3 = shares_within(typical, 1.0)
+        med = np.median(np.array([a / p for _, a, p, _ in typical]), axis=0)
+        line.append(
+            f"| {len(typical)} | the slot's median tag (against the same RMS expected bound) | {' / '.join(f'{v:.2f}' for v in med)} "
+            f"| {' / '.join(f'{100 * v:.0f} %' for v in axes)} | {100 * all3:.0f} % |"
+        )
+    return "\n".join(line)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -287,15 +297,16 @@ def main(argv: Sequence[str] | None = None) -> int:
             (r["slot_id"], np.array(r["achieved_m"]), np.array(r["predicted_m"]), r["tags"])
             for r in saved.get("bound_rows", [])
         ]
+        medians = {k: np.array(v) for k, v in saved.get("median_bound_m", {}).items()}
     else:
-        rows, eta, eff_label, head, bound_rows = run_passes(args, overrides, seeds, command)
+        rows, eta, eff_label, head, bound_rows, medians = run_passes(args, overrides, seeds, command)
     body = (
         head
         + summary_table(rows, eta, eff_label)
         + "\n\nThe same slots under every stored factor, and the best a single factor could do:\n\n"
         + sensitivity_table(rows, eta, stored_factors())
         + "\n\nThe plan's expected bound against the bound of the passes' own reads (the read model alone, "
-        "no efficiency factor):\n\n" + bound_table(bound_rows) + "\n\n" + slot_table(rows)
+        "no efficiency factor):\n\n" + bound_table(bound_rows, medians) + "\n\n" + slot_table(rows)
     )
     print(body)
     if args.save is not None:
@@ -311,6 +322,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                         {"slot_id": s, "achieved_m": a.tolist(), "predicted_m": p.tolist(), "tags": n}
                         for s, a, p, n in rows
                     ],
+                    "median_bound_m": {k: v.tolist() for k, v in medians.items()},
                     "bound_rows": [
                         {"slot_id": s, "achieved_m": a.tolist(), "predicted_m": p.tolist(), "tags": n}
                         for s, a, p, n in bound_rows

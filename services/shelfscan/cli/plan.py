@@ -62,7 +62,7 @@ def _table(doc: dict) -> None:
         title=f"{doc['site_id']}: rig {doc['rig_id'] or '-'} at {doc['speed_m_s']} m/s, {doc['frequency_plan']}",
         caption=(
             f"sigma = {eff['factor']:.3g} x expected CRLB (efficiency: {eff.get('label', '-')}); worst neighbour: "
-            "the chance a misplacement there is flagged; false flag: the chance an item in place is"
+            "the chance a misplacement there is flagged; false flag: the chance an item in place is flagged"
         ),
     )
     for name in (

@@ -206,17 +206,16 @@ def powered(forward_dbm: np.ndarray, rssi_dbm: np.ndarray, radio: Radio) -> np.n
 
 
 def powered_per_round(
-    on: np.ndarray, count: np.ndarray, round_index: np.ndarray, n_rounds: int
+    on: np.ndarray, count: np.ndarray, round_index: np.ndarray, n_rounds: int, substeps: int
 ) -> np.ndarray:
     """:math:`m_r`: expected powered tags per round, ``count[p]`` tags standing at point ``p``.
 
-    ``on`` ``(P, D, N)``: a point's tags take every dipole orientation alike, and a round's instants
-    share its powered set equally.
+    ``on`` ``(P, D, N)``: a point's tags take every dipole orientation alike, and a round's
+    ``substeps`` instants share its powered set equally (a round's instants left out count as
+    unpowered, so blocks of points with their own instants add up).
     """
     per_instant = np.einsum("p,pn->n", np.asarray(count, float), on.mean(axis=1))
-    return np.bincount(round_index, weights=per_instant, minlength=n_rounds) / np.maximum(
-        np.bincount(round_index, minlength=n_rounds), 1
-    )
+    return np.bincount(round_index, weights=per_instant, minlength=n_rounds) / substeps
 
 
 def expected_information(

@@ -36,6 +36,7 @@ from shelfscan.planning.expected_crlb import (
 from shelfscan.planning.slots import leg_frames, slot_points
 from shelfscan.sim.crlb import axis_sigma_m
 from shelfscan.sim.frequency import channel_table_hz
+from shelfscan.sim.patterns import DIPOLE_PEAK_GAIN, dipole_gain
 
 #: fewer expected reads than this and a tag is taken as unread: no method locates a tag from a
 #: read or two (the hologram needs two reads sharing an antenna and channel)
@@ -122,6 +123,37 @@ def _slot_legs(site: Site, scan: Scan) -> np.ndarray:
     return np.where(np.isfinite(lateral[np.arange(len(best)), best]), best, -1)
 
 
+def _reach(points: np.ndarray, instants: Instants, n_rounds: int, scan: Scan) -> np.ndarray:
+    """``(P, rounds)``: the round could power the point at all (its centre, the best dipole gain,
+    the tag's threshold alone): an upper bound that spares the full link budget of hopeless pairs."""
+    per_round = np.bincount(instants.round_index, minlength=n_rounds)
+    centre = (
+        np.column_stack(
+            [
+                np.bincount(instants.round_index, weights=instants.xyz_m[:, k], minlength=n_rounds)
+                for k in range(3)
+            ]
+        )
+        / np.maximum(per_round, 1)[:, None]
+    )
+    first = np.unique(instants.round_index, return_index=True)[1]
+    rounds = Instants(
+        xyz_m=centre,
+        boresight=instants.boresight[first],
+        mount=instants.mount[first],
+        round_index=np.arange(n_rounds),
+        frequency_hz=instants.frequency_hz[first],
+        group=np.arange(n_rounds),
+    )
+    best = np.broadcast_to(np.array([1.0, 0.0, 0.0]), (points.shape[0], 1, 3))
+    forward, _, u = link_budget_dbm(points, best, rounds, scan.mounts, scan.radio)
+    # the dipole's peak gain instead of the one toward the antenna: 10 log10(1.643 / 2) at most
+    head_room_db = 10.0 * np.log10(DIPOLE_PEAK_GAIN / 2.0) - 10.0 * np.log10(
+        np.maximum(dipole_gain(np.broadcast_to(best, u.shape).reshape(-1, 3), u.reshape(-1, 3)), 1e-12) / 2.0
+    ).reshape(u.shape[:2])
+    return forward[:, 0, :] + head_room_db >= scan.radio.tag_sensitivity_dbm
+
+
 def _leg_information(
     points: np.ndarray,
     dipoles: np.ndarray,
@@ -129,18 +161,34 @@ def _leg_information(
     instants: Instants,
     n_rounds: int,
     scan: Scan,
+    along: np.ndarray,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Information ``(P, D, 3, 3)`` and expected reads ``(P, D)`` of one leg's instants."""
-    blocks = [slice(b, b + POINT_BLOCK) for b in range(0, points.shape[0], POINT_BLOCK)]
-    budgets = [link_budget_dbm(points[sl], dipoles[sl], instants, scan.mounts, scan.radio) for sl in blocks]
-    ons = [powered(forward, rssi, scan.radio) for forward, rssi, _ in budgets]
+    """Information ``(P, D, 3, 3)`` and expected reads ``(P, D)`` of one leg's instants.
+
+    Points are taken in blocks along the track (``along``: their coordinate along the leg), each
+    block with only the rounds that could power one of its points, and one round either side
+    (the reach is judged at a round's centre): a leg many times the beam's footprint costs about
+    what its footprint does.
+    """
+    order = np.argsort(along, kind="stable")
+    reach = _reach(points, instants, n_rounds, scan)
+    blocks = []
+    for b in range(0, points.shape[0], POINT_BLOCK):
+        idx = order[b : b + POINT_BLOCK]
+        hit = np.flatnonzero(reach[idx].any(axis=0))
+        if hit.size == 0:
+            continue
+        keep = (instants.round_index >= hit[0] - 1) & (instants.round_index <= hit[-1] + 1)
+        sub = Instants(*(getattr(instants, f)[keep] for f in Instants.__dataclass_fields__))
+        forward, rssi, u = link_budget_dbm(points[idx], dipoles[idx], sub, scan.mounts, scan.radio)
+        blocks.append((idx, sub, powered(forward, rssi, scan.radio), rssi, u))
     tags = np.zeros(n_rounds)
-    for sl, on in zip(blocks, ons, strict=True):
-        tags += powered_per_round(on, counts[sl], instants.round_index, n_rounds)
+    for idx, sub, on, _, _ in blocks:
+        tags += powered_per_round(on, counts[idx], sub.round_index, n_rounds, SUBSTEPS)
     info = np.zeros(points.shape[:1] + (dipoles.shape[1], 3, 3))
     reads = np.zeros(points.shape[:1] + (dipoles.shape[1],))
-    for sl, on, (_, rssi, u) in zip(blocks, ons, budgets, strict=True):
-        info[sl], reads[sl] = expected_information(on, rssi, u, instants, tags, scan.radio, SUBSTEPS)
+    for idx, sub, on, rssi, u in blocks:
+        info[idx], reads[idx] = expected_information(on, rssi, u, sub, tags, scan.radio, SUBSTEPS)
     return info, reads
 
 
@@ -183,7 +231,9 @@ def expected_bounds(site: Site, scan: Scan, seed: int = 0) -> SlotBounds:
                 SUBSTEPS,
                 scan.pi_ambiguity,
             )
-            j, r = _leg_information(pts, dip, counts, instants, n_rounds, scan)
+            j, r = _leg_information(
+                pts, dip, counts, instants, n_rounds, scan, (pts[:, :2] - starts[li]) @ direction[li, :2]
+            )
             n_own = seen.size * k
             info[seen] += j[:n_own].reshape(seen.size, k, DIPOLE_ORIENTATIONS, 3, 3)
             reads[seen] += r[:n_own].reshape(seen.size, k, DIPOLE_ORIENTATIONS) / draws
