@@ -23,6 +23,7 @@ BUILTIN_COMMANDS: dict[str, tuple[str, str]] = {
     "layout": ("shelfscan.cli.layout", "layout"),
     "ingest": ("shelfscan.cli.ingest", "ingest"),
     "simulate": ("shelfscan.cli.simulate", "simulate"),
+    "plan": ("shelfscan.cli.plan", "plan"),
     "localize": ("shelfscan.cli.localize", "localize"),
     "positions": ("shelfscan.cli.positions", "positions"),
     "tags": ("shelfscan.cli.positions", "tags"),
