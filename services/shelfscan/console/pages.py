@@ -17,8 +17,8 @@ from shelfscan.inventory.aisle import (
     NOT_LOCATED,
     UNREAD,
     aisle_contents,
-    aisle_ids,
     coverage_status,
+    neighbour_aisles,
     status_counts_by_aisle,
 )
 from shelfscan.inventory.history import item_history
@@ -124,8 +124,7 @@ def aisle_page(session: Session, aisle_id: str) -> dict[str, Any]:
         }
         for k, f in enumerate(faces)
     ]
-    aisles = aisle_ids(session)
-    i = aisles.index(aisle_id)
+    previous, following = neighbour_aisles(session, aisle_id)
     return {
         "aisle_id": aisle_id,
         "faces": svgs,
@@ -133,9 +132,8 @@ def aisle_page(session: Session, aisle_id: str) -> dict[str, Any]:
         "attention": attention,
         "missing": unplaced,
         "slots": len(slots.slot_id),
-        "previous": aisles[i - 1] if i > 0 else None,
-        "next": aisles[i + 1] if i + 1 < len(aisles) else None,
-        "aisles": aisles,
+        "previous": previous,
+        "next": following,
     }
 
 

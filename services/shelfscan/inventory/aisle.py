@@ -2,9 +2,9 @@
 it, its items that were never located, and what the passes' coverage says of its unread items;
 and a count per aisle and status for the whole site.
 
-The console's aisle page is built from one call of :func:`aisle_contents`: a scan of the slots
-for the aisle's, then index lookups by slot, so one aisle's page costs little more on a site of a
-hundred aisles than on a site of one.
+The console's aisle page is built from one call of :func:`aisle_contents` and one of
+:func:`neighbour_aisles`: index lookups by aisle (``slots.aisle_id``) and then by slot, so one
+aisle's page costs little more on a site of a hundred aisles than on a site of one.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from shelfscan.coverage.service import NOT_COVERED as COVERAGE_NOT_COVERED
 from shelfscan.coverage.service import READ, UNKNOWN, item_states
 from shelfscan.coverage.service import UNREAD as COVERAGE_UNREAD
 from shelfscan.errors import NotFoundError
-from shelfscan.inventory.locate import assigned_slot, location_json, location_query
+from shelfscan.inventory.locate import assigned_slot, observed_slot, probable_slot
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.slot_table import SlotTable, load_slots
 from shelfscan.sites.models import Item, Slot
@@ -46,8 +46,10 @@ def coverage_status(state: str) -> str:
 class AisleContents:
     aisle_id: str
     slots: SlotTable
-    #: fetch-location rows (formats.md section 4 plus the slot decision) of every item assigned to
-    #: one of the aisle's slots or found in one, by item id
+    #: what the page draws of every item assigned to one of the aisle's slots or found in one, by
+    #: item id: the fetch-location fields (formats.md section 4) ``item_id``, ``position_m``,
+    #: ``sigma_m``, ``slot_id``, ``assigned_slot_id`` and the slot decision's ``status``,
+    #: ``p_assigned``, ``most_probable_slot_id``
     positions: list[dict[str, Any]]
     #: ``{"item_id", "assigned_slot_id"}`` of the aisle's planned items without a current position
     never_located: list[dict[str, Any]]
@@ -66,6 +68,36 @@ def aisle_ids(session: Session) -> list[str]:
     )
 
 
+def neighbour_aisles(session: Session, aisle_id: str) -> tuple[str | None, str | None]:
+    """The aisle ids just before and just after ``aisle_id`` in :func:`aisle_ids`' order (None at
+    an end): two seeks of the index on ``slots.aisle_id`` in one round trip, not the whole list."""
+    before = select(func.max(Slot.aisle_id)).where(Slot.aisle_id < aisle_id).scalar_subquery()
+    after = select(func.min(Slot.aisle_id)).where(Slot.aisle_id > aisle_id).scalar_subquery()
+    previous, following = session.execute(select(before, after)).one()
+    return previous, following
+
+
+#: The columns the aisle page draws of a located item, with the aisles of the slots it names (so
+#: an item found in or planned for another aisle needs no second query to say which).
+_AISLE_COLUMNS = (
+    Item.item_id,
+    ItemPosition.x_m,
+    ItemPosition.y_m,
+    ItemPosition.z_m,
+    ItemPosition.sigma_x_m,
+    ItemPosition.sigma_y_m,
+    ItemPosition.sigma_z_m,
+    observed_slot.slot_id,
+    observed_slot.aisle_id,
+    assigned_slot.slot_id,
+    assigned_slot.aisle_id,
+    probable_slot.slot_id,
+    probable_slot.aisle_id,
+    ItemPosition.status,
+    ItemPosition.p_assigned,
+)
+
+
 def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
     """The slots of ``aisle_id`` and the items planned for or found in them."""
     slots = load_slots(session, Slot.aisle_id == aisle_id, order_by=Slot.slot_id)
@@ -78,35 +110,58 @@ def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
         select(Item.id).where(Item.slot_pk.in_(slot_pks)),
         select(ItemPosition.item_pk).where(ItemPosition.slot_pk.in_(slot_pks)),
     )
-    positions = [
-        location_json(r)
-        for r in session.execute(location_query().where(Item.id.in_(item_pks)).order_by(Item.item_id))
-    ]
-    never_located = [
-        {"item_id": item_id, "assigned_slot_id": slot_id}
-        for item_id, slot_id in session.execute(
-            select(Item.item_id, assigned_slot.slot_id)
-            .join(assigned_slot, assigned_slot.id == Item.slot_pk)
-            .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
-            .where(Item.slot_pk.in_(slot_pks), ItemPosition.item_pk.is_(None))
-            .order_by(Item.item_id)
-        )
-    ]
+    rows = session.execute(
+        select(*_AISLE_COLUMNS)
+        .select_from(Item)
+        .join(ItemPosition, ItemPosition.item_pk == Item.id)
+        .outerjoin(observed_slot, observed_slot.id == ItemPosition.slot_pk)
+        .outerjoin(assigned_slot, assigned_slot.id == Item.slot_pk)
+        .outerjoin(probable_slot, probable_slot.id == ItemPosition.most_probable_slot_pk)
+        .where(Item.id.in_(item_pks))
+        .order_by(Item.item_id)
+    ).all()
     own = set(slots.slot_id)
-    named = {
-        s
-        for row in positions
-        for s in (row["assigned_slot_id"], row["slot_id"], row["most_probable_slot_id"])
-        if s is not None and s not in own
-    }
-    other = (
-        dict(
-            session.execute(select(Slot.slot_id, Slot.aisle_id).where(Slot.slot_id.in_(sorted(named)))).all()
+    positions, other = [], {}
+    for (
+        item_id,
+        x,
+        y,
+        z,
+        sx,
+        sy,
+        sz,
+        found,
+        found_in,
+        planned,
+        planned_in,
+        probable,
+        probable_in,
+        status,
+        p,
+    ) in rows:
+        positions.append(
+            {
+                "item_id": item_id,
+                "position_m": [x, y, z],
+                "sigma_m": [sx, sy, sz],
+                "slot_id": found,
+                "assigned_slot_id": planned,
+                "most_probable_slot_id": probable,
+                "status": status,
+                "p_assigned": p,
+            }
         )
-        if named
-        else {}
-    )
+        for slot, aisle in ((found, found_in), (planned, planned_in), (probable, probable_in)):
+            if slot is not None and slot not in own:
+                other[slot] = aisle
+    # the coverage states cover every item assigned here: those without a row above were never located
     states = item_states(session, get_settings(), slot_pks=slot_pks)
+    located = {row["item_id"] for row in positions}
+    never_located = [
+        {"item_id": state["item_id"], "assigned_slot_id": state["assigned_slot_id"]}
+        for state in states.values()
+        if state["item_id"] not in located
+    ]
     coverage = {state["item_id"]: state for state in states.values()}
     return AisleContents(aisle_id, slots, positions, never_located, other, coverage)
 

@@ -31,7 +31,8 @@ class Slot(Base):
     id: Mapped[int] = mapped_column(primary_key=True)
     site_pk: Mapped[int] = mapped_column(ForeignKey("sites.id", ondelete="CASCADE"), index=True)
     slot_id: Mapped[str] = mapped_column(String(64), unique=True)
-    aisle_id: Mapped[str | None] = mapped_column(String(64))
+    #: indexed: the console loads one aisle at a time, and lists the aisles, on every aisle page
+    aisle_id: Mapped[str | None] = mapped_column(String(64), index=True)
     min_x_m: Mapped[float] = mapped_column(Float)
     min_y_m: Mapped[float] = mapped_column(Float)
     min_z_m: Mapped[float] = mapped_column(Float)
