@@ -385,6 +385,12 @@ def item_states(
     ``unread_passes`` is that count.
     """
     window_set = None if window is None else set(window)
+    # plain Core rows: these selects load no ORM entities, and the ORM's result handling cost more
+    # than the queries themselves on an aisle's thousand items (flushed first, as session.execute
+    # would: a caller's pending coverage rows count)
+    if session.autoflush:
+        session.flush()
+    connection = session.connection()
     wanted = None if slot_pks is None else set(slot_pks)
     # a long list of slots is filtered here rather than bound into one IN (...) list
     slot_list = None if wanted is None or len(wanted) > _IN_BATCH else sorted(wanted)
@@ -394,7 +400,7 @@ def item_states(
 
     items = [
         row
-        for row in session.execute(
+        for row in connection.execute(
             select(Item.id, Item.item_id, Item.slot_pk, Slot.slot_id)
             .join(Slot, Slot.id == Item.slot_pk)
             .where(*of_slots(Item.slot_pk, slot_list))
@@ -405,7 +411,7 @@ def item_states(
     if not items:
         return {}
     epcs: dict[int, list[str]] = {}
-    for item_pk, epc in session.execute(
+    for item_pk, epc in connection.execute(
         select(Tag.item_pk, Tag.epc)
         .join(Item, Item.id == Tag.item_pk)
         .where(Item.slot_pk.is_not(None), *of_slots(Item.slot_pk, slot_list))
@@ -426,7 +432,7 @@ def item_states(
 
     def grouped(query: Any) -> dict[int, list[Any]]:
         out: dict[int, list[Any]] = {}
-        for row in session.execute(query):
+        for row in connection.execute(query):
             out.setdefault(row.slot_pk, []).append(row)
         return out
 
@@ -477,26 +483,28 @@ def _walk(
 ) -> tuple[str, int, str | None, str | None]:
     """(state, unread passes in a row, last pass that read it, newest window pass that covered
     the slot) from the slot's coverage rows, newest first (see :func:`item_states`)."""
+    # whether each row read one of the item's tags, asked once per row
+    was_read = [_was_read(r.reads_per_tag, tags) for r in rows]
     if window is None:
-        anchor = next((r for r in rows if r.covered or _was_read(r.reads_per_tag, tags)), None)
+        anchor = next((k for k, r in enumerate(rows) if r.covered or was_read[k]), None)
         if anchor is None:
             return (NOT_COVERED if rows else UNKNOWN), 0, None, None
         mine = [anchor]
     else:
-        mine = [r for r in rows if r.pass_pk in window]
+        mine = [k for k, r in enumerate(rows) if r.pass_pk in window]
         if not mine:
             return UNKNOWN, 0, None, None
-    last_read = next((r.pass_id for r in rows if _was_read(r.reads_per_tag, tags)), None)
-    covering = [r for r in mine if r.covered]
-    newest_covering = covering[0].pass_id if covering else None
-    if any(_was_read(r.reads_per_tag, tags) for r in mine):
+    last_read = next((r.pass_id for r, read in zip(rows, was_read, strict=True) if read), None)
+    covering = [k for k in mine if rows[k].covered]
+    newest_covering = rows[covering[0]].pass_id if covering else None
+    if any(was_read[k] for k in mine):
         return READ, 0, last_read, newest_covering
     if not covering:
         return NOT_COVERED, 0, last_read, None
-    first = next(k for k, r in enumerate(rows) if r.pass_pk == covering[0].pass_pk)
+    first = next(k for k, r in enumerate(rows) if r.pass_pk == rows[covering[0]].pass_pk)
     streak = 0
-    for r in rows[first:]:
-        if _was_read(r.reads_per_tag, tags):
+    for r, read in zip(rows[first:], was_read[first:], strict=True):
+        if read:
             break
         if r.covered and not r.suspicious:
             streak += 1
