@@ -179,50 +179,96 @@ def face_svg(
         f'<svg xmlns="http://www.w3.org/2000/svg" class="elevation" viewBox="0 0 {width:.0f} {height:.0f}" '
         f'width="{width:.0f}" height="{height:.0f}" role="img" aria-label="{_esc(face.name)}">'
     ]
-    for i, row in enumerate(face.rows.tolist()):
+    boxes = np.column_stack([left, top, right - left, bottom - top, left + 3, top + 11]).tolist()
+    for row, (x, y, w, h, label_x, label_y) in zip(face.rows.tolist(), boxes, strict=True):
         slot = _esc(slot_ids[row])
         out.append(
-            f'<rect class="slot" data-slot-id="{slot}" x="{left[i]:.1f}" y="{top[i]:.1f}" '
-            f'width="{right[i] - left[i]:.1f}" height="{bottom[i] - top[i]:.1f}"><title>{slot}</title></rect>'
-            f'<text class="slot-label" x="{left[i] + 3:.1f}" y="{top[i] + 11:.1f}">{slot}</text>'
+            f'<rect class="slot" data-slot-id="{slot}" x="{x:.1f}" y="{y:.1f}" '
+            f'width="{w:.1f}" height="{h:.1f}"><title>{slot}</title></rect>'
+            f'<text class="slot-label" x="{label_x:.1f}" y="{label_y:.1f}">{slot}</text>'
         )
-    centre_of = {i: ((left[i] + right[i]) / 2, (top[i] + bottom[i]) / 2) for i in range(len(face.rows))}
-    # every found position projected at once: per marker only text is made
-    placed = [k for k, m in enumerate(markers) if m["position_m"] is not None]
-    xy_px: dict[int, list[float]] = {}
-    sigma_px: dict[int, list[float]] = {}
-    if placed:
-        xy = px(face.project(np.array([markers[k]["position_m"] for k in placed])))
-        sig = face.sigma(np.array([markers[k]["sigma_m"] for k in placed])) * SCALE_PX_M
-        xy_px = dict(zip(placed, xy.tolist(), strict=True))
-        sigma_px = dict(zip(placed, np.maximum(sig, 1.0).tolist(), strict=True))
-    empty_in_slot: dict[int, int] = {}
-    for n, m in enumerate(markers):
+    # every number of every mark at once; per marker only its text is put together
+    marks = _mark_geometry(face, markers, px, (left, top, right, bottom))
+    for m, (x, y, sx, sz, cx, cy), linked in zip(
+        markers, marks.numbers.tolist(), marks.linked.tolist(), strict=True
+    ):
         status, item = m["status"], _esc(m["item_id"])
         title = f"{item}: {status.replace('_', ' ')}" + (f"; {_esc(m['note'])}" if m.get("note") else "")
-        href = _esc(item_href.format(item_id=quote(m["item_id"], safe="")))
-        attrs = f'class="item status-{status}" data-item-id="{item}" data-status="{status}"'
+        head = (
+            f'<a href="{_esc(item_href.format(item_id=quote(m["item_id"], safe="")))}" '
+            f'class="item status-{status}" data-item-id="{item}" data-status="{status}">'
+        )
         if m["position_m"] is None:
-            i = m["slot_index"]
-            k = empty_in_slot[i] = empty_in_slot.get(i, -1) + 1
-            x, y = left[i] + 8 + 12 * (k % max(1, int((right[i] - left[i] - 12) // 12))), bottom[i] - 12
             out.append(
-                f'<a href="{href}" {attrs}><rect class="mark" x="{x:.1f}" y="{y:.1f}" width="8" height="8">'
+                f'{head}<rect class="mark" x="{x:.1f}" y="{y:.1f}" width="8" height="8">'
                 f"<title>{title}</title></rect></a>"
             )
             continue
-        (x, y), (sx, sz) = xy_px[n], sigma_px[n]
-        parts = [f'<a href="{href}" {attrs}>']
-        if status == "misplaced" and m.get("slot_index") is not None:
-            cx, cy = centre_of[m["slot_index"]]
-            parts.append(
-                f'<line class="assigned-link" x1="{cx:.1f}" y1="{cy:.1f}" x2="{x:.1f}" y2="{y:.1f}"/>'
-                f'<rect class="assigned" x="{cx - 3:.1f}" y="{cy - 3:.1f}" width="6" height="6"/>'
-            )
-        parts.append(
-            f'<ellipse class="sigma" cx="{x:.1f}" cy="{y:.1f}" rx="{sx:.1f}" ry="{sz:.1f}"/>'
+        link = (
+            f'<line class="assigned-link" x1="{cx:.1f}" y1="{cy:.1f}" x2="{x:.1f}" y2="{y:.1f}"/>'
+            f'<rect class="assigned" x="{cx - 3:.1f}" y="{cy - 3:.1f}" width="6" height="6"/>'
+            if linked
+            else ""
+        )
+        out.append(
+            f'{head}{link}<ellipse class="sigma" cx="{x:.1f}" cy="{y:.1f}" rx="{sx:.1f}" ry="{sz:.1f}"/>'
             f'<circle class="mark" cx="{x:.1f}" cy="{y:.1f}" r="3.5"><title>{title}</title></circle></a>'
         )
-        out.append("".join(parts))
     out.append("</svg>")
     return "\n".join(out)
+
+
+@dataclass(frozen=True)
+class _Marks:
+    #: per marker, in pixels: the mark's x, y (a found position, or the corner of the square in
+    #: its assigned slot), the ellipse's rx, ry, and the assigned slot's centre (NaN when unused)
+    numbers: np.ndarray
+    #: per marker: a misplaced item found on this face, joined to its assigned slot's centre
+    linked: np.ndarray
+
+
+def _mark_geometry(
+    face: Face,
+    markers: Sequence[dict[str, Any]],
+    px: Any,
+    box_px: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+) -> _Marks:
+    """Where each marker is drawn, all markers at once.
+
+    ``box_px``: the face's slots' left, top, right, bottom in pixels. A found item: its position
+    projected (``Face.project``) and its sigma along the face and in height (``Face.sigma``, at
+    least 1 px). An item without a position: the ``k``-th such square in its assigned slot (``k`` in
+    marker order) at ``x = left + 8 + 12 (k mod per_row)``, ``y = bottom - 12``, with
+    ``per_row = max(1, floor((right - left - 12) / 12))``.
+    """
+    left, top, right, bottom = box_px
+    n = len(markers)
+    numbers = np.full((n, 6), np.nan)
+    found = np.array([m["position_m"] is not None for m in markers], dtype=bool).reshape(n)
+    slot = np.array(
+        [-1 if m["slot_index"] is None else m["slot_index"] for m in markers], dtype=np.int64
+    ).reshape(n)
+    if found.any():
+        rows = np.flatnonzero(found)
+        numbers[rows, :2] = px(face.project(np.array([markers[k]["position_m"] for k in rows])))
+        numbers[rows, 2:4] = np.maximum(
+            face.sigma(np.array([markers[k]["sigma_m"] for k in rows])) * SCALE_PX_M, 1.0
+        )
+    empty = np.flatnonzero(~found)
+    if len(empty):
+        in_slot = slot[empty]
+        order = np.argsort(in_slot, kind="stable")
+        sorted_slots = in_slot[order]
+        # rank within its slot: the place in the sorted run minus where that run starts
+        starts = np.flatnonzero(np.r_[True, sorted_slots[1:] != sorted_slots[:-1]])
+        rank = np.empty(len(empty), dtype=np.int64)
+        rank[order] = np.arange(len(empty)) - np.repeat(starts, np.diff(np.r_[starts, len(empty)]))
+        per_row = np.maximum(1, ((right[in_slot] - left[in_slot] - 12) // 12).astype(np.int64))
+        numbers[empty, 0] = left[in_slot] + 8 + 12 * (rank % per_row)
+        numbers[empty, 1] = bottom[in_slot] - 12
+    misplaced = np.array([m["status"] == "misplaced" for m in markers], dtype=bool).reshape(n)
+    linked = found & misplaced & (slot >= 0)
+    if linked.any():
+        numbers[linked, 4] = (left[slot[linked]] + right[slot[linked]]) / 2
+        numbers[linked, 5] = (top[slot[linked]] + bottom[slot[linked]]) / 2
+    return _Marks(numbers, linked)
