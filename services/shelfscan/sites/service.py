@@ -63,29 +63,25 @@ def _check_other_sites(session: Session, site: Site, layout: LayoutSpec, source_
             f"{source_name}: {path}: {what} belongs to site {owner.site_id if owner else owner_pk}"
         )
 
+    def owned_elsewhere(key: Any, owner: Any, keys: list[str]) -> dict[str, int]:
+        # batched: one IN list per key would pass PostgreSQL's 65,535 bound parameters on a large
+        # site (and SQLite's limit is lower still)
+        found: dict[str, int] = {}
+        for start in range(0, len(keys), 500):
+            found.update(
+                session.execute(
+                    select(key, owner).where(key.in_(keys[start : start + 500]), owner != site.id)
+                ).all()
+            )
+        return found
+
     slot_ids = [s.slot_id for s in layout.slots]
-    taken = (
-        dict(
-            session.execute(
-                select(Slot.slot_id, Slot.site_pk).where(Slot.slot_id.in_(slot_ids), Slot.site_pk != site.id)
-            ).all()
-        )
-        if slot_ids
-        else {}
-    )
+    taken = owned_elsewhere(Slot.slot_id, Slot.site_pk, slot_ids)
     for i, slot_id in enumerate(slot_ids):
         if slot_id in taken:
             fail(f"slots[{i}].slot_id", f"slot_id {slot_id}", taken[slot_id])
     item_ids = [it.item_id for it in layout.items]
-    taken = (
-        dict(
-            session.execute(
-                select(Item.item_id, Item.site_pk).where(Item.item_id.in_(item_ids), Item.site_pk != site.id)
-            ).all()
-        )
-        if item_ids
-        else {}
-    )
+    taken = owned_elsewhere(Item.item_id, Item.site_pk, item_ids)
     for i, item_id in enumerate(item_ids):
         if item_id in taken:
             fail(f"items[{i}].item_id", f"item_id {item_id}", taken[item_id])
