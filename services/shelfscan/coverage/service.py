@@ -403,7 +403,8 @@ def item_states(
         for row in connection.execute(
             select(Item.id, Item.item_id, Item.slot_pk, Slot.slot_id)
             .join(Slot, Slot.id == Item.slot_pk)
-            .where(*of_slots(Item.slot_pk, slot_list))
+            # the slots' own keys too: PostgreSQL otherwise scans every slot to join a few hundred
+            .where(*of_slots(Item.slot_pk, slot_list), *of_slots(Slot.id, slot_list))
             .order_by(Item.item_id)
         )
         if wanted is None or row[2] in wanted

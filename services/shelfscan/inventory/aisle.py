@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import case, func, select, union
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from shelfscan.config import get_settings
 from shelfscan.coverage.service import MISSING as COVERAGE_MISSING
@@ -21,7 +21,6 @@ from shelfscan.coverage.service import NOT_COVERED as COVERAGE_NOT_COVERED
 from shelfscan.coverage.service import READ, UNKNOWN, item_states
 from shelfscan.coverage.service import UNREAD as COVERAGE_UNREAD
 from shelfscan.errors import NotFoundError
-from shelfscan.inventory.locate import assigned_slot, observed_slot, probable_slot
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.slot_table import SlotTable, load_slots
 from shelfscan.sites.models import Item, Slot
@@ -77,8 +76,8 @@ def neighbour_aisles(session: Session, aisle_id: str) -> tuple[str | None, str |
     return previous, following
 
 
-#: The columns the aisle page draws of a located item, with the aisles of the slots it names (so
-#: an item found in or planned for another aisle needs no second query to say which).
+#: The columns the aisle page draws of a located item; its slots by key, named from the aisle's
+#: own slots or, for the few elsewhere, by one primary-key lookup.
 _AISLE_COLUMNS = (
     Item.item_id,
     ItemPosition.x_m,
@@ -87,15 +86,23 @@ _AISLE_COLUMNS = (
     ItemPosition.sigma_x_m,
     ItemPosition.sigma_y_m,
     ItemPosition.sigma_z_m,
-    observed_slot.slot_id,
-    observed_slot.aisle_id,
-    assigned_slot.slot_id,
-    assigned_slot.aisle_id,
-    probable_slot.slot_id,
-    probable_slot.aisle_id,
+    ItemPosition.slot_pk,
+    Item.slot_pk,
+    ItemPosition.most_probable_slot_pk,
     ItemPosition.status,
     ItemPosition.p_assigned,
 )
+
+
+def _located(slot_pk: Any, aisle_id: str) -> Any:
+    """The located items whose ``slot_pk`` (assigned, or found in) is a slot of ``aisle_id``."""
+    here = aliased(Slot)
+    return (
+        select(*_AISLE_COLUMNS)
+        .select_from(Item)
+        .join(ItemPosition, ItemPosition.item_pk == Item.id)
+        .join(here, (here.id == slot_pk) & (here.aisle_id == aisle_id))
+    )
 
 
 def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
@@ -104,63 +111,47 @@ def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
     if not slots.slot_id:
         raise NotFoundError(f"aisle {aisle_id!r} has no slots in the layout")
     slot_pks = slots.pk.tolist()
-    # each half walks its own index (items.slot_pk, item_positions.slot_pk); an OR across the join
-    # would scan every item of the site
-    item_pks = union(
-        select(Item.id).where(Item.slot_pk.in_(slot_pks)),
-        select(ItemPosition.item_pk).where(ItemPosition.slot_pk.in_(slot_pks)),
-    )
-    rows = session.execute(
-        select(*_AISLE_COLUMNS)
-        .select_from(Item)
-        .join(ItemPosition, ItemPosition.item_pk == Item.id)
-        .outerjoin(observed_slot, observed_slot.id == ItemPosition.slot_pk)
-        .outerjoin(assigned_slot, assigned_slot.id == Item.slot_pk)
-        .outerjoin(probable_slot, probable_slot.id == ItemPosition.most_probable_slot_pk)
-        .where(Item.id.in_(item_pks))
-        .order_by(Item.item_id)
-    ).all()
-    own = set(slots.slot_id)
-    positions, other = [], {}
-    for (
-        item_id,
-        x,
-        y,
-        z,
-        sx,
-        sy,
-        sz,
-        found,
-        found_in,
-        planned,
-        planned_in,
-        probable,
-        probable_in,
-        status,
-        p,
-    ) in rows:
-        positions.append(
-            {
-                "item_id": item_id,
-                "position_m": [x, y, z],
-                "sigma_m": [sx, sy, sz],
-                "slot_id": found,
-                "assigned_slot_id": planned,
-                "most_probable_slot_id": probable,
-                "status": status,
-                "p_assigned": p,
-            }
-        )
-        for slot, aisle in ((found, found_in), (planned, planned_in), (probable, probable_in)):
-            if slot is not None and slot not in own:
-                other[slot] = aisle
+    # Each half goes from the aisle's slots (index on slots.aisle_id) through its own index
+    # (items.slot_pk, item_positions.slot_pk) and touches only its own rows. An OR across the join
+    # scans every item of the site; an IN list of the aisle's 320 slot keys, or joins to the slots
+    # table for the slots' ids, led PostgreSQL's planner to scan whole tables (112,755 items,
+    # 39,360 slots) for an aisle's thousand rows.
+    query = union(_located(Item.slot_pk, aisle_id), _located(ItemPosition.slot_pk, aisle_id))
+    rows = session.execute(query.order_by(query.selected_columns.item_id)).all()
+    name: dict[int, tuple[str, str | None]] = {
+        pk: (slot_id, aisle_id) for pk, slot_id in zip(slot_pks, slots.slot_id, strict=True)
+    }
+    elsewhere = sorted({pk for row in rows for pk in row[7:10] if pk is not None and pk not in name})
+    for start in range(0, len(elsewhere), 500):  # the bound-parameter limits
+        for pk, slot_id, aisle in session.execute(
+            select(Slot.id, Slot.slot_id, Slot.aisle_id).where(Slot.id.in_(elsewhere[start : start + 500]))
+        ):
+            name[pk] = (slot_id, aisle)
+
+    def slot_of(pk: int | None) -> str | None:
+        return None if pk is None else name[pk][0]
+
+    positions = [
+        {
+            "item_id": item_id,
+            "position_m": [x, y, z],
+            "sigma_m": [sx, sy, sz],
+            "slot_id": slot_of(found),
+            "assigned_slot_id": slot_of(planned),
+            "most_probable_slot_id": slot_of(probable),
+            "status": status,
+            "p_assigned": p,
+        }
+        for item_id, x, y, z, sx, sy, sz, found, planned, probable, status, p in rows
+    ]
+    other = {name[pk][0]: name[pk][1] for pk in elsewhere}
     # the coverage states cover every item assigned here: those without a row above were never located
     states = item_states(session, get_settings(), slot_pks=slot_pks)
-    located = {row["item_id"] for row in positions}
+    with_position = {row["item_id"] for row in positions}
     never_located = [
         {"item_id": state["item_id"], "assigned_slot_id": state["assigned_slot_id"]}
         for state in states.values()
-        if state["item_id"] not in located
+        if state["item_id"] not in with_position
     ]
     coverage = {state["item_id"]: state for state in states.values()}
     return AisleContents(aisle_id, slots, positions, never_located, other, coverage)
