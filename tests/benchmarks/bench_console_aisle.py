@@ -22,7 +22,8 @@ Then a real ``shelfscan serve`` on that SQLite file is asked, with a console ses
 after one warm-up request, one at a time; the table (latency percentiles, page size, items drawn)
 goes into the ``console-aisle`` block of docs/console.md. Beside the latencies, the CPU time the
 server process spent per request (user + system, from ``/proc/PID/stat`` before and after the timed
-requests) and the load average over the run: the machine may be shared. Not part of pytest.
+requests) and the load average over the run: the machine may be shared. On PostgreSQL the tables
+are ANALYZEd first (autovacuum's work on a production server). Not part of pytest.
 """
 
 from __future__ import annotations
@@ -196,6 +197,11 @@ def measure(db_url: str, aisles: int, requests: int) -> dict:
     from tests.api.api_server import start_server, stop_server
 
     engine = open_engine(db_url)
+    if engine.dialect.name == "postgresql":
+        # the planner's statistics of the tables just filled: what autovacuum gathers on a
+        # production server, and cannot where it is off (as on this test server) or has not run
+        with engine.connect().execution_options(isolation_level="AUTOCOMMIT") as connection:
+            connection.exec_driver_sql("ANALYZE")
     with session_scope(engine) as session:
         token = create_token(session, ["read"], name="bench-console")[0]
         every = aisle_ids(session)
