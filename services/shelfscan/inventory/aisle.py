@@ -2,9 +2,9 @@
 it, its items that were never located, and what the passes' coverage says of its unread items;
 and a count per aisle and status for the whole site.
 
-The console's aisle page is built from one call of :func:`aisle_contents`: a scan of the slots
-for the aisle's, then index lookups by slot, so one aisle's page costs little more on a site of a
-hundred aisles than on a site of one.
+The console's aisle page is built from one call of :func:`aisle_contents` and one of
+:func:`neighbour_aisles`: index lookups by aisle (``slots.aisle_id``) and then by slot, so one
+aisle's page costs little more on a site of a hundred aisles than on a site of one.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from sqlalchemy import case, func, select, union
-from sqlalchemy.orm import Session
+from sqlalchemy.orm import Session, aliased
 
 from shelfscan.config import get_settings
 from shelfscan.coverage.service import MISSING as COVERAGE_MISSING
@@ -21,7 +21,6 @@ from shelfscan.coverage.service import NOT_COVERED as COVERAGE_NOT_COVERED
 from shelfscan.coverage.service import READ, UNKNOWN, item_states
 from shelfscan.coverage.service import UNREAD as COVERAGE_UNREAD
 from shelfscan.errors import NotFoundError
-from shelfscan.inventory.locate import assigned_slot, location_json, location_query
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.slot_table import SlotTable, load_slots
 from shelfscan.sites.models import Item, Slot
@@ -46,8 +45,10 @@ def coverage_status(state: str) -> str:
 class AisleContents:
     aisle_id: str
     slots: SlotTable
-    #: fetch-location rows (formats.md section 4 plus the slot decision) of every item assigned to
-    #: one of the aisle's slots or found in one, by item id
+    #: what the page draws of every item assigned to one of the aisle's slots or found in one, by
+    #: item id: the fetch-location fields (formats.md section 4) ``item_id``, ``position_m``,
+    #: ``sigma_m``, ``slot_id``, ``assigned_slot_id`` and the slot decision's ``status``,
+    #: ``p_assigned``, ``most_probable_slot_id``
     positions: list[dict[str, Any]]
     #: ``{"item_id", "assigned_slot_id"}`` of the aisle's planned items without a current position
     never_located: list[dict[str, Any]]
@@ -66,47 +67,92 @@ def aisle_ids(session: Session) -> list[str]:
     )
 
 
+def neighbour_aisles(session: Session, aisle_id: str) -> tuple[str | None, str | None]:
+    """The aisle ids just before and just after ``aisle_id`` in :func:`aisle_ids`' order (None at
+    an end): two seeks of the index on ``slots.aisle_id`` in one round trip, not the whole list."""
+    before = select(func.max(Slot.aisle_id)).where(Slot.aisle_id < aisle_id).scalar_subquery()
+    after = select(func.min(Slot.aisle_id)).where(Slot.aisle_id > aisle_id).scalar_subquery()
+    previous, following = session.execute(select(before, after)).one()
+    return previous, following
+
+
+#: The columns the aisle page draws of a located item; its slots by key, named from the aisle's
+#: own slots or, for the few elsewhere, by one primary-key lookup.
+_AISLE_COLUMNS = (
+    Item.item_id,
+    ItemPosition.x_m,
+    ItemPosition.y_m,
+    ItemPosition.z_m,
+    ItemPosition.sigma_x_m,
+    ItemPosition.sigma_y_m,
+    ItemPosition.sigma_z_m,
+    ItemPosition.slot_pk,
+    Item.slot_pk,
+    ItemPosition.most_probable_slot_pk,
+    ItemPosition.status,
+    ItemPosition.p_assigned,
+)
+
+
+def _located(slot_pk: Any, aisle_id: str) -> Any:
+    """The located items whose ``slot_pk`` (assigned, or found in) is a slot of ``aisle_id``."""
+    here = aliased(Slot)
+    return (
+        select(*_AISLE_COLUMNS)
+        .select_from(Item)
+        .join(ItemPosition, ItemPosition.item_pk == Item.id)
+        .join(here, (here.id == slot_pk) & (here.aisle_id == aisle_id))
+    )
+
+
 def aisle_contents(session: Session, aisle_id: str) -> AisleContents:
     """The slots of ``aisle_id`` and the items planned for or found in them."""
     slots = load_slots(session, Slot.aisle_id == aisle_id, order_by=Slot.slot_id)
     if not slots.slot_id:
         raise NotFoundError(f"aisle {aisle_id!r} has no slots in the layout")
     slot_pks = slots.pk.tolist()
-    # each half walks its own index (items.slot_pk, item_positions.slot_pk); an OR across the join
-    # would scan every item of the site
-    item_pks = union(
-        select(Item.id).where(Item.slot_pk.in_(slot_pks)),
-        select(ItemPosition.item_pk).where(ItemPosition.slot_pk.in_(slot_pks)),
-    )
-    positions = [
-        location_json(r)
-        for r in session.execute(location_query().where(Item.id.in_(item_pks)).order_by(Item.item_id))
-    ]
-    never_located = [
-        {"item_id": item_id, "assigned_slot_id": slot_id}
-        for item_id, slot_id in session.execute(
-            select(Item.item_id, assigned_slot.slot_id)
-            .join(assigned_slot, assigned_slot.id == Item.slot_pk)
-            .outerjoin(ItemPosition, ItemPosition.item_pk == Item.id)
-            .where(Item.slot_pk.in_(slot_pks), ItemPosition.item_pk.is_(None))
-            .order_by(Item.item_id)
-        )
-    ]
-    own = set(slots.slot_id)
-    named = {
-        s
-        for row in positions
-        for s in (row["assigned_slot_id"], row["slot_id"], row["most_probable_slot_id"])
-        if s is not None and s not in own
+    # Each half goes from the aisle's slots (index on slots.aisle_id) through its own index
+    # (items.slot_pk, item_positions.slot_pk) and touches only its own rows. An OR across the join
+    # scans every item of the site; an IN list of the aisle's 320 slot keys, or joins to the slots
+    # table for the slots' ids, led PostgreSQL's planner to scan whole tables (112,755 items,
+    # 39,360 slots) for an aisle's thousand rows.
+    query = union(_located(Item.slot_pk, aisle_id), _located(ItemPosition.slot_pk, aisle_id))
+    rows = session.execute(query.order_by(query.selected_columns.item_id)).all()
+    name: dict[int, tuple[str, str | None]] = {
+        pk: (slot_id, aisle_id) for pk, slot_id in zip(slot_pks, slots.slot_id, strict=True)
     }
-    other = (
-        dict(
-            session.execute(select(Slot.slot_id, Slot.aisle_id).where(Slot.slot_id.in_(sorted(named)))).all()
-        )
-        if named
-        else {}
-    )
+    elsewhere = sorted({pk for row in rows for pk in row[7:10] if pk is not None and pk not in name})
+    for start in range(0, len(elsewhere), 500):  # the bound-parameter limits
+        for pk, slot_id, aisle in session.execute(
+            select(Slot.id, Slot.slot_id, Slot.aisle_id).where(Slot.id.in_(elsewhere[start : start + 500]))
+        ):
+            name[pk] = (slot_id, aisle)
+
+    def slot_of(pk: int | None) -> str | None:
+        return None if pk is None else name[pk][0]
+
+    positions = [
+        {
+            "item_id": item_id,
+            "position_m": [x, y, z],
+            "sigma_m": [sx, sy, sz],
+            "slot_id": slot_of(found),
+            "assigned_slot_id": slot_of(planned),
+            "most_probable_slot_id": slot_of(probable),
+            "status": status,
+            "p_assigned": p,
+        }
+        for item_id, x, y, z, sx, sy, sz, found, planned, probable, status, p in rows
+    ]
+    other = {name[pk][0]: name[pk][1] for pk in elsewhere}
+    # the coverage states cover every item assigned here: those without a row above were never located
     states = item_states(session, get_settings(), slot_pks=slot_pks)
+    with_position = {row["item_id"] for row in positions}
+    never_located = [
+        {"item_id": state["item_id"], "assigned_slot_id": state["assigned_slot_id"]}
+        for state in states.values()
+        if state["item_id"] not in with_position
+    ]
     coverage = {state["item_id"]: state for state in states.values()}
     return AisleContents(aisle_id, slots, positions, never_located, other, coverage)
 
