@@ -45,18 +45,19 @@ lint:
 	$(BIN)/lint-imports
 
 # Both passes spread their test files over the machine's cores (pytest-xdist): a file's tests stay on
-# one worker, so its module fixtures (a demo server, a simulated pass) are built once.
+# one worker, so its module fixtures (a demo server, a simulated pass) are built once. The slowest
+# tests are listed at the end of each pass, to see where the time goes.
 XDIST ?= -n auto --dist loadfile
 
 test-sqlite:
-	$(BIN)/python -m pytest --backend sqlite $(XDIST)
+	$(BIN)/python -m pytest --backend sqlite $(XDIST) --durations=15
 
 # The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass;
 # so do the console's browser tests (they drive one demo server, which runs on SQLite).
 PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin tests/console
 
 test-postgres:
-	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql $(XDIST) $(foreach d,$(PURE_SUITES),--ignore=$(d))
+	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql $(XDIST) --durations=15 $(foreach d,$(PURE_SUITES),--ignore=$(d))
 
 # An empty database of each kind upgraded to head, then `alembic check`: the models and the
 # migrations must agree exactly.
