@@ -21,9 +21,11 @@ TOLERANCE_M = 0.02  # noiseless but 12-bit phase: the recovered error is ~1e-5 m
 
 
 def _core_commands() -> set[str]:
+    import click
     from shelfscan.cli.main import cli
 
-    return set(cli.commands)
+    # the names the group offers, whether it has loaded their modules yet or not
+    return set(cli.list_commands(click.Context(cli)))
 
 
 @pytest.mark.skipif(
