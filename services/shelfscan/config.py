@@ -58,6 +58,10 @@ class Settings(BaseSettings):
     #: Attempts before a job is moved to ``failed``; the wait before retry n is backoff * 2**(n-1).
     job_max_attempts: int = 3
     job_backoff_s: float = 5.0
+    #: A localization splits a pass into shards, one child job each, that any worker may take:
+    #: one per aisle of the layout, and tags outside any aisle in shards of at most this many
+    #: tags (an item's tags never split). 0 localizes the pass as one job.
+    localize_shard_tags: int = Field(2000, ge=0)
     #: Extra job kinds: import paths of modules that define ``JOB_KINDS = {kind: handler}``.
     job_kind_modules: list[str] = []
     #: Estimates of an item older than this before its newest one are not fused into its position.

@@ -6,7 +6,7 @@ retried or re-run job leaves exactly one result per (pass, plugin, tag) and (pas
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from datetime import datetime
 
 import numpy as np
@@ -17,6 +17,9 @@ from shelfscan.estimates.models import ItemEstimate as ItemRow
 from shelfscan.estimates.models import TagEstimate as TagRow
 from shelfscan.localize.api import ItemEstimate, TagEstimate
 from shelfscan.sites.models import Item
+
+#: keys per ``IN (...)`` list: below SQLite's bound-parameter limit
+_BATCH = 5_000
 
 
 def replace_results(
@@ -32,14 +35,37 @@ def replace_results(
     tag_observed_at: Mapping[str, datetime] | None = None,
     item_observed_at: Mapping[str, datetime] | None = None,
     item_tags_used: Mapping[str, int] | None = None,
+    only_epcs: Collection[str] | None = None,
+    only_items: Collection[str] | None = None,
 ) -> tuple[int, int]:
     """Replace ``plugin``'s estimates for the pass; return (tags stored, items stored).
+
+    With ``only_epcs`` and ``only_items`` (one shard of a pass), only the rows of those tags and
+    items are replaced; the rest of the pass's rows stay.
 
     Items not in the layout cannot be stored as item estimates (they have no row); their tags are
     still stored.
     """
-    session.execute(delete(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == plugin))
-    session.execute(delete(ItemRow).where(ItemRow.pass_pk == pass_pk, ItemRow.plugin == plugin))
+    if only_epcs is None and only_items is None:
+        session.execute(delete(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == plugin))
+        session.execute(delete(ItemRow).where(ItemRow.pass_pk == pass_pk, ItemRow.plugin == plugin))
+    else:
+        epcs, item_ids = sorted(only_epcs or ()), sorted(only_items or ())
+        for start in range(0, len(epcs), _BATCH):
+            session.execute(
+                delete(TagRow).where(
+                    TagRow.pass_pk == pass_pk,
+                    TagRow.plugin == plugin,
+                    TagRow.epc.in_(epcs[start : start + _BATCH]),
+                )
+            )
+        for start in range(0, len(item_ids), _BATCH):
+            keys = select(Item.id).where(Item.item_id.in_(item_ids[start : start + _BATCH]))
+            session.execute(
+                delete(ItemRow).where(
+                    ItemRow.pass_pk == pass_pk, ItemRow.plugin == plugin, ItemRow.item_pk.in_(keys)
+                )
+            )
     common = {
         "pass_pk": pass_pk,
         "job_pk": job_pk,

@@ -1,5 +1,6 @@
 """The built-in job kinds, each a flow: ``localize`` (a plugin on a pass, then the items' current
-positions) and ``nightly``. Workers get them, with any configured extra kinds, from :func:`job_kinds`.
+positions; split into ``localize_shard`` children, see :mod:`shelfscan.flows.localize_shards`)
+and ``nightly``. Workers get them, with any configured extra kinds, from :func:`job_kinds`.
 """
 
 from __future__ import annotations
@@ -11,14 +12,17 @@ from sqlalchemy import Engine, select
 from shelfscan.config import Settings
 from shelfscan.db.engine import session_scope
 from shelfscan.errors import NotFoundError
+from shelfscan.flows import localize_shards
 from shelfscan.flows.localize_pass import run_localization
 from shelfscan.flows.nightly import run_nightly as nightly
 from shelfscan.jobs.kinds import Handler, load_kinds, plain_result
-from shelfscan.jobs.queue import ClaimedJob
+from shelfscan.jobs.queue import ClaimedJob, Recorded
 from shelfscan.passes.models import Pass
 
 
-def run_localize(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str, Any]:
+def run_localize(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str, Any] | Recorded:
+    if settings.localize_shard_tags > 0:
+        return localize_shards.run_parent(engine, job, settings)
     with session_scope(engine) as session:
         pass_id = session.scalar(select(Pass.pass_id).where(Pass.id == job.pass_pk))
     if pass_id is None:
@@ -39,7 +43,11 @@ def run_nightly(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str
     )
 
 
-BUILTIN: dict[str, Handler] = {"localize": run_localize, "nightly": run_nightly}
+BUILTIN: dict[str, Handler] = {
+    "localize": run_localize,
+    localize_shards.SHARD_KIND: localize_shards.run_shard,
+    "nightly": run_nightly,
+}
 
 
 def job_kinds(settings: Settings) -> dict[str, Handler]:

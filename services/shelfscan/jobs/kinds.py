@@ -17,9 +17,10 @@ from sqlalchemy import Engine
 
 from shelfscan.config import Settings
 from shelfscan.errors import InputError
-from shelfscan.jobs.queue import ClaimedJob
+from shelfscan.jobs.queue import ClaimedJob, Recorded
 
-Handler = Callable[[Engine, ClaimedJob, Settings], dict[str, Any]]
+#: returns the job's result, or :class:`~shelfscan.jobs.queue.Recorded` when it stored its outcome itself
+Handler = Callable[[Engine, ClaimedJob, Settings], "dict[str, Any] | Recorded"]
 
 
 def plain_result(result: Any) -> dict[str, Any]:

@@ -9,7 +9,10 @@ from sqlalchemy.orm import Mapped, mapped_column
 
 from shelfscan.db.base import Base, JsonType, UtcDateTime, utcnow
 
-JOB_STATES = ("queued", "running", "succeeded", "failed")
+#: ``waiting``: a parent job whose children are not all finished; the last child to finish queues it again
+JOB_STATES = ("queued", "running", "waiting", "succeeded", "failed")
+#: states a job never leaves
+FINAL_JOB_STATES = ("succeeded", "failed")
 
 
 class Job(Base):
@@ -18,6 +21,8 @@ class Job(Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     kind: Mapped[str] = mapped_column(String(32), default="localize")
+    #: the job this one is a part of (a shard of a sharded localization); deleted with it
+    parent_pk: Mapped[int | None] = mapped_column(ForeignKey("jobs.id", ondelete="CASCADE"), index=True)
     pass_pk: Mapped[int | None] = mapped_column(ForeignKey("passes.id", ondelete="CASCADE"), index=True)
     plugin: Mapped[str | None] = mapped_column(String(64))
     params: Mapped[dict] = mapped_column(JsonType, default=dict)
@@ -32,3 +37,5 @@ class Job(Base):
     finished_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     error: Mapped[str | None] = mapped_column(Text)
     result: Mapped[dict | None] = mapped_column(JsonType)
+    #: what a parent computed once for all its children (a pass's calibration and sweeps); not shown
+    context: Mapped[dict | None] = mapped_column(JsonType)

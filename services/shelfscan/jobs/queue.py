@@ -8,6 +8,12 @@ its lease and makes claiming safe on SQLite too, where ``FOR UPDATE`` does not e
 
 Lease times come from the workers' clocks: hosts must keep time (NTP) to within a small fraction
 of ``job_lease_s``.
+
+A job may have children (``parent_pk``): a parent that has queued its parts calls
+:func:`wait_for_children` and leaves the queue as ``waiting``; the transaction that brings its last
+child to a final state (succeeded, or failed for good) queues the parent again, which then runs its
+last step once. Both sides lock the parent's row first, so on PostgreSQL two children finishing at
+once, or a child finishing while its parent goes to wait, cannot both miss the wake-up.
 """
 
 from __future__ import annotations
@@ -21,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.db.base import utcnow
 from shelfscan.db.engine import session_scope
-from shelfscan.jobs.models import Job
+from shelfscan.jobs.models import FINAL_JOB_STATES, Job
 from shelfscan.jobs.service import create_job
 
 
@@ -36,6 +42,18 @@ class ClaimedJob:
     params: dict[str, Any]
     attempts: int
     max_attempts: int
+    #: the worker holding the lease (what a handler recording its own outcome must name)
+    owner: str = ""
+    parent_pk: int | None = None
+
+
+@dataclass(frozen=True)
+class Recorded:
+    """What a handler returns when it recorded its job's outcome itself, in the transaction of its
+    work (:func:`succeed_in`, :func:`wait_for_children`): the worker then records nothing more.
+    ``kept`` is False when the lease had been taken over and the work was rolled back."""
+
+    kept: bool
 
 
 def enqueue(
@@ -47,12 +65,16 @@ def enqueue(
     params: dict[str, Any] | None = None,
     max_attempts: int = 3,
     run_after: datetime | None = None,
+    parent_pk: int | None = None,
 ) -> Job:
     job = create_job(
         session, pass_pk=pass_pk, plugin=plugin, params=params or {}, kind=kind, max_attempts=max_attempts
     )
     if run_after is not None:
         job.run_after = run_after
+    if parent_pk is not None:
+        job.parent_pk = parent_pk
+        session.flush()
     return job
 
 
@@ -63,14 +85,24 @@ def _runnable(now: datetime):  # type: ignore[no-untyped-def]
     )
 
 
-def claim(engine: Engine, owner: str, lease_s: float, *, kinds: list[str] | None = None) -> ClaimedJob | None:
-    """Take the next runnable job for ``owner``, or None when there is nothing to do."""
+def claim(
+    engine: Engine,
+    owner: str,
+    lease_s: float,
+    *,
+    kinds: list[str] | None = None,
+    parent_pk: int | None = None,
+) -> ClaimedJob | None:
+    """Take the next runnable job for ``owner`` (of ``kinds``; with ``parent_pk``, only that job's
+    children), or None when there is nothing to do."""
     while True:
         now = utcnow()
         with session_scope(engine) as session:
             query = select(Job).where(_runnable(now)).order_by(Job.run_after, Job.id).limit(1)
             if kinds is not None:
                 query = query.where(Job.kind.in_(kinds))
+            if parent_pk is not None:
+                query = query.where(Job.parent_pk == parent_pk)
             job = session.scalars(query.with_for_update(skip_locked=True)).first()
             if job is None:
                 return None
@@ -88,6 +120,7 @@ def claim(engine: Engine, owner: str, lease_s: float, *, kinds: list[str] | None
                         f"of {job.max_attempts}",
                     )
                 )
+                _wake_parent(session, job.parent_pk)
                 continue
             claimed = ClaimedJob(
                 id=job.id,
@@ -97,6 +130,8 @@ def claim(engine: Engine, owner: str, lease_s: float, *, kinds: list[str] | None
                 params=dict(job.params or {}),
                 attempts=job.attempts + 1,
                 max_attempts=job.max_attempts,
+                owner=owner,
+                parent_pk=job.parent_pk,
             )
             won = session.execute(
                 update(Job)
@@ -131,19 +166,84 @@ def renew(engine: Engine, job_id: int, owner: str, lease_s: float) -> bool:
 
 def succeed(engine: Engine, job_id: int, owner: str, result: dict[str, Any]) -> bool:
     with session_scope(engine) as session:
-        return (
-            session.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
-                .values(
-                    state="succeeded",
-                    finished_at=utcnow(),
-                    result=result,
-                    lease_owner=None,
-                    lease_expires_at=None,
-                )
-            ).rowcount
-            == 1
+        return succeed_in(session, job_id, owner, result)
+
+
+def succeed_in(session: Session, job_id: int, owner: str, result: dict[str, Any]) -> bool:
+    """Mark the job succeeded inside the caller's transaction, so that its results and its
+    completion commit together (or not at all: False when ``owner`` no longer holds it, and the
+    caller must roll back)."""
+    parent_pk = session.scalar(select(Job.parent_pk).where(Job.id == job_id))
+    if parent_pk is not None:
+        _lock(session, parent_pk)
+    won = (
+        session.execute(
+            update(Job)
+            .where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
+            .values(
+                state="succeeded",
+                finished_at=utcnow(),
+                result=result,
+                lease_owner=None,
+                lease_expires_at=None,
+            )
+            .execution_options(synchronize_session=False)
+        ).rowcount
+        == 1
+    )
+    if won:
+        _wake_parent(session, parent_pk)
+    return won
+
+
+def wait_for_children(session: Session, job: ClaimedJob, result: dict[str, Any]) -> bool:
+    """Park the running ``job`` as ``waiting`` (``result`` shown meanwhile) until its last child
+    finishes; at once back to ``queued`` when none is left unfinished. Waiting gives its attempt
+    back: only runs of the job's own steps count against ``max_attempts``. False when the job was
+    no longer ``job.owner``'s (the caller must roll back)."""
+    _lock(session, job.id)
+    won = (
+        session.execute(
+            update(Job)
+            .where(Job.id == job.id, Job.state == "running", Job.lease_owner == job.owner)
+            .values(
+                state="waiting",
+                attempts=job.attempts - 1,
+                result=result,
+                lease_owner=None,
+                lease_expires_at=None,
+            )
+            .execution_options(synchronize_session=False)
+        ).rowcount
+        == 1
+    )
+    if won:
+        _wake(session, job.id)
+    return won
+
+
+def _lock(session: Session, job_id: int) -> None:
+    """Hold the job's row until the transaction ends (PostgreSQL; SQLite serializes writers anyway)."""
+    session.execute(select(Job.id).where(Job.id == job_id).with_for_update())
+
+
+def _wake_parent(session: Session, parent_pk: int | None) -> None:
+    if parent_pk is not None:
+        _lock(session, parent_pk)
+        _wake(session, parent_pk)
+
+
+def _wake(session: Session, parent_pk: int) -> None:
+    """Queue the waiting ``parent_pk`` again when none of its children is left unfinished."""
+    unfinished = session.scalar(
+        select(Job.id).where(Job.parent_pk == parent_pk, Job.state.not_in(FINAL_JOB_STATES)).limit(1)
+    )
+    if unfinished is None:
+        session.execute(
+            update(Job)
+            .where(Job.id == parent_pk, Job.state == "waiting")
+            .values(state="queued", run_after=utcnow())
+            .execution_options(synchronize_session=False)
         )
 
 
@@ -167,9 +267,13 @@ def fail(
             state="queued", run_after=now + timedelta(seconds=retry_delay_s(job.attempts, backoff_s))
         )
     with session_scope(engine) as session:
+        if final and job.parent_pk is not None:
+            _lock(session, job.parent_pk)
         changed = session.execute(
             update(Job)
             .where(Job.id == job.id, Job.state == "running", Job.lease_owner == owner)
             .values(**values)
         ).rowcount
+        if changed == 1 and final:
+            _wake_parent(session, job.parent_pk)
     return values["state"] if changed == 1 else None

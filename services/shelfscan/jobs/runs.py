@@ -7,13 +7,14 @@ from typing import Any
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from shelfscan.db.base import utcnow
 from shelfscan.errors import InputError, NotFoundError
-from shelfscan.jobs.models import JOB_STATES, Job
+from shelfscan.jobs.models import FINAL_JOB_STATES, JOB_STATES, Job
 from shelfscan.jobs.queue import enqueue
 from shelfscan.passes.models import Pass
 
 
-def job_json(job: Job, pass_id: str | None = None) -> dict[str, Any]:
+def job_json(job: Job, pass_id: str | None = None, progress: dict[str, Any] | None = None) -> dict[str, Any]:
     iso = lambda v: None if v is None else v.isoformat()
     duration_s = None
     if job.started_at and job.finished_at:
@@ -21,6 +22,7 @@ def job_json(job: Job, pass_id: str | None = None) -> dict[str, Any]:
     return {
         "job_id": job.id,
         "kind": job.kind,
+        "parent_job_id": job.parent_pk,
         "pass_id": pass_id,
         "plugin": job.plugin,
         "params": job.params,
@@ -36,7 +38,48 @@ def job_json(job: Job, pass_id: str | None = None) -> dict[str, Any]:
         "lease_expires_at": iso(job.lease_expires_at),
         "error": job.error,
         "result": job.result,
+        "progress": progress,
     }
+
+
+def progress_of(session: Session, jobs: list[Job]) -> dict[int, dict[str, Any]]:
+    """Progress of the jobs among ``jobs`` that have children (a sharded localization): shards
+    done / total, reads done / total, reads per second over the wall time since the first shard
+    started, and the time left at that rate."""
+    parents = {j.id: j for j in jobs if (j.result or {}).get("shards_total") is not None}
+    if not parents:
+        return {}
+    rows = session.execute(
+        select(Job.parent_pk, Job.state, Job.result, Job.started_at, Job.finished_at).where(
+            Job.parent_pk.in_(sorted(parents))
+        )
+    ).all()
+    out: dict[int, dict[str, Any]] = {}
+    now = utcnow()
+    for parent_id, parent in parents.items():
+        children = [r for r in rows if r.parent_pk == parent_id]
+        done = [r for r in children if r.state == "succeeded"]
+        reads_total = int((parent.result or {}).get("reads_total") or 0)
+        reads_done = sum(int((r.result or {}).get("reads", 0)) for r in done)
+        started = [r.started_at for r in children if r.started_at is not None]
+        unfinished = any(r.state not in FINAL_JOB_STATES for r in children)
+        finished = [r.finished_at for r in done if r.finished_at is not None]
+        end = now if unfinished or not finished else max(finished)
+        elapsed_s = (end - min(started)).total_seconds() if started else 0.0
+        rate = reads_done / elapsed_s if elapsed_s > 0 and reads_done else None
+        out[parent_id] = {
+            "shards_total": len(children),
+            "shards_done": len(done),
+            "shards_running": sum(1 for r in children if r.state == "running"),
+            "shards_failed": sum(1 for r in children if r.state == "failed"),
+            "reads_total": reads_total,
+            "reads_done": reads_done,
+            "reads_per_s": None if rate is None else round(rate, 1),
+            "eta_s": 0.0
+            if reads_done >= reads_total and not unfinished
+            else (None if rate is None else round((reads_total - reads_done) / rate, 1)),
+        }
+    return out
 
 
 def get_job_json(session: Session, job_id: int) -> dict[str, Any]:
@@ -45,7 +88,7 @@ def get_job_json(session: Session, job_id: int) -> dict[str, Any]:
     ).first()
     if row is None:
         raise NotFoundError(f"job {job_id} does not exist")
-    return job_json(row[0], row[1])
+    return job_json(row[0], row[1], progress_of(session, [row[0]]).get(job_id))
 
 
 def list_jobs(
@@ -66,8 +109,9 @@ def list_jobs(
         query = query.where(Pass.pass_id == pass_id)
     if kind is not None:
         query = query.where(Job.kind == kind)
-    rows = session.execute(query.order_by(Job.id.desc()).limit(limit).offset(offset))
-    return [job_json(job, p) for job, p in rows]
+    rows = session.execute(query.order_by(Job.id.desc()).limit(limit).offset(offset)).all()
+    progress = progress_of(session, [job for job, _ in rows])
+    return [job_json(job, p, progress.get(job.id)) for job, p in rows]
 
 
 def start_localization(

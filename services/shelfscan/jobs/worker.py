@@ -61,6 +61,8 @@ class Worker:
     kinds: dict[str, Handler] | None = None
     #: called between jobs (the service passes the nightly scheduler)
     tick: Callable[[Engine, Settings], object] | None = None
+    #: only the children of this job (``shelfscan localize`` working through its own shards)
+    parent_pk: int | None = None
 
     def __post_init__(self) -> None:
         if self.kinds is None:
@@ -89,7 +91,13 @@ class Worker:
 
     def run_one(self) -> bool:
         """Claim and run one job; False when there was none."""
-        job = queue.claim(self.engine, self.name, self.settings.job_lease_s, kinds=sorted(self.kinds or {}))
+        job = queue.claim(
+            self.engine,
+            self.name,
+            self.settings.job_lease_s,
+            kinds=sorted(self.kinds or {}),
+            parent_pk=self.parent_pk,
+        )
         if job is None:
             return False
         context = {"job_id": job.id, "kind": job.kind, "attempt": job.attempts, "worker": self.name}
@@ -122,7 +130,10 @@ class Worker:
         heartbeat.stopped.set()
         heartbeat.join()
         timer.stop()
-        kept = queue.succeed(self.engine, job.id, self.name, result)
+        if isinstance(result, queue.Recorded):  # the handler recorded its outcome with its work
+            kept = result.kept
+        else:
+            kept = queue.succeed(self.engine, job.id, self.name, result)
         JOBS_FINISHED.labels(kind=job.kind, state="succeeded" if kept else "lost").inc()
         if kept:
             log.info("job succeeded", extra=context)

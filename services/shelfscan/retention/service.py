@@ -21,7 +21,7 @@ from shelfscan.jobs.models import Job
 from shelfscan.passes.models import Pass, Read
 
 #: Jobs in these states may still be reading a pass's reads, so that pass waits for the next prune.
-ACTIVE_JOB_STATES = ("queued", "running")
+ACTIVE_JOB_STATES = ("queued", "running", "waiting")
 
 
 @dataclass

@@ -59,7 +59,7 @@ def metrics(engine: EngineDep) -> PlainTextResponse:
             counts = dict(
                 connection.execute(
                     select(Job.state, func.count())
-                    .where(Job.state.in_(("queued", "running")))
+                    .where(Job.state.in_(("queued", "running", "waiting")))
                     .group_by(Job.state)
                 ).all()
             )
@@ -67,6 +67,6 @@ def metrics(engine: EngineDep) -> PlainTextResponse:
         DATABASE_UP.labels().set(0)
     else:
         DATABASE_UP.labels().set(1)
-        for state in ("queued", "running"):
+        for state in ("queued", "running", "waiting"):
             JOBS_IN_QUEUE.labels(state=state).set(counts.get(state, 0))
     return PlainTextResponse(render(), media_type="text/plain; version=0.0.4; charset=utf-8")

@@ -22,7 +22,7 @@ class LocalizeRequest(BaseModel):
 @router.get("", dependencies=[ReadOrIngestAccess])
 def list_jobs(
     session: SessionDep,
-    state: Literal["queued", "running", "succeeded", "failed"] | None = None,
+    state: Literal["queued", "running", "waiting", "succeeded", "failed"] | None = None,
     pass_id: str | None = None,
     kind: str | None = None,
     limit: int = Query(100, ge=1, le=1000),
@@ -33,7 +33,8 @@ def list_jobs(
 
 @router.get("/{job_id}", dependencies=[ReadOrIngestAccess])
 def show_job(job_id: RowId, session: SessionDep) -> dict[str, Any]:
-    """State, attempts, timings, error and result of one job."""
+    """State, attempts, timings, error and result of one job; for a sharded localization also its
+    ``progress``: shards done / total, reads done / total, reads per second and the ETA."""
     return runs.get_job_json(session, job_id)
 
 

@@ -1,0 +1,369 @@
+"""The flow "localize a stored pass" split into shards, so that any number of workers share a night.
+
+A localization is one parent job (kind ``localize``) and one child job per shard (kind
+``localize_shard``):
+
+1. **plan** (the parent, once): load the pass, calibrate it (stored, as for an unsharded run), find
+   the sweeps of the whole trajectory, and split its tags into shards - one per aisle of the
+   layout, and the tags outside any aisle in shards of at most ``localize_shard_tags`` tags (an
+   item's tags never split). The calibration and the sweeps go into the parent's ``context``,
+   and the children are queued in the transaction that parks the parent as ``waiting``.
+2. **shard** (a child, on any worker): load only its tags' reads (and the reference tags'),
+   localize them with the shared calibration and sweeps and the pass's slots, and write its
+   estimates in the transaction that marks it succeeded: exactly once, whoever ran it before.
+3. **finish** (the parent again, queued by its last child): drop the estimates an earlier run of
+   the same plugins left, then the steps that need every estimate of the pass - the error-model
+   fit, the positions refresh, the slot coverage - once, in the transaction that completes it.
+
+A shard sees exactly what the unsharded run gives the plugins for its tags (its groups, the same
+calibration, sweeps, slots, surfaces and reference tags), so sharding changes no estimate.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, replace
+from typing import Any
+
+import numpy as np
+from sqlalchemy import Engine, delete, or_, select
+from sqlalchemy.orm import Session
+
+from shelfscan.config import Settings
+from shelfscan.coverage.service import store_pass_coverage
+from shelfscan.errors import ConflictError, InputError, NotFoundError
+from shelfscan.estimates.models import ItemEstimate as ItemRow
+from shelfscan.estimates.models import TagEstimate as TagRow
+from shelfscan.estimates.service import replace_results
+from shelfscan.flows.calibrate_pass import calibrate_stored_pass
+from shelfscan.flows.localize_pass import _last_read_times
+from shelfscan.inventory.pass_error_models import fit_pass_error_models
+from shelfscan.inventory.positions import refresh_positions
+from shelfscan.jobs import queue
+from shelfscan.jobs.kinds import plain_result
+from shelfscan.jobs.models import Job
+from shelfscan.localize.api import PassData
+from shelfscan.localize.calibration import summary
+from shelfscan.localize.prepare import build_pass_data, layout_slots
+from shelfscan.localize.registry import PluginRegistry
+from shelfscan.localize.runner import localize_pass_data
+from shelfscan.localize.shared_context import decode_context, encode_context
+from shelfscan.passes.models import Pass
+from shelfscan.passes.reads import load_reads
+from shelfscan.sites.export import layout_dict
+from shelfscan.sites.models import Slot
+
+SHARD_KIND = "localize_shard"
+
+
+@dataclass(frozen=True)
+class Shard:
+    """A part of a pass: its name (``aisle A01``, ``tags 3``), its tags and how many reads they have."""
+
+    name: str
+    epcs: tuple[str, ...]
+    reads: int
+
+
+def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int) -> list[Shard]:
+    """Split the pass's tags (reference tags aside) into shards: one per aisle of the layout, in
+    aisle order, then the rest (tags of items without an aisle, tags not in the layout) in shards
+    of at most ``max_tags`` tags, never splitting an item's tags, in EPC order."""
+    aisle_of_slot = {s.slot_id: s.aisle_id for s in data.slots}
+    by_aisle: dict[str, list[str]] = {}
+    units: dict[str, list[str]] = {}  # item id (or bare EPC) -> EPCs, for the tags outside any aisle
+    for epc in data.epcs():
+        item_id = data.tag_items.get(epc)
+        item = data.items.get(item_id) if item_id is not None else None
+        aisle = aisle_of_slot.get(item.slot_id) if item is not None and item.slot_id is not None else None
+        if aisle is not None:
+            by_aisle.setdefault(aisle, []).append(epc)
+        else:
+            units.setdefault(item_id if item_id is not None else f"epc:{epc}", []).append(epc)
+    shards = [
+        Shard(f"aisle {aisle}", tuple(epcs), sum(reads_per_epc.get(e, 0) for e in epcs))
+        for aisle, epcs in sorted(by_aisle.items())
+    ]
+    chunk: list[str] = []
+    for _, epcs in sorted(units.items(), key=lambda kv: kv[1][0]):
+        if chunk and len(chunk) + len(epcs) > max_tags:
+            shards.append(_tags_shard(len(shards) + 1, chunk, reads_per_epc))
+            chunk = []
+        chunk.extend(epcs)
+    if chunk:
+        shards.append(_tags_shard(len(shards) + 1, chunk, reads_per_epc))
+    return shards
+
+
+def _tags_shard(number: int, epcs: list[str], reads_per_epc: Mapping[str, int]) -> Shard:
+    return Shard(f"tags {number}", tuple(epcs), sum(reads_per_epc.get(e, 0) for e in epcs))
+
+
+def _pass_of(session: Session, pass_pk: int | None, job_id: int) -> Pass:
+    stored = session.get(Pass, pass_pk) if pass_pk is not None else None
+    if stored is None:
+        raise NotFoundError(f"job {job_id}: pass {pass_pk} no longer exists")
+    if stored.reads_pruned_at is not None:
+        raise InputError(
+            f"pass {stored.pass_id!r}: its raw reads were pruned on {stored.reads_pruned_at:%Y-%m-%d}; it cannot be localized again"
+        )
+    return stored
+
+
+def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[list[int], dict[str, Any]]:
+    """Calibrate the parent's pass once, split it into shards and queue them as ``parent``'s
+    children; the parent is parked as ``waiting`` in the same transaction unless it is run inline
+    (``parent.owner`` empty: ``shelfscan localize``). Returns the children's ids and the parent's
+    result meanwhile."""
+    with Session(engine) as session:
+        stored = _pass_of(session, parent.pass_pk, parent.id)
+        pass_pk, pass_id, robot_id = stored.id, stored.pass_id, stored.robot_id
+    reads = load_reads(engine, pass_pk)
+    with Session(engine) as session:
+        layout = layout_dict(session, epcs=set(reads["epc"].tolist()))
+    data = calibrate_stored_pass(engine, pass_pk, build_pass_data(pass_id, reads, layout, robot_id=robot_id))
+    epcs, counts = np.unique(reads["epc"], return_counts=True)
+    shards = plan_shards(
+        data, dict(zip(epcs.tolist(), counts.tolist(), strict=True)), settings.localize_shard_tags or 1
+    )
+    del reads
+    context = {
+        **encode_context(data.calibration, data.sweeps),
+        "slot_aisles": sorted({s.aisle_id for s in data.slots if s.aisle_id is not None}),
+        "slot_ids": sorted(s.slot_id for s in data.slots if s.aisle_id is None),
+    }
+    waiting = {
+        "pass_id": pass_id,
+        "shards_total": len(shards),
+        "reads_total": sum(s.reads for s in shards),
+        "calibration": summary(data.calibration) if data.calibration is not None else None,
+    }
+    with Session(engine) as session, session.begin():
+        job = session.get(Job, parent.id)
+        assert job is not None
+        job.context = context
+        children = [
+            queue.enqueue(
+                session,
+                SHARD_KIND,
+                pass_pk=pass_pk,
+                plugin=parent.plugin,
+                params={"shard": s.name, "epcs": list(s.epcs), "reads": s.reads},
+                max_attempts=parent.max_attempts,
+                parent_pk=parent.id,
+            ).id
+            for s in shards
+        ]
+        if parent.owner and not queue.wait_for_children(session, parent, waiting):
+            session.rollback()
+            return [], waiting
+    return children, waiting
+
+
+def run_shard(
+    engine: Engine,
+    job: queue.ClaimedJob,
+    settings: Settings,
+    registry: PluginRegistry | None = None,
+) -> queue.Recorded:
+    """Localize one shard and store its estimates in the transaction that completes it."""
+    started = time.process_time()
+    with Session(engine) as session:
+        stored = _pass_of(session, job.pass_pk, job.id)
+        pass_pk, pass_id, robot_id = stored.id, stored.pass_id, stored.robot_id
+        parent = session.get(Job, job.parent_pk) if job.parent_pk is not None else None
+        if parent is None or parent.context is None:
+            raise NotFoundError(f"job {job.id}: its parent job {job.parent_pk} has no shared context")
+        plugin, params, context = parent.plugin or "auto", dict(parent.params or {}), parent.context
+        epcs = list(job.params["epcs"])
+        layout = layout_dict(session, epcs=epcs)
+        slots = _pass_slots(session, context["slot_aisles"], context["slot_ids"])
+    calibration, sweeps = decode_context(context)
+    references = [str(r["epc"]).upper() for r in layout.get("reference_tags", [])]
+    reads = load_reads(engine, pass_pk, [*epcs, *references])
+    data = build_pass_data(
+        pass_id, reads, layout, sweeps=sweeps, epcs=epcs, robot_id=robot_id, calibration=calibration
+    )
+    data = replace(data, slots=slots)
+    outcome = localize_pass_data(data, plugin, params or None, registry=registry, progress=_quiet)
+    last_read = _last_read_times(reads)
+    shard_items = sorted(set(data.tag_items.values()))
+    result = plain_result(
+        {
+            "shard": job.params.get("shard"),
+            **outcome.summary(),
+            # the shard's own reads (what progress counts); the reference tags' come on top
+            "reads": int(job.params.get("reads", 0)),
+            "reads_loaded": int(reads["t_s"].size),
+            "cpu_s": round(time.process_time() - started, 3),
+            "worker": job.owner,
+        }
+    )
+    try:
+        with Session(engine) as session, session.begin():
+            _store(session, pass_pk, job.parent_pk, data, outcome.runs, last_read, epcs, shard_items)
+            if not queue.succeed_in(session, job.id, job.owner, result):
+                raise _LeaseLost
+    except _LeaseLost:
+        return queue.Recorded(kept=False)
+    return queue.Recorded(kept=True)
+
+
+class _LeaseLost(Exception):
+    """Rolls a shard's writes back: another worker holds it now and records it."""
+
+
+def _quiet(done: int, total: int) -> None:
+    """A shard's plugins report to no bar: the parent's progress counts whole shards."""
+
+
+def _pass_slots(session: Session, aisles: list[str], slot_ids: list[str]) -> tuple:
+    """The slots the unsharded pass gives its plugins: those of its aisles and its items' own."""
+    query = select(Slot).where(or_(Slot.aisle_id.in_(aisles), Slot.slot_id.in_(slot_ids)))
+    rows = [
+        {
+            "slot_id": s.slot_id,
+            "aisle_id": s.aisle_id,
+            "min_m": [s.min_x_m, s.min_y_m, s.min_z_m],
+            "max_m": [s.max_x_m, s.max_y_m, s.max_z_m],
+        }
+        for s in session.scalars(query)
+    ]
+    return layout_slots({"slots": rows})
+
+
+def _store(
+    session: Session,
+    pass_pk: int,
+    run_pk: int | None,
+    data: PassData,
+    runs: Iterable[Any],
+    last_read: Mapping[str, Any],
+    epcs: list[str],
+    item_ids: list[str],
+) -> None:
+    item_epcs: dict[str, list[str]] = {}
+    for epc, item_id in data.tag_items.items():
+        item_epcs.setdefault(item_id, []).append(epc)
+    for run in runs:
+        located = {t.epc for t in run.result.tags}
+        replace_results(
+            session,
+            pass_pk=pass_pk,
+            plugin=run.plugin.name,
+            plugin_version=run.plugin.version,
+            params_hash=run.params_hash,
+            tags=run.result.tags,
+            items=run.result.items,
+            job_pk=run_pk,
+            tag_observed_at={e: last_read[e] for e in located},
+            item_observed_at={
+                it.item_id: max(last_read[e] for e in item_epcs[it.item_id] if e in last_read)
+                for it in run.result.items
+                if it.item_id in item_epcs
+            },
+            item_tags_used={
+                it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
+            },
+            only_epcs=epcs,
+            only_items=item_ids,
+        )
+
+
+def finish(session: Session, parent: queue.ClaimedJob, settings: Settings) -> dict[str, Any]:
+    """The per-pass steps after every shard, in the caller's transaction; returns the run's result.
+
+    A shard that failed for good fails the run (a new run localizes the pass again)."""
+    children = session.scalars(select(Job).where(Job.parent_pk == parent.id).order_by(Job.id)).all()
+    failed = [c for c in children if c.state == "failed"]
+    if failed:
+        raise ConflictError(
+            f"{len(failed)} of {len(children)} shard(s) failed; "
+            f"{failed[0].params.get('shard')} (job {failed[0].id}): {failed[0].error}"
+        )
+    stored = _pass_of(session, parent.pass_pk, parent.id)
+    merged = merge_results([c.result or {} for c in children])
+    ran = sorted(merged["plugins"])
+    # an earlier run of the same plugins: replaced, as an unsharded run replaces all their rows
+    for row in (TagRow, ItemRow):
+        session.execute(
+            delete(row).where(
+                row.pass_pk == stored.id,
+                row.plugin.in_(ran),
+                or_(row.job_pk.is_(None), row.job_pk != parent.id),
+            )
+        )
+    error_models = fit_pass_error_models(session, stored.id)
+    items_positioned = refresh_positions(session, pass_pk=stored.id)
+    coverage = store_pass_coverage(session, stored.id, settings)
+    waiting = session.scalar(select(Job.result).where(Job.id == parent.id)) or {}
+    return plain_result(
+        {
+            "pass_id": stored.pass_id,
+            **merged,
+            "items_positioned": items_positioned,
+            "error_models": {
+                subject: {plugin: model.as_dict() for plugin, model in models.items()}
+                for subject, models in error_models.items()
+            },
+            "calibration": waiting.get("calibration"),
+            "coverage": coverage,
+            "shards_total": len(children),
+            "reads_total": waiting.get("reads_total"),
+            # CPU of the shards, summed over the workers that ran them
+            "shards_cpu_s": round(sum(float((c.result or {}).get("cpu_s", 0.0)) for c in children), 3),
+        }
+    )
+
+
+def merge_results(results: list[Mapping[str, Any]]) -> dict[str, Any]:
+    """The shards' summaries as one (they hold disjoint tags and items, so counts add up)."""
+    not_located: dict[str, int] = {}
+    plugins: dict[str, dict[str, Any]] = {}
+    for r in results:
+        for reason, n in (r.get("not_located") or {}).items():
+            not_located[reason] = not_located.get(reason, 0) + int(n)
+        for name, run in (r.get("plugins") or {}).items():
+            entry = plugins.get(name)
+            if entry is None:
+                plugins[name] = {**run, **({"auto": dict(run["auto"])} if "auto" in run else {})}
+                continue
+            for key in ("tags", "items"):
+                entry[key] = int(entry[key]) + int(run.get(key, 0))
+            entry["seconds"] = round(float(entry["seconds"]) + float(run.get("seconds", 0.0)), 3)
+            if "auto" in run and "auto" in entry:
+                entry["auto"]["accepted"] = int(entry["auto"]["accepted"]) + int(run["auto"]["accepted"])
+    return {
+        "tags_located": sum(int(r.get("tags_located", 0)) for r in results),
+        "items_located": sum(int(r.get("items_located", 0)) for r in results),
+        "not_located": not_located,
+        "plugins": dict(sorted(plugins.items())),
+    }
+
+
+def run_parent(
+    engine: Engine, job: queue.ClaimedJob, settings: Settings, say: Callable[[str], None] | None = None
+) -> queue.Recorded:
+    """The ``localize`` job on a worker: plan and wait, or (queued again by its last shard) finish."""
+    with Session(engine) as session:
+        unfinished = session.scalar(
+            select(Job.id).where(Job.parent_pk == job.id, Job.state.not_in(("succeeded", "failed"))).limit(1)
+        )
+        planned = session.scalar(select(Job.id).where(Job.parent_pk == job.id).limit(1)) is not None
+        waiting = session.scalar(select(Job.result).where(Job.id == job.id)) or {}
+    if not planned:
+        plan(engine, job, settings)
+        return queue.Recorded(kept=True)
+    if unfinished is not None:  # taken over between plan and the last shard: wait again
+        with Session(engine) as session, session.begin():
+            kept = queue.wait_for_children(session, job, waiting)
+        return queue.Recorded(kept=kept)
+    try:
+        with Session(engine) as session, session.begin():
+            result = finish(session, job, settings)
+            if not queue.succeed_in(session, job.id, job.owner, result):
+                raise _LeaseLost
+    except _LeaseLost:
+        return queue.Recorded(kept=False)
+    return queue.Recorded(kept=True)
