@@ -165,7 +165,10 @@ def test_simulate_ingest_localize_show_a_bar_on_a_terminal_and_lines_otherwise(
         assert err == ""  # a small preset says nothing off a terminal, as before
         assert "\x1b" not in err_ingest + err_loc
         assert [line for line in err_ingest.splitlines() if not stored.fullmatch(line)] == []
-        # periodic lines while it runs (how many depends on the machine's speed), the count last
+        # periodic lines while it runs (how many depends on the machine's speed), the count last:
+        # reads done of the pass's, their rate, shards done of the total and the time left
         lines = err_loc.strip().splitlines()
-        assert all(re.fullmatch(r"localize SIM-mrl-2d-3: \d+/\d+", line) for line in lines), lines
-        assert re.fullmatch(r"localize SIM-mrl-2d-3: (\d+)/\1", lines[-1]), lines
+        line = r"localize SIM-mrl-2d-3: (\d+)/(\d+) reads \([\d,]+/s\), (\d+)/(\d+) shards(, ETA \d+ s)?"
+        assert all(re.fullmatch(line, text) for text in lines), lines
+        last = re.fullmatch(line, lines[-1])
+        assert last and last[1] == last[2] and last[3] == last[4], lines

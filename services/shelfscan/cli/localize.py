@@ -26,6 +26,17 @@ def parse_params(pairs: tuple[str, ...]) -> dict[str, object]:
     return params
 
 
+def _pass_known(engine, pass_id: str) -> bool:  # type: ignore[no-untyped-def]
+    """Whether the pass is stored (an unknown one goes the unsharded way, which names it in its error)."""
+    from sqlalchemy import select
+    from sqlalchemy.orm import Session
+
+    from shelfscan.passes.models import Pass
+
+    with Session(engine) as session:
+        return session.scalar(select(Pass.id).where(Pass.pass_id == pass_id)) is not None
+
+
 @click.command()
 @click.argument("pass_id", required=False)
 @click.option(
@@ -80,9 +91,17 @@ def localize(
     engine = engine_for(ctx)
     job_id = start_job(engine, pass_id, plugin, params, owner="cli")
     try:
-        from shelfscan.flows.localize_pass import run_localization
+        from shelfscan.config import get_settings
 
-        summary = run_localization(engine, pass_id, plugin, params, job_pk=job_id)
+        settings = get_settings()
+        if settings.localize_shard_tags > 0 and _pass_known(engine, pass_id):
+            from shelfscan.flows.localize_shards import run_inline
+
+            summary = run_inline(engine, job_id, settings)
+        else:
+            from shelfscan.flows.localize_pass import run_localization
+
+            summary = run_localization(engine, pass_id, plugin, params, job_pk=job_id)
     except BaseException as exc:
         finish_job(engine, job_id, None, exc)
         raise

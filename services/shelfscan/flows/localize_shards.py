@@ -43,12 +43,15 @@ from shelfscan.inventory.positions import refresh_positions
 from shelfscan.jobs import queue
 from shelfscan.jobs.kinds import plain_result
 from shelfscan.jobs.models import Job
+from shelfscan.jobs.runs import progress_of
+from shelfscan.jobs.worker import Worker
 from shelfscan.localize.api import PassData
 from shelfscan.localize.calibration import summary
 from shelfscan.localize.prepare import build_pass_data, layout_slots
-from shelfscan.localize.registry import PluginRegistry
-from shelfscan.localize.runner import localize_pass_data
+from shelfscan.localize.registry import PluginRegistry, installed, validate_params
+from shelfscan.localize.runner import AUTO, localize_pass_data, split_params
 from shelfscan.localize.shared_context import decode_context, encode_context
+from shelfscan.observability.progress import board
 from shelfscan.passes.models import Pass
 from shelfscan.passes.reads import load_reads
 from shelfscan.sites.export import layout_dict
@@ -116,6 +119,7 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
     children; the parent is parked as ``waiting`` in the same transaction unless it is run inline
     (``parent.owner`` empty: ``shelfscan localize``). Returns the children's ids and the parent's
     result meanwhile."""
+    _check_plugin(parent.plugin or AUTO, dict(parent.params or {}), settings)
     with Session(engine) as session:
         stored = _pass_of(session, parent.pass_pk, parent.id)
         pass_pk, pass_id, robot_id = stored.id, stored.pass_id, stored.robot_id
@@ -141,8 +145,11 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
     }
     with Session(engine) as session, session.begin():
         job = session.get(Job, parent.id)
-        assert job is not None
+        if job is None:
+            raise NotFoundError(f"job {parent.id} does not exist")
         job.context = context
+        if not parent.owner:
+            job.result = waiting
         children = [
             queue.enqueue(
                 session,
@@ -159,6 +166,19 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
             session.rollback()
             return [], waiting
     return children, waiting
+
+
+def _check_plugin(plugin: str, params: dict[str, Any], settings: Settings) -> None:
+    """Refuse an unknown plugin or a bad parameter before any work, as an unsharded run does."""
+    registry = installed()
+    if plugin != AUTO:
+        chosen = registry.get(plugin)
+        validate_params(chosen, split_params(params, [chosen], auto=False)[chosen.name])
+        return
+    chain = registry.auto_chain(settings.auto_order)
+    routed = split_params(params, chain, auto=True)
+    for loaded in chain:
+        validate_params(loaded, routed[loaded.name])
 
 
 def run_shard(
@@ -367,3 +387,40 @@ def run_parent(
     except _LeaseLost:
         return queue.Recorded(kept=False)
     return queue.Recorded(kept=True)
+
+
+def run_inline(engine: Engine, job_id: int, settings: Settings) -> dict[str, Any]:
+    """``shelfscan localize``: plan the job ``job_id`` (recorded as running by the caller), run
+    its shards in this process (workers of the same database may take some: they are queued like
+    any), wait for the last one and finish. Progress goes to the process's board: reads done of
+    the total, their rate, shards done and the time left."""
+    with Session(engine) as session:
+        row = session.get(Job, job_id)
+        if row is None:
+            raise NotFoundError(f"job {job_id} does not exist")
+        parent = queue.ClaimedJob(
+            id=row.id,
+            kind=row.kind,
+            pass_pk=row.pass_pk,
+            plugin=row.plugin,
+            params=dict(row.params or {}),
+            attempts=row.attempts,
+            max_attempts=row.max_attempts,
+        )
+    _, waiting = plan(engine, parent, settings)
+    worker = Worker(engine, settings, kinds={SHARD_KIND: run_shard}, parent_pk=job_id)
+    with board().task(f"localize {waiting['pass_id']}", total=waiting["reads_total"], unit="reads") as task:
+        while True:
+            ran = worker.run_one()
+            with Session(engine) as session:
+                shown = progress_of(session, [session.get(Job, job_id)])[job_id]
+            eta = "" if shown["eta_s"] is None else f", ETA {shown['eta_s']:.0f} s"
+            task.update(
+                shown["reads_done"], note=f"{shown['shards_done']}/{shown['shards_total']} shards{eta}"
+            )
+            if shown["shards_done"] + shown["shards_failed"] == shown["shards_total"]:
+                break
+            if not ran:  # the rest is on other workers
+                time.sleep(settings.job_poll_s)
+    with Session(engine) as session, session.begin():
+        return finish(session, parent, settings)

@@ -57,14 +57,19 @@ class ProgressTask:
         self._bar_id: Any = None
         self._updated = False
         self._last_line_done: int | None = None
+        #: a word on the whole beside the count (``3/12 shards, ETA 40 s``), set by ``update``
+        self.note: str | None = None
 
     def __call__(self, done: int, total: int | None = None) -> None:
         self.update(done, total)
 
-    def update(self, done: int, total: int | None = None) -> None:
-        """``done`` units so far (of ``total``, when it is given or known)."""
+    def update(self, done: int, total: int | None = None, note: str | None = None) -> None:
+        """``done`` units so far (of ``total``, when it is given or known); ``note`` replaces the
+        task's note."""
         restarted = done < self.done
         self._updated = True
+        if note is not None:
+            self.note = note
         self.done = int(done)
         if total is not None:
             self.total = int(total)
@@ -82,10 +87,11 @@ class ProgressTask:
 
     def plain_line(self) -> str:
         unit = f" {self.unit}" if self.unit else ""
+        note = f", {self.note}" if self.note else ""
         if self.total is not None:
             text = f"{self.label}: {self.done}/{self.total}{unit}"
-            return f"{text} ({self.rate():,.0f}/s)" if self.unit else text
-        return f"{self.label}: {self.done:,}{unit} ({self.rate():,.0f}/s)"
+            return f"{text} ({self.rate():,.0f}/s){note}" if self.unit else text + note
+        return f"{self.label}: {self.done:,}{unit} ({self.rate():,.0f}/s){note}"
 
     def _line_due(self, now: float) -> bool:
         if now - self._last_line_t >= self.board.every_s:
@@ -199,6 +205,8 @@ class ProgressBoard:
                     self._live.reset(task._bar_id, total=task.total, completed=task.done)
                 else:
                     self._live.update(task._bar_id, total=task.total, completed=task.done)
+                if task.note:
+                    self._live.update(task._bar_id, description=f"{task.label} ({task.note})")
                 return
             now = self.clock()
             if task.lines and task._line_due(now):
