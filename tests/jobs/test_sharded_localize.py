@@ -176,3 +176,36 @@ def test_a_pass_without_aisles_is_split_per_n_tags_without_splitting_an_item(war
     biggest_item = max(len(i.tags) for i in data.items.values())
     assert max(len(s.epcs) for s in shards) <= max(10, biggest_item)
     assert sum(s.reads for s in shards) == len(epcs)
+
+
+def test_two_worker_processes_share_the_shards_of_a_pass_on_postgresql(backend, engine, db_url, tmp_path):
+    if backend != "postgresql":
+        pytest.skip("worker concurrency needs PostgreSQL (run with --backend postgresql)")
+    from test_workers_pg import _start_worker, _wait_for
+
+    sim = simulate("warehouse", 4, n_aisles=4, n_bays=1, n_levels=2)
+    write_pass(sim, tmp_path)
+    import_layout(engine, tmp_path / "layout.json")
+    pass_id = ingest_file(engine, tmp_path / "pass.mcap").pass_id
+    job_id = _localize_job(engine, pass_id)
+    workers = [_start_worker(db_url, lease_s=30.0) for _ in range(2)]
+
+    def finished() -> bool:
+        with session_scope(engine) as session:
+            return session.get(Job, job_id).state in ("succeeded", "failed")
+
+    try:
+        _wait_for(finished, 600, "the sharded run to finish")
+    finally:
+        for w in workers:
+            w.terminate()
+            w.wait(timeout=60)
+    with session_scope(engine) as session:
+        parent = session.get(Job, job_id)
+        children = session.scalars(select(Job).where(Job.parent_pk == job_id)).all()
+        tags = session.scalars(select(TagEstimate.epc).where(TagEstimate.pass_pk == parent.pass_pk)).all()
+    assert parent.state == "succeeded", parent.error
+    assert len(children) == 4 and {c.state for c in children} == {"succeeded"}
+    pids = {c.result["worker"].split(":")[1] for c in children}
+    assert pids == {str(w.pid) for w in workers}, "both workers took shards"
+    assert len(tags) == len(set(tags)) == parent.result["tags_located"]  # each tag once

@@ -78,9 +78,20 @@ def run_server(settings: Settings, host: str, port: int, *, processes: int = 1) 
 @click.option(
     "--poll-s", type=float, default=None, help="Idle poll interval (default: the job_poll_s setting)."
 )
+@click.option(
+    "--kind",
+    "kinds",
+    multiple=True,
+    metavar="KIND",
+    help="Run only jobs of this kind (repeatable; e.g. localize_shard for a worker that holds one "
+    "shard's reads at a time, never a whole pass). Default: every kind.",
+)
 @click.pass_context
-def worker(ctx: click.Context, burst: bool, lease_s: float | None, poll_s: float | None) -> None:
+def worker(
+    ctx: click.Context, burst: bool, lease_s: float | None, poll_s: float | None, kinds: tuple[str, ...]
+) -> None:
     """Run jobs from the queue; any number may run against one PostgreSQL database."""
+    from shelfscan.errors import InputError
     from shelfscan.flows.workers import make_worker
     from shelfscan.observability.logging import configure
 
@@ -88,6 +99,13 @@ def worker(ctx: click.Context, burst: bool, lease_s: float | None, poll_s: float
     configure(settings.log_level)
     engine = engine_for(ctx)
     runner = make_worker(engine, settings)
+    if kinds:
+        unknown = sorted(set(kinds) - set(runner.kinds or {}))
+        if unknown:
+            raise InputError(
+                f"--kind {unknown[0]!r}: no such job kind ({', '.join(sorted(runner.kinds or {}))})"
+            )
+        runner.kinds = {k: v for k, v in (runner.kinds or {}).items() if k in kinds}
     # SIGTERM (systemd, docker stop) finishes the job in hand, then exits.
     signal.signal(signal.SIGTERM, lambda *_: runner.stop.set())
     try:
