@@ -20,9 +20,9 @@ from shelfscan.sim import simulate, write_pass
 from shelfscan.sites.service import import_layout
 from sqlalchemy import select
 
-#: two aisles of the warehouse preset, both faces, two bays of two levels: four aisle faces' worth
+#: two aisles of the warehouse preset, both faces, one bay of two levels: four aisle faces' worth
 #: of items in a few seconds of localization
-SMALL_WAREHOUSE = {"n_aisles": 2, "n_bays": 2, "n_levels": 2}
+SMALL_WAREHOUSE = {"n_aisles": 2, "n_bays": 1, "n_levels": 2}
 PLUGIN = "hologram"
 
 
@@ -209,3 +209,51 @@ def test_two_worker_processes_share_the_shards_of_a_pass_on_postgresql(backend, 
     pids = {c.result["worker"].split(":")[1] for c in children}
     assert pids == {str(w.pid) for w in workers}, "both workers took shards"
     assert len(tags) == len(set(tags)) == parent.result["tags_located"]  # each tag once
+
+
+def test_a_worker_killed_in_a_shard_is_taken_over_and_the_pass_completes_once_on_postgresql(
+    backend, engine, db_url, warehouse_files
+):
+    if backend != "postgresql":
+        pytest.skip("worker processes need PostgreSQL (run with --backend postgresql)")
+    import signal
+
+    from test_workers_pg import _start_worker, _wait_for
+
+    pass_id = _stored(engine, warehouse_files)
+    job_id = _localize_job(engine, pass_id)
+    first = _start_worker(db_url, lease_s=2.0)
+    second = None
+
+    def in_a_shard() -> bool:
+        with session_scope(engine) as session:
+            return (
+                session.scalar(select(Job.id).where(Job.parent_pk == job_id, Job.state == "running").limit(1))
+                is not None
+            )
+
+    try:
+        _wait_for(in_a_shard, 300, "the first worker to start a shard")
+        first.send_signal(signal.SIGKILL)
+        first.wait(timeout=10)
+        second = _start_worker(db_url, lease_s=2.0)
+
+        def finished() -> bool:
+            with session_scope(engine) as session:
+                return session.get(Job, job_id).state in ("succeeded", "failed")
+
+        _wait_for(finished, 600, "the second worker to finish the pass")
+    finally:
+        for proc in (first, second):
+            if proc is not None and proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=60)
+    with session_scope(engine) as session:
+        parent = session.get(Job, job_id)
+        children = session.scalars(select(Job).where(Job.parent_pk == job_id)).all()
+        tags = session.scalars(select(TagEstimate.epc).where(TagEstimate.pass_pk == parent.pass_pk)).all()
+    assert parent.state == "succeeded", parent.error
+    taken_over = [c for c in children if c.attempts == 2]
+    assert taken_over and all(c.result["worker"].split(":")[1] == str(second.pid) for c in taken_over)
+    assert {c.state for c in children} == {"succeeded"}
+    assert len(tags) == len(set(tags)) == parent.result["tags_located"]

@@ -370,9 +370,9 @@ def run_parent(
         unfinished = session.scalar(
             select(Job.id).where(Job.parent_pk == job.id, Job.state.not_in(("succeeded", "failed"))).limit(1)
         )
-        planned = session.scalar(select(Job.id).where(Job.parent_pk == job.id).limit(1)) is not None
         waiting = session.scalar(select(Job.result).where(Job.id == job.id)) or {}
-    if not planned:
+    # planned once its result says how many shards it has (none, for a pass without tag reads)
+    if waiting.get("shards_total") is None:
         plan(engine, job, settings)
         return queue.Recorded(kept=True)
     if unfinished is not None:  # taken over between plan and the last shard: wait again
