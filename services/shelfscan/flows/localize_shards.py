@@ -103,6 +103,10 @@ def _tags_shard(number: int, epcs: list[str], reads_per_epc: Mapping[str, int]) 
     return Shard(f"tags {number}", tuple(epcs), sum(reads_per_epc.get(e, 0) for e in epcs))
 
 
+class _LeaseLost(Exception):
+    """Rolls a transaction back: another worker holds the job now and records it."""
+
+
 def _pass_of(session: Session, pass_pk: int | None, job_id: int) -> Pass:
     stored = session.get(Pass, pass_pk) if pass_pk is not None else None
     if stored is None:
@@ -143,28 +147,30 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
         "reads_total": sum(s.reads for s in shards),
         "calibration": summary(data.calibration) if data.calibration is not None else None,
     }
-    with Session(engine) as session, session.begin():
-        job = session.get(Job, parent.id)
-        if job is None:
-            raise NotFoundError(f"job {parent.id} does not exist")
-        job.context = context
-        if not parent.owner:
-            job.result = waiting
-        children = [
-            queue.enqueue(
-                session,
-                SHARD_KIND,
-                pass_pk=pass_pk,
-                plugin=parent.plugin,
-                params={"shard": s.name, "epcs": list(s.epcs), "reads": s.reads},
-                max_attempts=parent.max_attempts,
-                parent_pk=parent.id,
-            ).id
-            for s in shards
-        ]
-        if parent.owner and not queue.wait_for_children(session, parent, waiting):
-            session.rollback()
-            return [], waiting
+    try:
+        with Session(engine) as session, session.begin():
+            job = session.get(Job, parent.id)
+            if job is None:
+                raise NotFoundError(f"job {parent.id} does not exist")
+            job.context = context
+            if not parent.owner:
+                job.result = waiting
+            children = [
+                queue.enqueue(
+                    session,
+                    SHARD_KIND,
+                    pass_pk=pass_pk,
+                    plugin=parent.plugin,
+                    params={"shard": s.name, "epcs": list(s.epcs), "reads": s.reads},
+                    max_attempts=parent.max_attempts,
+                    parent_pk=parent.id,
+                ).id
+                for s in shards
+            ]
+            if parent.owner and not queue.wait_for_children(session, parent, waiting):
+                raise _LeaseLost
+    except _LeaseLost:  # another worker plans it now: nothing of ours stays
+        return [], waiting
     return children, waiting
 
 
@@ -176,6 +182,11 @@ def _check_plugin(plugin: str, params: dict[str, Any], settings: Settings) -> No
         validate_params(chosen, split_params(params, [chosen], auto=False)[chosen.name])
         return
     chain = registry.auto_chain(settings.auto_order)
+    if not chain:
+        raise NotFoundError(
+            "auto needs a localization plugin that declares auto_order, and none of the installed ones does "
+            f"(installed: {', '.join(registry.names()) or 'none'})"
+        )
     routed = split_params(params, chain, auto=True)
     for loaded in chain:
         validate_params(loaded, routed[loaded.name])
@@ -228,10 +239,6 @@ def run_shard(
     except _LeaseLost:
         return queue.Recorded(kept=False)
     return queue.Recorded(kept=True)
-
-
-class _LeaseLost(Exception):
-    """Rolls a shard's writes back: another worker holds it now and records it."""
 
 
 def _quiet(done: int, total: int) -> None:
