@@ -5,7 +5,7 @@ without shards.
         [--db-url postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_bench_shards] [--runs unsharded,1,2]
         [--no-write]
 
-Simulates a reduced ``warehouse`` pass (default ``--set n_aisles=4 --set n_bays=10``), then for
+Simulates a reduced ``warehouse`` pass (default ``--set n_aisles=4 --set n_bays=6``), then for
 each run recreates the database, imports the layout, ingests the pass, queues one localize job and
 starts ``shelfscan worker`` processes under ``/usr/bin/time -v`` until the job has finished:
 
@@ -26,6 +26,7 @@ import argparse
 import os
 import re
 import shlex
+import signal
 import subprocess
 import sys
 import tempfile
@@ -85,6 +86,17 @@ def _estimates(url: str) -> list[tuple]:
     return rows
 
 
+def _stop_worker(timed: subprocess.Popen) -> None:
+    """SIGTERM to the worker under ``/usr/bin/time`` (time itself does not pass signals on); it
+    finishes the job in hand and exits, and time then writes its report."""
+    children = Path(f"/proc/{timed.pid}/task/{timed.pid}/children")
+    pids = children.read_text().split() if children.exists() else []
+    for pid in pids:
+        os.kill(int(pid), signal.SIGTERM)
+    if not pids:
+        timed.terminate()
+
+
 def run(url: str, files: Path, plugin: str, workers: int, sharded: bool) -> dict:
     _recreate(url)
     _shelfscan(url, "layout", "import", str(files / "layout.json"))
@@ -127,8 +139,8 @@ def run(url: str, files: Path, plugin: str, workers: int, sharded: bool) -> dict
             shards = session.scalar(select(func.count()).where(Job.parent_pk == job_id))
     finally:
         for p in procs:
-            p.terminate()
-        outputs = [p.communicate(timeout=120)[1] for p in procs]
+            _stop_worker(p)
+        outputs = [p.communicate(timeout=300)[1] for p in procs]
     engine.dispose()
     if state != "succeeded":
         raise SystemExit(f"job {job_id} {state}: {error}")
@@ -155,7 +167,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--runs", default="unsharded,1,2")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
-    overrides = {"n_aisles": 4, "n_bays": 10}
+    overrides = {"n_aisles": 4, "n_bays": 6}
     for pair in args.sets:
         key, _, value = pair.partition("=")
         overrides[key] = int(value) if value.lstrip("-").isdigit() else value
