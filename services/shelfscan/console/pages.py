@@ -273,5 +273,5 @@ def pass_page(session: Session, pass_id: str) -> dict[str, Any]:
         "tags": tags,
         "max_reads": max((t["reads"] for t in tags), default=0),
         "jobs": jobs,
-        "live": any(j["state"] in ("queued", "running") for j in jobs),
+        "live": any(j["state"] in ("queued", "running", "waiting") for j in jobs),
     }
