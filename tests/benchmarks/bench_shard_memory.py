@@ -44,6 +44,9 @@ from shelfscan.passes.reads import load_reads
 from shelfscan.sites.export import layout_dict
 engine = open_engine(sys.argv[1])
 epcs = json.loads(sys.argv[2])
+if epcs == []:  # the baseline: the same imports and a connection, no data
+    print(json.dumps({"reads": 0}))
+    sys.exit(0)
 with Session(engine) as s:
     pk, pid = s.execute(select(Pass.id, Pass.pass_id)).one()
     layout = layout_dict(s, epcs=epcs) if epcs else None
@@ -105,11 +108,12 @@ def main(argv: list[str] | None = None) -> None:
     )
     largest = max(shards, key=lambda s: s.reads)
     del sim
-    rows = [("whole pass", len(shards), *_measure(args.db_url, None))]
+    rows = [("nothing (the imports and a connection)", 0, *_measure(args.db_url, []))]
+    rows.append(("whole pass", len(shards), *_measure(args.db_url, None)))
     rows.append((f"one shard ({largest.name}, the largest)", 1, *_measure(args.db_url, list(largest.epcs))))
     load = os.getloadavg()[0]
     lines = [
-        "| load | shards in the pass | reads loaded | peak RSS (MB) | CPU (s) |",
+        "| what a process loads | shards | reads loaded | peak RSS (MB) | CPU (s) |",
         "|---|---|---|---|---|",
         *(f"| {name} | {n} | {reads:,} | {rss:.0f} | {cpu:.1f} |" for name, n, reads, rss, cpu in rows),
     ]

@@ -257,3 +257,12 @@ def test_a_worker_killed_in_a_shard_is_taken_over_and_the_pass_completes_once_on
     assert taken_over and all(c.result["worker"].split(":")[1] == str(second.pid) for c in taken_over)
     assert {c.state for c in children} == {"succeeded"}
     assert len(tags) == len(set(tags)) == parent.result["tags_located"]
+
+
+def test_a_plugin_that_needs_the_whole_pass_is_not_sharded(db_url):
+    from shelfscan.flows.localize_shards import shardable
+
+    settings = _settings(db_url)
+    assert shardable("hologram", settings) and shardable("auto", settings)
+    assert not shardable("shelfml", settings)  # it decides pi flips on all the pass's tags at once
+    assert not shardable("hologram", _settings(db_url, localize_shard_tags=0))

@@ -39,6 +39,9 @@ class ShelfmlLocalizer:
     version: ClassVar[str] = __version__
     Params: ClassVar[type[ShelfmlParams]] = ShelfmlParams
     conformance_scene: ClassVar[str] = "stacked"
+    #: whether the pass shows pi flips is decided on all its tags together (``_multiplier``), so
+    #: a shard of the pass could decide otherwise: the core localizes it as one job
+    whole_pass: ClassVar[bool] = True
     # No ``auto_order`` yet, so ``auto`` does not run it: on ``aisle`` it takes about 30 reads/s of
     # CPU and its slot probabilities are still overconfident (README, "Weaknesses"). It runs by name.
 

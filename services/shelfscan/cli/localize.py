@@ -94,9 +94,9 @@ def localize(
         from shelfscan.config import get_settings
 
         settings = get_settings()
-        if settings.localize_shard_tags > 0 and _pass_known(engine, pass_id):
-            from shelfscan.flows.localize_shards import run_inline
+        from shelfscan.flows.localize_shards import run_inline, shardable
 
+        if shardable(plugin, settings) and _pass_known(engine, pass_id):
             summary = run_inline(engine, job_id, settings)
         else:
             from shelfscan.flows.localize_pass import run_localization

@@ -21,7 +21,7 @@ from shelfscan.passes.models import Pass
 
 
 def run_localize(engine: Engine, job: ClaimedJob, settings: Settings) -> dict[str, Any] | Recorded:
-    if settings.localize_shard_tags > 0:
+    if localize_shards.shardable(job.plugin or "auto", settings):
         return localize_shards.run_parent(engine, job, settings)
     with session_scope(engine) as session:
         pass_id = session.scalar(select(Pass.pass_id).where(Pass.id == job.pass_pk))

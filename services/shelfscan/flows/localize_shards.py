@@ -174,6 +174,17 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
     return children, waiting
 
 
+def shardable(plugin: str, settings: Settings) -> bool:
+    """Whether a run of ``plugin`` (or the ``auto`` chain) is split into shards: sharding is on
+    (``localize_shard_tags`` > 0) and no plugin it runs declares ``whole_pass``."""
+    if settings.localize_shard_tags <= 0:
+        return False
+    registry = installed()
+    if plugin != AUTO:
+        return plugin not in registry.plugins or not registry.get(plugin).whole_pass
+    return not any(p.whole_pass for p in registry.auto_chain(settings.auto_order))
+
+
 def _check_plugin(plugin: str, params: dict[str, Any], settings: Settings) -> None:
     """Refuse an unknown plugin or a bad parameter before any work, as an unsharded run does."""
     registry = installed()

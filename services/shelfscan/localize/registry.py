@@ -45,6 +45,12 @@ class LoadedPlugin:
         """The plugin's own words for what its ``accepts`` takes (optional ``auto_reason``)."""
         return getattr(self.cls, "auto_reason", None)
 
+    @property
+    def whole_pass(self) -> bool:
+        """Whether the plugin needs all of a pass's tags at once (optional ``whole_pass``): it derives
+        something from them together, so a run that includes it is not split into shards."""
+        return bool(getattr(self.cls, "whole_pass", False))
+
     def describe(self) -> dict[str, Any]:
         return {
             "name": self.name,
