@@ -266,3 +266,13 @@ def test_a_plugin_that_needs_the_whole_pass_is_not_sharded(db_url):
     assert shardable("hologram", settings) and shardable("auto", settings)
     assert not shardable("shelfml", settings)  # it decides pi flips on all the pass's tags at once
     assert not shardable("hologram", _settings(db_url, localize_shard_tags=0))
+
+
+def test_a_worker_for_an_unknown_kind_is_refused_before_it_opens_the_database(tmp_path):
+    from tests.conftest import run_shelfscan
+
+    url = f"sqlite:///{tmp_path / 'never.db'}"
+    done = run_shelfscan("worker", "--kind", "localize_shards", "--burst", db_url=url, check=False)
+    assert done.returncode != 0
+    assert "--kind 'localize_shards': no such job kind (localize, localize_shard, nightly)" in done.stderr
+    assert not (tmp_path / "never.db").exists()

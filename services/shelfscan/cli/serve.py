@@ -92,20 +92,20 @@ def worker(
 ) -> None:
     """Run jobs from the queue; any number may run against one PostgreSQL database."""
     from shelfscan.errors import InputError
+    from shelfscan.flows.job_kinds import job_kinds
     from shelfscan.flows.workers import make_worker
     from shelfscan.observability.logging import configure
 
     settings = settings_for(ctx, job_lease_s=lease_s, job_poll_s=poll_s)
     configure(settings.log_level)
+    known = job_kinds(settings)
+    unknown = sorted(set(kinds) - set(known))
+    if unknown:  # before the database is opened: a typo changes nothing
+        raise InputError(f"--kind {unknown[0]!r}: no such job kind ({', '.join(sorted(known))})")
     engine = engine_for(ctx)
     runner = make_worker(engine, settings)
     if kinds:
-        unknown = sorted(set(kinds) - set(runner.kinds or {}))
-        if unknown:
-            raise InputError(
-                f"--kind {unknown[0]!r}: no such job kind ({', '.join(sorted(runner.kinds or {}))})"
-            )
-        runner.kinds = {k: v for k, v in (runner.kinds or {}).items() if k in kinds}
+        runner.kinds = {k: v for k, v in known.items() if k in kinds}
     # SIGTERM (systemd, docker stop) finishes the job in hand, then exits.
     signal.signal(signal.SIGTERM, lambda *_: runner.stop.set())
     try:
