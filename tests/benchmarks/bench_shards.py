@@ -14,7 +14,8 @@ starts ``shelfscan worker`` processes under ``/usr/bin/time -v`` until the job h
 - ``2``: two workers, sharded: one of every kind (it plans and finishes the pass, and takes shards)
   and one ``--kind localize_shard`` (it only ever holds one shard's reads).
 
-It reports each run's wall time (job created to job finished), the workers' CPU (user + sys, from
+Each worker runs single-threaded (``OMP_NUM_THREADS=1`` and its kin), as a deployment with one
+worker per core should. It reports each run's wall time (job created to job finished), the workers' CPU (user + sys, from
 ``/usr/bin/time``), their peak RSS, and whether the estimates equal the unsharded run's. The table
 goes to the ``shards`` block of docs/benchmarks.md under the command that made it. Wall times on a
 shared machine depend on its load: the load average is printed beside them. Not collected by pytest.
@@ -112,6 +113,10 @@ def run(url: str, files: Path, plugin: str, workers: int, sharded: bool) -> dict
         "SHELFSCAN_JOB_POLL_S": "0.2",
         "SHELFSCAN_LOCALIZE_SHARD_TAGS": "2000" if sharded else "0",
         "SHELFSCAN_LOG_LEVEL": "WARNING",
+        # one thread per worker: BLAS threads of two workers on two cores only fight (and spin)
+        "OMP_NUM_THREADS": "1",
+        "OPENBLAS_NUM_THREADS": "1",
+        "MKL_NUM_THREADS": "1",
     }
     kinds = [[]] + [["--kind", "localize_shard"]] * (workers - 1)
     started = time.monotonic()

@@ -3,6 +3,7 @@ replaces them, a shard whose worker died is taken over, and the parent finishes 
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from shelfscan.config import Settings
 from shelfscan.db.engine import session_scope
@@ -276,3 +277,27 @@ def test_a_worker_for_an_unknown_kind_is_refused_before_it_opens_the_database(tm
     assert done.returncode != 0
     assert "--kind 'localize_shards': no such job kind (localize, localize_shard, nightly)" in done.stderr
     assert not (tmp_path / "never.db").exists()
+
+
+def test_each_reference_tag_belongs_to_the_aisle_of_its_nearest_slot(warehouse_files):
+    from shelfscan.flows.localize_shards import reference_aisles
+
+    _, sim = warehouse_files
+    data = build_pass_data("P", sim.reads, sim.layout)
+    assigned = reference_aisles(data)
+    assert set(assigned) == {r.epc for r in data.reference_tags}
+    assert set(assigned.values()) == {s.aisle_id for s in data.slots}  # every aisle has its own
+    for ref in data.reference_tags:
+        # the nearest slot by distance to its box (not to its centre): of the same aisle
+        gap_m = [
+            (
+                float(
+                    np.linalg.norm(
+                        np.maximum(0, np.maximum(s.min_m - ref.position_m, ref.position_m - s.max_m))
+                    )
+                ),
+                s,
+            )
+            for s in data.slots
+        ]
+        assert min(gap_m, key=lambda g: g[0])[1].aisle_id == assigned[ref.epc]

@@ -27,6 +27,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from scipy.spatial import cKDTree
 from sqlalchemy import Engine, delete, or_, select
 from sqlalchemy.orm import Session
 
@@ -67,6 +68,8 @@ class Shard:
     name: str
     epcs: tuple[str, ...]
     reads: int
+    #: the aisle it is, or None for a shard of tags outside any aisle
+    aisle: str | None = None
 
 
 def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int) -> list[Shard]:
@@ -85,7 +88,7 @@ def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int)
         else:
             units.setdefault(item_id if item_id is not None else f"epc:{epc}", []).append(epc)
     shards = [
-        Shard(f"aisle {aisle}", tuple(epcs), sum(reads_per_epc.get(e, 0) for e in epcs))
+        Shard(f"aisle {aisle}", tuple(epcs), sum(reads_per_epc.get(e, 0) for e in epcs), aisle)
         for aisle, epcs in sorted(by_aisle.items())
     ]
     chunk: list[str] = []
@@ -97,6 +100,17 @@ def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int)
     if chunk:
         shards.append(_tags_shard(len(shards) + 1, chunk, reads_per_epc))
     return shards
+
+
+def reference_aisles(data: PassData) -> dict[str, str]:
+    """Each reference tag's aisle: that of the slot whose centre is nearest to it (none without slots)."""
+    slots = [s for s in data.slots if s.aisle_id is not None]
+    if not slots or not data.reference_tags:
+        return {}
+    centres_m = np.array([0.5 * (s.min_m + s.max_m) for s in slots])  # (n_slots, 3)
+    refs_m = np.array([r.position_m for r in data.reference_tags])  # (n_refs, 3)
+    _, nearest = cKDTree(centres_m).query(refs_m)  # a k-d tree: a site has 10^4-10^5 slots
+    return {r.epc: str(slots[k].aisle_id) for r, k in zip(data.reference_tags, nearest, strict=True)}
 
 
 def _tags_shard(number: int, epcs: list[str], reads_per_epc: Mapping[str, int]) -> Shard:
@@ -140,6 +154,7 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
         **encode_context(data.calibration, data.sweeps),
         "slot_aisles": sorted({s.aisle_id for s in data.slots if s.aisle_id is not None}),
         "slot_ids": sorted(s.slot_id for s in data.slots if s.aisle_id is None),
+        "reference_aisles": reference_aisles(data),
     }
     waiting = {
         "pass_id": pass_id,
@@ -161,7 +176,7 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
                     SHARD_KIND,
                     pass_pk=pass_pk,
                     plugin=parent.plugin,
-                    params={"shard": s.name, "epcs": list(s.epcs), "reads": s.reads},
+                    params={"shard": s.name, "aisle": s.aisle, "epcs": list(s.epcs), "reads": s.reads},
                     max_attempts=parent.max_attempts,
                     parent_pk=parent.id,
                 ).id
@@ -222,7 +237,15 @@ def run_shard(
         layout = layout_dict(session, epcs=epcs)
         slots = _pass_slots(session, context["slot_aisles"], context["slot_ids"])
     calibration, sweeps = decode_context(context)
-    references = [str(r["epc"]).upper() for r in layout.get("reference_tags", [])]
+    # the reference tags of its own aisles: every shard reading all of them would read a share of
+    # the whole night (no shipped plugin locates with another aisle's reference reads)
+    aisle = job.params.get("aisle")
+    reference_aisles = context.get("reference_aisles", {})
+    references = [
+        str(r["epc"]).upper()
+        for r in layout.get("reference_tags", [])
+        if aisle is None or reference_aisles.get(str(r["epc"]).upper(), aisle) == aisle
+    ]
     reads = load_reads(engine, pass_pk, [*epcs, *references])
     data = build_pass_data(
         pass_id, reads, layout, sweeps=sweeps, epcs=epcs, robot_id=robot_id, calibration=calibration
