@@ -7,7 +7,7 @@ sharded run) against one shard (one aisle's tags and the reference tags), on Pos
 Simulates a ``warehouse`` pass (default ``--set n_aisles=16 --set n_bays=10``), ingests it into a
 fresh database, then in a separate process under ``/usr/bin/time -v`` each time loads the reads
 and the layout and builds the plugin input (``build_pass_data``) as the flows do: the whole pass,
-then the largest shard the planner makes. No localization runs, so the figures are the part of a
+then the largest shard the planner makes (its tags and its aisle's reference tags). No localization runs, so the figures are the part of a
 worker's memory that grows with the data (the interpreter and the plugins come on top, the same
 in both). The table goes to the ``shard-memory`` block of docs/benchmarks.md. Not collected by pytest.
 """
@@ -54,18 +54,17 @@ if epcs is None:
     reads = load_reads(engine, pk)
     with Session(engine) as s:
         layout = layout_dict(s, epcs=set(reads["epc"].tolist()))
-else:
-    refs = [str(r["epc"]).upper() for r in layout.get("reference_tags", [])]
-    reads = load_reads(engine, pk, [*epcs, *refs])
+else:  # the shard's tags and the reference tags of its aisle, as run_shard loads them
+    reads = load_reads(engine, pk, [*epcs, *json.loads(sys.argv[3])])
 # a shard takes its sweeps from the plan (a few hundred, from the parent's context)
 data = build_pass_data(pid, reads, layout, epcs=epcs, **({} if epcs is None else {"sweeps": ()}))
 print(json.dumps({"reads": int(reads["t_s"].size), "groups": len(data.groups)}))
 """
 
 
-def _measure(url: str, epcs: list[str] | None) -> tuple[int, float, float]:
+def _measure(url: str, epcs: list[str] | None, refs: list[str] | None = None) -> tuple[int, float, float]:
     done = subprocess.run(
-        ["/usr/bin/time", "-v", sys.executable, "-c", _LOAD, url, json.dumps(epcs)],
+        ["/usr/bin/time", "-v", sys.executable, "-c", _LOAD, url, json.dumps(epcs), json.dumps(refs or [])],
         capture_output=True,
         text=True,
         check=True,
@@ -84,7 +83,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--db-url", default=DEFAULT_URL)
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
-    from shelfscan.flows.localize_shards import plan_shards
+    from shelfscan.flows.localize_shards import plan_shards, reference_aisles
     from shelfscan.localize.prepare import build_pass_data
     from shelfscan.sim import simulate, write_pass
 
@@ -101,16 +100,17 @@ def main(argv: list[str] | None = None) -> None:
     import numpy as np
 
     epcs, counts = np.unique(sim.reads["epc"], return_counts=True)
-    shards = plan_shards(
-        build_pass_data("P", sim.reads, sim.layout),
-        dict(zip(epcs.tolist(), counts.tolist(), strict=True)),
-        2000,
-    )
+    whole = build_pass_data("P", sim.reads, sim.layout)
+    shards = plan_shards(whole, dict(zip(epcs.tolist(), counts.tolist(), strict=True)), 2000)
     largest = max(shards, key=lambda s: s.reads)
+    refs = [e for e, a in reference_aisles(whole).items() if a == largest.aisle]
+    del whole
     del sim
     rows = [("nothing (the imports and a connection)", 0, *_measure(args.db_url, []))]
     rows.append(("whole pass", len(shards), *_measure(args.db_url, None)))
-    rows.append((f"one shard ({largest.name}, the largest)", 1, *_measure(args.db_url, list(largest.epcs))))
+    rows.append(
+        (f"one shard ({largest.name}, the largest)", 1, *_measure(args.db_url, list(largest.epcs), refs))
+    )
     load = os.getloadavg()[0]
     lines = [
         "| what a process loads | shards | reads loaded | peak RSS (MB) | CPU (s) |",
