@@ -1,7 +1,7 @@
 """sharded jobs: a job may be a part (a shard) of a parent job
 
 Revision ID: 0009_sharded_jobs
-Revises: 0007_slot_coverage
+Revises: 0008_slot_aisle_index
 Create Date: 2026-12-17
 
 Two nullable columns: ``jobs.parent_pk`` (existing jobs have no parent and keep working as before)
@@ -17,7 +17,7 @@ from sqlalchemy.dialects import postgresql
 
 # revision identifiers, used by Alembic.
 revision: str = "0009_sharded_jobs"
-down_revision: str | Sequence[str] | None = "0007_slot_coverage"
+down_revision: str | Sequence[str] | None = "0008_slot_aisle_index"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 

@@ -11,7 +11,7 @@ from sqlalchemy import inspect, text
 from tests.db.test_migrations import empty_engine  # noqa: F401  (the fixture)
 
 
-def _seed_at_0007(engine) -> None:  # type: ignore[no-untyped-def]
+def _seed_before_sharding(engine) -> None:  # type: ignore[no-untyped-def]
     with engine.begin() as c:
         for state in ("succeeded", "queued"):  # ids 1 and 2, from the table's own sequence
             c.execute(
@@ -24,8 +24,8 @@ def _seed_at_0007(engine) -> None:  # type: ignore[no-untyped-def]
 
 
 def test_upgrade_keeps_the_jobs_and_a_queued_one_still_runs(empty_engine):  # noqa: F811
-    upgrade(empty_engine, "0007_slot_coverage")
-    _seed_at_0007(empty_engine)
+    upgrade(empty_engine, "0008_slot_aisle_index")
+    _seed_before_sharding(empty_engine)
     upgrade(empty_engine)
     assert current_revision(empty_engine) == head_revision()
     command.check(alembic_config(empty_engine))
@@ -41,7 +41,7 @@ def test_upgrade_keeps_the_jobs_and_a_queued_one_still_runs(empty_engine):  # no
     indexes = {ix["name"] for ix in inspect(empty_engine).get_indexes("jobs")}
     assert "ix_jobs_parent_pk" in indexes
 
-    command.downgrade(alembic_config(empty_engine), "0007_slot_coverage")
+    command.downgrade(alembic_config(empty_engine), "0008_slot_aisle_index")
     columns = {c["name"] for c in inspect(empty_engine).get_columns("jobs")}
     assert "parent_pk" not in columns and "context" not in columns and "result" in columns
     with empty_engine.connect() as c:
