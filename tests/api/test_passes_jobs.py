@@ -25,8 +25,13 @@ def _csv(n: int = 40, epc: str = "E2801160600002091234AAAA", phase_rad: float | 
     return ("\n".join(lines) + "\n").encode()
 
 
-def _count(c, path: str) -> int:  # type: ignore[no-untyped-def]
-    return len(c.get(path, params={"limit": 1000}).json())
+def _count(c, path: str, **params: str) -> int:  # type: ignore[no-untyped-def]
+    return len(c.get(path, params={"limit": 1000, **params}).json())
+
+
+def _localize_jobs(c) -> int:  # type: ignore[no-untyped-def]
+    # the jobs a request starts: an upload's own localization may queue its shard jobs meanwhile
+    return _count(c, "/v1/jobs", kind="localize")
 
 
 def test_upload_stores_queues_localization_and_is_idempotent(server):
@@ -52,13 +57,13 @@ def test_upload_stores_queues_localization_and_is_idempotent(server):
 
 def test_bad_uploads_are_refused_and_change_nothing(server):
     with server.client("ingest") as c:
-        before = _count(c, "/v1/passes"), _count(c, "/v1/jobs")
+        before = _count(c, "/v1/passes"), _localize_jobs(c)
         wrong_name = c.post("/v1/passes", params={"filename": "night.txt"}, content=_csv())
         no_name = c.post("/v1/passes", content=_csv())
         empty = c.post("/v1/passes", params={"filename": "x.csv"}, content=b"")
         bad_phase = c.post("/v1/passes", params={"filename": "bad.csv"}, content=_csv(phase_rad=7.9))
         too_big = c.post("/v1/passes", params={"filename": "big.csv"}, content=b"0" * (5 * 1024 * 1024))
-        after = _count(c, "/v1/passes"), _count(c, "/v1/jobs")
+        after = _count(c, "/v1/passes"), _localize_jobs(c)
     assert wrong_name.status_code == 422 and "filename" in wrong_name.json()["detail"]
     assert no_name.status_code == 422 and "filename" in no_name.json()["detail"]
     assert empty.status_code == 422 and "empty" in empty.json()["detail"]
@@ -81,14 +86,14 @@ def test_start_job_checks_input_first(server):
             content=_csv(epc="E280116060000209FFFF0001"),
         )
     with server.client("admin") as c:
-        before = _count(c, "/v1/jobs")
+        before = _localize_jobs(c)
         no_pass = c.post("/v1/jobs", json={"pass_id": "NOPE"})
         no_plugin = c.post("/v1/jobs", json={"pass_id": "API-J1", "plugin": "nope"})
         bad_param = c.post(
             "/v1/jobs", json={"pass_id": "API-J1", "plugin": "mrl", "params": {"no_such_param": 1}}
         )
         missing = c.post("/v1/jobs", json={"plugin": "mrl"})
-        assert _count(c, "/v1/jobs") == before
+        assert _localize_jobs(c) == before
         ok = c.post("/v1/jobs", json={"pass_id": "API-J1", "plugin": "mrl"})
         shown = c.get(f"/v1/jobs/{ok.json()['job_id']}")
         unknown = c.get("/v1/jobs/987654")
