@@ -45,7 +45,7 @@ def test_upload_stores_queues_localization_and_is_idempotent(server):
         )
         again = c.post("/v1/passes", params={"filename": "night.csv", "pass_id": "API-P1"}, content=body)
         shown = c.get("/v1/passes/API-P1")
-        jobs = c.get("/v1/jobs", params={"pass_id": "API-P1"}).json()
+        jobs = c.get("/v1/jobs", params={"pass_id": "API-P1", "kind": "localize"}).json()
     assert first.status_code == 201, first.text
     assert first.json()["pass_id"] == "API-P1" and first.json()["reads_stored"] == 40
     assert first.json()["duplicate"] is False and len(first.json()["job_ids"]) == 1
