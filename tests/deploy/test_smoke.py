@@ -19,6 +19,7 @@ import socket
 import subprocess
 import sys
 import time
+from collections import Counter
 from pathlib import Path
 
 import httpx
@@ -258,9 +259,17 @@ def test_migrate_serve_two_workers_upload_and_fetch(deployment):
     for label in ("worker-1", "worker-2"):
         lines = [json.loads(line) for line in logs[label].read_text().splitlines() if line.startswith("{")]
         assert any(e["msg"] == "worker started" for e in lines), f"{label} log: {lines[:3]}"
-        ran += [e for e in lines if e["msg"] == "job succeeded"]
-        if label == "worker-2" and any(e["msg"] == "job succeeded" for e in lines):
-            # The worker inside `serve --worker` counts its jobs where Prometheus can scrape them.
-            assert 'shelfscan_jobs_finished_total{kind="localize",state="succeeded"} 1' in worker_metrics
-            assert 'shelfscan_job_duration_seconds_count{kind="localize"} 1' in worker_metrics
-    assert sorted(e["job_id"] for e in ran) == sorted(upload["job_ids"])
+        succeeded = [e for e in lines if e["msg"] == "job succeeded"]
+        ran += succeeded
+        if label == "worker-2":
+            # The worker inside `serve --worker` counts its jobs where Prometheus can scrape them,
+            # one per attempt and outcome: a parent that queued its shards is "waiting", not done.
+            attempts = [e for e in lines if e["msg"] in ("job succeeded", "job waiting for its children")]
+            for (kind, msg), n in Counter((e["kind"], e["msg"]) for e in attempts).items():
+                state = "succeeded" if msg == "job succeeded" else "waiting"
+                assert f'shelfscan_jobs_finished_total{{kind="{kind}",state="{state}"}} {n}' in worker_metrics
+            for kind, n in Counter(e["kind"] for e in attempts).items():
+                assert f'shelfscan_job_duration_seconds_count{{kind="{kind}"}} {n}' in worker_metrics
+    # the upload's localization succeeded exactly once; every other job a worker finished is one of its shards
+    assert sorted(e["job_id"] for e in ran if e["job_id"] in upload["job_ids"]) == sorted(upload["job_ids"])
+    assert {e["kind"] for e in ran if e["job_id"] not in upload["job_ids"]} <= {"localize_shard"}

@@ -132,7 +132,9 @@ def _pass_of(session: Session, pass_pk: int | None, job_id: int) -> Pass:
     return stored
 
 
-def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[list[int], dict[str, Any]]:
+def plan(
+    engine: Engine, parent: queue.ClaimedJob, settings: Settings
+) -> tuple[list[int] | None, dict[str, Any]]:
     """Calibrate the parent's pass once, split it into shards and queue them as ``parent``'s
     children; the parent is parked as ``waiting`` in the same transaction unless it is run inline
     (``parent.owner`` empty: ``shelfscan localize``). Returns the children's ids and the parent's
@@ -185,7 +187,7 @@ def plan(engine: Engine, parent: queue.ClaimedJob, settings: Settings) -> tuple[
             if parent.owner and not queue.wait_for_children(session, parent, waiting):
                 raise _LeaseLost
     except _LeaseLost:  # another worker plans it now: nothing of ours stays
-        return [], waiting
+        return None, waiting
     return children, waiting
 
 
@@ -414,12 +416,12 @@ def run_parent(
         waiting = session.scalar(select(Job.result).where(Job.id == job.id)) or {}
     # planned once its result says how many shards it has (none, for a pass without tag reads)
     if waiting.get("shards_total") is None:
-        plan(engine, job, settings)
-        return queue.Recorded(kept=True)
+        children, _ = plan(engine, job, settings)
+        return queue.Recorded(kept=children is not None, parked=True)
     if unfinished is not None:  # taken over between plan and the last shard: wait again
         with Session(engine) as session, session.begin():
             kept = queue.wait_for_children(session, job, waiting)
-        return queue.Recorded(kept=kept)
+        return queue.Recorded(kept=kept, parked=True)
     try:
         with Session(engine) as session, session.begin():
             result = finish(session, job, settings)

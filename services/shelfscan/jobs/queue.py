@@ -51,9 +51,11 @@ class ClaimedJob:
 class Recorded:
     """What a handler returns when it recorded its job's outcome itself, in the transaction of its
     work (:func:`succeed_in`, :func:`wait_for_children`): the worker then records nothing more.
-    ``kept`` is False when the lease had been taken over and the work was rolled back."""
+    ``kept`` is False when the lease had been taken over and the work was rolled back; ``parked``
+    when the job was left ``waiting`` for its children rather than finished."""
 
     kept: bool
+    parked: bool = False
 
 
 def enqueue(

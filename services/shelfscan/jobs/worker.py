@@ -130,13 +130,16 @@ class Worker:
         heartbeat.stopped.set()
         heartbeat.join()
         timer.stop()
+        parked = False
         if isinstance(result, queue.Recorded):  # the handler recorded its outcome with its work
-            kept = result.kept
+            kept, parked = result.kept, result.parked
         else:
             kept = queue.succeed(self.engine, job.id, self.name, result)
-        JOBS_FINISHED.labels(kind=job.kind, state="succeeded" if kept else "lost").inc()
+        outcome = ("waiting" if parked else "succeeded") if kept else "lost"
+        JOBS_FINISHED.labels(kind=job.kind, state=outcome).inc()
         if kept:
-            log.info("job succeeded", extra=context)
+            # a parent that queued its shards has not succeeded yet: its last shard queues it again
+            log.info("job waiting for its children" if parked else "job succeeded", extra=context)
         else:
             log.warning(
                 "job finished after its lease was taken over; the new holder records it", extra=context
