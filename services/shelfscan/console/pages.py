@@ -6,10 +6,12 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from shelfscan.calibration.service import calibration_json
 from shelfscan.console import charts, elevation
+from shelfscan.coverage.models import SlotCoverage
 from shelfscan.coverage.service import pass_coverage
 from shelfscan.errors import NotFoundError
 from shelfscan.inventory.aisle import (
@@ -225,13 +227,16 @@ def passes_index(session: Session) -> dict[str, Any]:
     return {"passes": list_passes(session, limit=200)}
 
 
-def _coverage_boxes(session: Session, records: list[dict[str, Any]]) -> list[charts.Box]:
+def _coverage_boxes(session: Session, pass_pk: int, records: list[dict[str, Any]]) -> list[charts.Box]:
     """The pass's slots in plan view, marked covered or not (levels of one bay share a rectangle:
     a bay is drawn covered where any of its levels was)."""
     covered = {r["slot_id"]: r["covered"] for r in records}
     if not covered:
         return []
-    slots = load_slots(session, Slot.slot_id.in_(sorted(covered)))
+    # by subquery: a warehouse pass has more slots than a statement may bind parameters
+    slots = load_slots(
+        session, Slot.id.in_(select(SlotCoverage.slot_pk).where(SlotCoverage.pass_pk == pass_pk))
+    )
     plan: dict[tuple[float, float, float, float], list[str]] = {}
     for slot_id, lo, hi in zip(slots.slot_id, slots.min_m, slots.max_m, strict=True):
         plan.setdefault((float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])), []).append(slot_id)
@@ -260,7 +265,7 @@ def pass_page(session: Session, pass_id: str) -> dict[str, Any]:
             lines=True,
             equal_aspect=True,
             aria_label="antenna path and the slots it covered, plan view",
-            boxes=_coverage_boxes(session, coverage["records"]),
+            boxes=_coverage_boxes(session, stored.id, coverage["records"]),
         )
         if track
         else None
