@@ -8,7 +8,7 @@ in one transaction.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from contextlib import nullcontext
 from datetime import UTC, datetime
 from typing import Any
@@ -24,6 +24,7 @@ from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
 from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
+from shelfscan.localize.api import PassData
 from shelfscan.localize.calibration import summary
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry
@@ -64,32 +65,9 @@ def run_localization(
     # the task finishes its bar on success and takes it away on an error
     with board().task(f"localize {pass_id}") if progress is None else nullcontext() as task:
         outcome = localize_pass_data(data, plugin, params, registry=registry, progress=progress or task)
-    last_read = _last_read_times(reads)
+    last_read = last_read_times(reads)
     with Session(engine) as session, session.begin():
-        item_epcs: dict[str, list[str]] = {}
-        for epc, item_id in data.tag_items.items():
-            item_epcs.setdefault(item_id, []).append(epc)
-        for run in outcome.runs:
-            located = {t.epc for t in run.result.tags}
-            replace_results(
-                session,
-                pass_pk=pass_pk,
-                plugin=run.plugin.name,
-                plugin_version=run.plugin.version,
-                params_hash=run.params_hash,
-                tags=run.result.tags,
-                items=run.result.items,
-                job_pk=job_pk,
-                tag_observed_at={e: last_read[e] for e in located},
-                item_observed_at={
-                    it.item_id: max(last_read[e] for e in item_epcs[it.item_id] if e in last_read)
-                    for it in run.result.items
-                    if it.item_id in item_epcs
-                },
-                item_tags_used={
-                    it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
-                },
-            )
+        store_runs(session, pass_pk, job_pk, data, outcome.runs, last_read)
         # how far each plugin's sigmas held on this pass, before any slot decision uses them
         error_models = fit_pass_error_models(session, pass_pk)
         # the fetch-location answer must change in the same transaction as the estimates behind it
@@ -109,10 +87,52 @@ def run_localization(
     }
 
 
-def _last_read_times(reads: Mapping[str, np.ndarray]) -> dict[str, datetime]:
+def last_read_times(reads: Mapping[str, np.ndarray]) -> dict[str, datetime]:
+    """When each EPC was last read in the pass."""
     if reads["t_s"].size == 0:
         return {}
     order = np.lexsort((reads["t_s"], reads["epc"]))
     epc, t = reads["epc"][order], reads["t_s"][order]
     last = np.append(epc[1:] != epc[:-1], True)
     return {str(e): datetime.fromtimestamp(float(s), UTC) for e, s in zip(epc[last], t[last], strict=True)}
+
+
+def store_runs(
+    session: Session,
+    pass_pk: int,
+    run_pk: int | None,
+    data: PassData,
+    runs: Iterable[Any],
+    last_read: Mapping[str, Any],
+    epcs: list[str] | None = None,
+    item_ids: list[str] | None = None,
+) -> None:
+    """Write each plugin run's tag and item estimates, replacing the pass's earlier rows of that
+    plugin (of only ``epcs`` and ``item_ids`` for one shard), each stamped with when its tags
+    were last read."""
+    item_epcs: dict[str, list[str]] = {}
+    for epc, item_id in data.tag_items.items():
+        item_epcs.setdefault(item_id, []).append(epc)
+    for run in runs:
+        located = {t.epc for t in run.result.tags}
+        replace_results(
+            session,
+            pass_pk=pass_pk,
+            plugin=run.plugin.name,
+            plugin_version=run.plugin.version,
+            params_hash=run.params_hash,
+            tags=run.result.tags,
+            items=run.result.items,
+            job_pk=run_pk,
+            tag_observed_at={e: last_read[e] for e in located},
+            item_observed_at={
+                it.item_id: max(last_read[e] for e in item_epcs[it.item_id] if e in last_read)
+                for it in run.result.items
+                if it.item_id in item_epcs
+            },
+            item_tags_used={
+                it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
+            },
+            only_epcs=epcs,
+            only_items=item_ids,
+        )

@@ -22,7 +22,7 @@ calibration, sweeps, slots, surfaces and reference tags), so sharding changes no
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable, Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -36,9 +36,8 @@ from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.errors import ConflictError, InputError, NotFoundError
 from shelfscan.estimates.models import ItemEstimate as ItemRow
 from shelfscan.estimates.models import TagEstimate as TagRow
-from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
-from shelfscan.flows.localize_pass import _last_read_times
+from shelfscan.flows.localize_pass import last_read_times, store_runs
 from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.jobs import queue
@@ -254,7 +253,7 @@ def run_shard(
     )
     data = replace(data, slots=slots)
     outcome = localize_pass_data(data, plugin, params or None, registry=registry, progress=_quiet)
-    last_read = _last_read_times(reads)
+    last_read = last_read_times(reads)
     shard_items = sorted(set(data.tag_items.values()))
     result = plain_result(
         {
@@ -269,7 +268,7 @@ def run_shard(
     )
     try:
         with Session(engine) as session, session.begin():
-            _store(session, pass_pk, job.parent_pk, data, outcome.runs, last_read, epcs, shard_items)
+            store_runs(session, pass_pk, job.parent_pk, data, outcome.runs, last_read, epcs, shard_items)
             if not queue.succeed_in(session, job.id, job.owner, result):
                 raise _LeaseLost
     except _LeaseLost:
@@ -294,44 +293,6 @@ def _pass_slots(session: Session, aisles: list[str], slot_ids: list[str]) -> tup
         for s in session.scalars(query)
     ]
     return layout_slots({"slots": rows})
-
-
-def _store(
-    session: Session,
-    pass_pk: int,
-    run_pk: int | None,
-    data: PassData,
-    runs: Iterable[Any],
-    last_read: Mapping[str, Any],
-    epcs: list[str],
-    item_ids: list[str],
-) -> None:
-    item_epcs: dict[str, list[str]] = {}
-    for epc, item_id in data.tag_items.items():
-        item_epcs.setdefault(item_id, []).append(epc)
-    for run in runs:
-        located = {t.epc for t in run.result.tags}
-        replace_results(
-            session,
-            pass_pk=pass_pk,
-            plugin=run.plugin.name,
-            plugin_version=run.plugin.version,
-            params_hash=run.params_hash,
-            tags=run.result.tags,
-            items=run.result.items,
-            job_pk=run_pk,
-            tag_observed_at={e: last_read[e] for e in located},
-            item_observed_at={
-                it.item_id: max(last_read[e] for e in item_epcs[it.item_id] if e in last_read)
-                for it in run.result.items
-                if it.item_id in item_epcs
-            },
-            item_tags_used={
-                it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
-            },
-            only_epcs=epcs,
-            only_items=item_ids,
-        )
 
 
 def finish(session: Session, parent: queue.ClaimedJob, settings: Settings) -> dict[str, Any]:
