@@ -6,10 +6,12 @@ import re
 import threading
 import time
 from collections.abc import Awaitable, Callable, Iterator
+from datetime import date
 from typing import Annotated, TypeVar
 
 from fastapi import Depends, Path, Query, Request
 from fastapi.concurrency import run_in_threadpool
+from pydantic import BeforeValidator
 from sqlalchemy import Connection, Engine
 from sqlalchemy.orm import Session
 
@@ -146,3 +148,11 @@ def iso_date_only(value: object) -> object:
     if isinstance(value, str) and not re.fullmatch(r"[0-9]{4}-[0-9]{2}-[0-9]{2}", value):
         raise ValueError("night must be a date, YYYY-MM-DD")
     return value
+
+
+#: The ``night`` query parameter of the per-night routes.
+Night = Annotated[
+    date | None,
+    BeforeValidator(iso_date_only),
+    Query(description="the night's date, YYYY-MM-DD (the night ending that morning); default today"),
+]

@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-from datetime import date
-from typing import Annotated, Any
+from typing import Any
 
 from fastapi import APIRouter, Query
-from pydantic import BeforeValidator
 
-from shelfscan.api.deps import AdminAccess, ReadAccess, SessionDep, SettingsDep, iso_date_only
+from shelfscan.api.deps import AdminAccess, Night, ReadAccess, SessionDep, SettingsDep
 from shelfscan.coverage import service
 from shelfscan.passes.service import get_pass
 from shelfscan.reports.coverage import night_coverage_report
@@ -43,11 +41,7 @@ def compute_pass_coverage(pass_id: str, session: SessionDep, settings: SettingsD
 def night_coverage(
     session: SessionDep,
     settings: SettingsDep,
-    night: Annotated[
-        date | None,
-        BeforeValidator(iso_date_only),
-        Query(description="the night's date, YYYY-MM-DD (the night ending that morning); default today"),
-    ] = None,
+    night: Night = None,
     records: bool = Query(True, description="include one record per slot"),
 ) -> dict[str, Any]:
     """The night's coverage: per slot covered or not over its passes (the passes that covered it,

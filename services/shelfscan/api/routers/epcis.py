@@ -3,14 +3,11 @@
 from __future__ import annotations
 
 import json
-from datetime import date
-from typing import Annotated
 
-from fastapi import APIRouter, Query
+from fastapi import APIRouter
 from fastapi.responses import Response
-from pydantic import BeforeValidator
 
-from shelfscan.api.deps import ReadAccess, SessionDep, SettingsDep, iso_date_only
+from shelfscan.api.deps import Night, ReadAccess, SessionDep, SettingsDep
 from shelfscan.reports import epcis
 
 router = APIRouter(prefix="/epcis", tags=["epcis"], dependencies=[ReadAccess])
@@ -22,11 +19,7 @@ router = APIRouter(prefix="/epcis", tags=["epcis"], dependencies=[ReadAccess])
 def night_events(
     session: SessionDep,
     settings: SettingsDep,
-    night: Annotated[
-        date | None,
-        BeforeValidator(iso_date_only),
-        Query(description="the night's date, YYYY-MM-DD (the night ending that morning); default today"),
-    ] = None,
+    night: Night = None,
 ) -> Response:
     """The night's EPCIS 2.0 document in JSON-LD: one ObjectEvent (OBSERVE, cycle_counting) per
     item its passes located and one more per misplacement, as ``shelfscan export epcis``."""
