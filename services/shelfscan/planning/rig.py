@@ -19,7 +19,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from shelfscan.errors import InputError
 from shelfscan.sim.config import SimConfig
-from shelfscan.sites.layout import json_path
+from shelfscan.sites.layout import first_error
 
 _SIM = SimConfig()
 FrequencyPlanName = Literal["fixed", "fcc", "etsi", "china", "china-8"]
@@ -131,16 +131,6 @@ def _cross_check(rig: RigSpec) -> list[tuple[str, str]]:
     return problems
 
 
-def _first_error(exc: ValidationError) -> tuple[str, str]:
-    error = exc.errors(include_url=False)[0]
-    message = str(error["msg"]).removeprefix("Value error, ")
-    if error["type"] == "missing":
-        message = "is required"
-    elif "input" in error and error["type"] != "value_error":
-        message = f"{message} (got {json.dumps(error['input'], default=str)[:80]})"
-    return json_path(tuple(error["loc"])), message
-
-
 def parse_rig(source: Path | dict[str, Any], *, source_name: str = "rig.json") -> RigSpec:
     """A validated rig from a file or a decoded JSON object.
 
@@ -166,7 +156,7 @@ def parse_rig(source: Path | dict[str, Any], *, source_name: str = "rig.json") -
     try:
         rig = RigSpec.model_validate(data)
     except ValidationError as exc:
-        path, message = _first_error(exc)
+        path, message = first_error(exc)
         raise InputError(f"{source_name}: {path}: {message}") from exc
     problems = _cross_check(rig)
     if problems:

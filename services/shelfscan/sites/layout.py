@@ -208,7 +208,8 @@ def json_path(loc: tuple[int | str, ...]) -> str:
     return path or "(top level)"
 
 
-def _first_error(exc: ValidationError) -> tuple[str, str]:
+def first_error(exc: ValidationError) -> tuple[str, str]:
+    """The first validation problem as (JSON path, message in words)."""
     error = exc.errors(include_url=False)[0]
     loc = tuple(error["loc"])
     message = str(error["msg"])
@@ -290,7 +291,7 @@ def parse_layout(source: Path | dict[str, Any], *, source_name: str = "layout.js
     try:
         layout = LayoutSpec.model_validate(data)
     except ValidationError as exc:
-        path, message = _first_error(exc)
+        path, message = first_error(exc)
         raise InputError(f"{source_name}: {path}: {message}") from exc
     problems = _cross_check(layout)
     if problems:
