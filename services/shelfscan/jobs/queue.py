@@ -156,14 +156,7 @@ def claim(
 def renew(engine: Engine, job_id: int, owner: str, lease_s: float) -> bool:
     """Extend ``owner``'s lease; False when the job is no longer theirs."""
     with session_scope(engine) as session:
-        return (
-            session.execute(
-                update(Job)
-                .where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
-                .values(lease_expires_at=utcnow() + timedelta(seconds=lease_s))
-            ).rowcount
-            == 1
-        )
+        return _update_held(session, job_id, owner, lease_expires_at=utcnow() + timedelta(seconds=lease_s))
 
 
 def succeed(engine: Engine, job_id: int, owner: str, result: dict[str, Any]) -> bool:
@@ -178,20 +171,15 @@ def succeed_in(session: Session, job_id: int, owner: str, result: dict[str, Any]
     parent_pk = session.scalar(select(Job.parent_pk).where(Job.id == job_id))
     if parent_pk is not None:
         _lock(session, parent_pk)
-    won = (
-        session.execute(
-            update(Job)
-            .where(Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
-            .values(
-                state="succeeded",
-                finished_at=utcnow(),
-                result=result,
-                lease_owner=None,
-                lease_expires_at=None,
-            )
-            .execution_options(synchronize_session=False)
-        ).rowcount
-        == 1
+    won = _update_held(
+        session,
+        job_id,
+        owner,
+        state="succeeded",
+        finished_at=utcnow(),
+        result=result,
+        lease_owner=None,
+        lease_expires_at=None,
     )
     if won:
         _wake_parent(session, parent_pk)
@@ -204,24 +192,27 @@ def wait_for_children(session: Session, job: ClaimedJob, result: dict[str, Any])
     back: only runs of the job's own steps count against ``max_attempts``. False when the job was
     no longer ``job.owner``'s (the caller must roll back)."""
     _lock(session, job.id)
-    won = (
-        session.execute(
-            update(Job)
-            .where(Job.id == job.id, Job.state == "running", Job.lease_owner == job.owner)
-            .values(
-                state="waiting",
-                attempts=job.attempts - 1,
-                result=result,
-                lease_owner=None,
-                lease_expires_at=None,
-            )
-            .execution_options(synchronize_session=False)
-        ).rowcount
-        == 1
+    won = _update_held(
+        session,
+        job.id,
+        job.owner,
+        state="waiting",
+        attempts=job.attempts - 1,
+        result=result,
+        lease_owner=None,
+        lease_expires_at=None,
     )
     if won:
         _wake(session, job.id)
     return won
+
+
+def _update_held(session: Session, job_id: int, owner: str | None, **values: Any) -> bool:
+    """Set ``values`` on the job if it is still running under ``owner``'s lease; False when it is
+    not (the lease was taken over, or the job ended meanwhile)."""
+    held = (Job.id == job_id, Job.state == "running", Job.lease_owner == owner)
+    statement = update(Job).where(*held).values(**values).execution_options(synchronize_session=False)
+    return session.execute(statement).rowcount == 1
 
 
 def _lock(session: Session, job_id: int) -> None:
@@ -271,11 +262,7 @@ def fail(
     with session_scope(engine) as session:
         if final and job.parent_pk is not None:
             _lock(session, job.parent_pk)
-        changed = session.execute(
-            update(Job)
-            .where(Job.id == job.id, Job.state == "running", Job.lease_owner == owner)
-            .values(**values)
-        ).rowcount
-        if changed == 1 and final:
+        changed = _update_held(session, job.id, owner, **values)
+        if changed and final:
             _wake_parent(session, job.parent_pk)
-    return values["state"] if changed == 1 else None
+    return values["state"] if changed else None
