@@ -1,6 +1,6 @@
 """shelfml on simulated passes and the real AdaRF data (not a pytest test).
 
-    .venv/bin/python plugins/shelfml/bench_shelfml.py sim PRESET SEEDS [every=N] [cal=truth|none]
+    .venv/bin/python plugins/shelfml/bench_shelfml.py sim PRESET SEEDS [every=N] [cal=truth|core|self|none]
         [surfaces=on|off] [p_KEY=VALUE ...] [plugins=shelfml,hologram]
     .venv/bin/python plugins/shelfml/bench_shelfml.py adarf DATA_DIR [p_KEY=VALUE ...] [plugins=shelfml,hologram]
 
@@ -8,7 +8,8 @@
 a localizer gets from the core (``slots`` from layout.json; ``surfaces`` from layout.json, or for
 ``aisle``/``warehouse`` the planes the preset builds when the layout does not list them yet) and a
 ``PassCalibration``: ``cal=truth`` the simulator's true reader offsets (truth.json ``reader``),
-``cal=none`` none. ``every=N`` locates every N-th tag only (all reference tags stay in). Prints per-tag
+``cal=core`` the service's own pass calibration (reference tags, else self-calibration),
+``cal=self`` self-calibration with the reference tags left out, ``cal=none`` none. ``every=N`` locates every N-th tag only (all reference tags stay in). Prints per-tag
 3D and per-axis |error| (median, P90), tags located, sigma honesty (share within 2 and 3 sigma per
 axis, median sigma / median |error|), item slot-probability calibration and CPU reads/s.
 adarf: the real passes (truth.json beside each; no slots, no surfaces): along-track and depth errors.
@@ -26,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 from shelfscan.localize.api import PassCalibration, SlotBox, Surface
+from shelfscan.localize.calibration import calibrate, known_offsets
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import installed
 from shelfscan.passes.table import make_table
@@ -97,21 +99,24 @@ def layout_surfaces(layout: dict, preset: str, config: dict) -> tuple[Surface, .
 
 def truth_calibration(truth: dict) -> PassCalibration:
     reader = truth["reader"]
-    f = np.asarray(reader["channels_hz"], float)
-    ports, freqs, offs = [], [], []
-    for port, values in reader["phase_offset_rad"].items():
-        ports.append(np.full(f.size, int(port)))
-        freqs.append(f)
-        offs.append(np.asarray(values, float))
-    n = sum(p.size for p in ports)
-    return PassCalibration(
-        reader_id=np.array([""] * n, dtype=object),
-        antenna_port=np.concatenate(ports),
-        frequency_hz=np.concatenate(freqs),
-        offset_rad=np.concatenate(offs),
-        sigma_rad=np.zeros(n),
-        source="prior",
-    )
+    offsets = {int(port): np.asarray(v, float) for port, v in reader["phase_offset_rad"].items()}
+    return known_offsets(np.asarray(reader["channels_hz"], float), offsets)
+
+
+def pass_calibration(source: str, sim, truth: dict) -> PassCalibration | None:
+    """``truth``: the simulator's offsets; ``core``: what the service computes (reference tags, else
+    self-calibration) on the whole pass; ``self``: self-calibration with the reference tags left out
+    of the layout; ``none``: no calibration."""
+    if source == "truth":
+        return truth_calibration(truth)
+    if source == "none":
+        return None
+    layout = sim.layout
+    if source == "self":
+        layout = {k: v for k, v in layout.items() if k != "reference_tags"}
+    elif source != "core":
+        sys.exit(f"cal={source}: expected truth, core, self or none")
+    return calibrate(build_pass_data(sim.pass_id, sim.reads, layout))
 
 
 def _run(name: str, data, plugin_params: dict):
@@ -190,7 +195,7 @@ def sim_bench(preset: str, seeds: list[int], opts: dict, plugin_params: dict, pl
         epcs_all = sorted(set(truth["tags"]) - {r["epc"] for r in sim.layout.get("reference_tags", [])})
         wanted = epcs_all[::every]
         data = build_pass_data(sim.pass_id, sim.reads, sim.layout, epcs=wanted)
-        cal = truth_calibration(truth) if opts.get("cal", "truth") == "truth" else None
+        cal = pass_calibration(opts.get("cal", "truth"), sim, truth)
         surfaces = (
             layout_surfaces(sim.layout, preset, truth["config"]) if opts.get("surfaces", "on") == "on" else ()
         )

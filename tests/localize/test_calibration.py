@@ -10,6 +10,7 @@ from shelfscan.localize.calibration import (
     CalibrationParams,
     calibrate,
     combine_with_prior,
+    known_offsets,
     reference_calibration,
     self_calibration,
     solve_cell_offsets,
@@ -193,3 +194,17 @@ def test_many_reference_tags_are_left_out_in_groups_and_a_moved_one_is_still_fla
     assert cal.outlier_reference_epcs == ("E2000000000000000000F000",)
     for port, error in gauge_free_error_rad(cal, scene).items():
         assert np.max(np.abs(error)) < 1e-6, port
+
+
+def test_known_offsets_are_looked_up_per_read_exactly():
+    scene = make_cal_scene(seed=4)
+    ports = sorted(PORT_HEIGHT_M)
+    given = {p: np.linspace(0.1, 2.0, CHANNELS_HZ.size) + p for p in ports}
+    cal = known_offsets(CHANNELS_HZ, given)
+    assert cal.source == "prior" and cal.modulus_rad == pytest.approx(2 * np.pi)
+    assert _all_cells_present(cal) and np.all(cal.sigma_rad == 0)
+    group = _data(scene).groups[0]
+    offset, sigma = cal.offsets_for(group)
+    expected = given[group.antenna_port][np.searchsorted(CHANNELS_HZ, group.frequency_hz)]
+    np.testing.assert_array_equal(offset, expected)
+    np.testing.assert_array_equal(sigma, np.zeros(group.n))

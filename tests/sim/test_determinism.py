@@ -83,3 +83,22 @@ def test_an_error_while_the_pool_runs_stops_it_and_leaves_no_worker(monkeypatch)
     with pytest.raises(RuntimeError, match="chunk 2"):
         simulate("aisle", 7, progress, workers=2, n_bays=4)
     assert multiprocessing.active_children() == []
+
+
+def test_one_reader_seed_is_one_reader_over_successive_passes() -> None:
+    night_1 = simulate("aisle", 3, n_bays=2, reader_seed=77)
+    night_2 = simulate("aisle", 4, n_bays=2, reader_seed=77)
+    own_2 = simulate("aisle", 4, n_bays=2)
+    # the reader's offsets are those of its own stream, whatever the pass's seed...
+    np.testing.assert_array_equal(night_1.offsets.reader_phase_rad, night_2.offsets.reader_phase_rad)
+    np.testing.assert_array_equal(night_1.offsets.cable_delay_s, night_2.offsets.cable_delay_s)
+    assert not np.array_equal(night_2.offsets.reader_phase_rad, own_2.offsets.reader_phase_rad)
+    # ...while the tags' offsets, the scene and the route stay the pass's own
+    np.testing.assert_array_equal(night_2.offsets.tag_phase_rad, own_2.offsets.tag_phase_rad)
+    assert night_2.truth["tags"] == own_2.truth["tags"]
+    np.testing.assert_array_equal(night_2.trajectory.reported, own_2.trajectory.reported)
+    assert night_2.truth["reader"]["phase_offset_rad"] == night_1.truth["reader"]["phase_offset_rad"]
+
+
+def test_without_a_reader_seed_the_pass_is_unchanged() -> None:
+    assert _same(simulate("aisle", 5, n_bays=2), simulate("aisle", 5, n_bays=2, reader_seed=None))

@@ -1016,6 +1016,29 @@ def combine_with_prior(
     )
 
 
+def known_offsets(
+    channels_hz: np.ndarray, offset_rad_by_port: dict[int, np.ndarray], reader_id: str = ""
+) -> PassCalibration:
+    """A calibration given from outside, exact: ``offset_rad_by_port[port][c]`` on carrier ``channels_hz[c]``.
+
+    For offsets measured elsewhere (a bench measurement of the reader, or a simulator's truth.json
+    ``reader.phase_offset_rad``): sigma 0, source ``prior``, modulus ``2 pi``.
+    """
+    f = np.asarray(channels_hz, dtype=float).reshape(-1)
+    ports = sorted(offset_rad_by_port)
+    n = f.size * len(ports)
+    return PassCalibration(
+        reader_id=np.full(n, reader_id, dtype=object),
+        antenna_port=np.repeat(np.asarray(ports, dtype=np.int64), f.size),
+        frequency_hz=np.tile(f, len(ports)),
+        offset_rad=np.concatenate([np.asarray(offset_rad_by_port[p], dtype=float).reshape(-1) for p in ports])
+        if ports
+        else np.zeros(0),
+        sigma_rad=np.zeros(n),
+        source="prior",
+    )
+
+
 # ---------------------------------------------------------------------------------------------
 # the one entry point
 

@@ -80,6 +80,10 @@ class SimConfig:
     #: aisle / warehouse: where the drive along each aisle turns back or stops, map x (m); None:
     #: 1.5 m past the last bay (a shorter value leaves the far bays unvisited)
     track_end_x_m: float | None = None
+    #: the random stream of the reader's own phase offsets (cable delays, constants, per-channel
+    #: jitter); None: the pass's seed. Passes of different seeds with one ``reader_seed`` are
+    #: successive nights of one reader, whose calibration carries over from pass to pass.
+    reader_seed: int | None = None
 
     # --- scene sizes (each preset reads the ones it uses) ---
     n_tags: int | None = None

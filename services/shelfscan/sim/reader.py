@@ -83,6 +83,13 @@ def draw_offsets(scene: Scene, config: SimConfig, rng: np.random.Generator) -> O
     jitter = rng.standard_normal((ports.shape[0], channels_hz.shape[0])) * config.channel_jitter_rad
     tag_constant = rng.uniform(0.0, 2.0 * np.pi, scene.n_tags)
     wobble = rng.standard_normal((scene.n_tags, channels_hz.shape[0])) * config.tag_wobble_rad
+    if config.reader_seed is not None:
+        # the same draws in the same order from the reader's own stream; the tags' draws above
+        # stay those of the pass, so a pass without reader_seed is unchanged
+        own = np.random.default_rng([int(config.reader_seed), 3])
+        cable_delay_s = own.uniform(lo, hi, ports.shape[0]) * 1e-9
+        constant = own.uniform(0.0, 2.0 * np.pi, ports.shape[0])
+        jitter = own.standard_normal((ports.shape[0], channels_hz.shape[0])) * config.channel_jitter_rad
     if config.reader_offsets:
         reader = 4.0 * np.pi * channels_hz[None, :] * cable_delay_s[:, None] + constant[:, None] + jitter
     else:
