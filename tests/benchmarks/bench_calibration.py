@@ -2,6 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_calibration.py [--presets aisle,mrl-3d,3dloc-multipath]
         [--seeds 1-20] [--held-out 21-40] [--no-write]
+    .venv/bin/python tests/benchmarks/bench_calibration.py --nights 1-12 [--reader-seed 1000]
 
 For each preset and seed it simulates a pass, builds the plugin input as the service does
 (``shelfscan.localize.prepare.build_pass_data``) and calibrates it
@@ -39,7 +40,12 @@ from _report import replace_block
 from _seeds import parse_seeds
 from accuracy_data import ADARF_DIR, adarf_passes
 from shelfscan.localize.api import PassCalibration
-from shelfscan.localize.calibration import CalibrationParams, reference_calibration, self_calibration
+from shelfscan.localize.calibration import (
+    CalibrationParams,
+    calibrate,
+    reference_calibration,
+    self_calibration,
+)
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.sim import simulate
 
@@ -240,6 +246,46 @@ def run_adarf(rows: Rows, root: Path) -> bool:
     return found
 
 
+def run_nights(seeds: list[int], reader_seed: int) -> str:
+    """One reader over successive nights: each pass calibrated with the previous result as its prior.
+
+    The passes are ``aisle`` passes of ``seeds`` sharing the simulator's ``reader_seed`` (one reader,
+    its cables untouched), as the service does it (``calibrate(data, prior)``), once from the
+    reference tags and once by self-calibration (reference tags left out of the layout).
+    """
+    lines = [
+        "| night | seed | reference tags: this pass alone | reference tags: chained | chained sigma "
+        "| self: this pass alone | self: chained | chained sigma |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    prior: dict[str, PassCalibration | None] = {"ref": None, "self": None}
+    for night, seed in enumerate(seeds, 1):
+        print(f"calibration: nights, aisle seed {seed}", file=sys.stderr, flush=True)
+        sim = simulate("aisle", seed, reader_seed=reader_seed)
+        reader = sim.truth["reader"]
+        true_hz = np.asarray(reader["channels_hz"], dtype=float)
+        true_rad = {int(p): np.asarray(v, dtype=float) for p, v in reader["phase_offset_rad"].items()}
+        ports = sorted(true_rad)
+        cells = []
+        for mode, layout in (
+            ("ref", sim.layout),
+            ("self", {k: v for k, v in sim.layout.items() if k != "reference_tags"}),
+        ):
+            data = build_pass_data(sim.pass_id, sim.reads, layout)
+            alone = calibrate(data)
+            chained = calibrate(data, prior=prior[mode])
+            prior[mode] = chained
+            e_alone = gauge_free_errors(alone, ports, true_hz, true_rad)
+            e_chained = gauge_free_errors(chained, ports, true_hz, true_rad)
+            cells += [
+                f"{np.median(e_alone):.2f}",
+                f"{np.median(e_chained):.2f} (P90 {np.percentile(e_chained, 90):.2f})",
+                f"{np.median(chained.sigma_rad):.2f}",
+            ]
+        lines.append(f"| {night} | {seed} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--presets", default=",".join(PRESETS))
@@ -251,8 +297,29 @@ def main(argv: list[str] | None = None) -> None:
         help="the AdaRF data set 1 folder (default: SHELFSCAN_ADARF_DIR)",
     )
     parser.add_argument("--no-write", action="store_true", help="do not update docs/accuracy.md")
+    parser.add_argument(
+        "--nights",
+        default="",
+        help="instead: aisle seeds as successive nights of one reader (its prior carried over), e.g. 1-12",
+    )
+    parser.add_argument("--reader-seed", type=int, default=1000, help="the one reader of --nights")
     args = parser.parse_args(argv)
     started = time.perf_counter()
+    if args.nights:
+        table = run_nights(parse_seeds(args.nights), args.reader_seed)
+        command = "tests/benchmarks/bench_calibration.py " + shlex.join(
+            sys.argv[1:] if argv is None else argv
+        )
+        body = (
+            f"Command: `.venv/bin/python {command.strip()}` ({(time.perf_counter() - started) / 60:.1f} min)\n\n"
+            "Median (and P90) |estimated - true| reader offset per (port, channel), gauge-free and mod pi, "
+            "in rad; uniformly wrong offsets would give 0.79. Chained: calibrated with the previous night's "
+            "result as the prior, as the service does for a robot's successive passes.\n\n" + table
+        )
+        print(body)
+        if not args.no_write:
+            replace_block("accuracy.md", "calibration-nights", body)
+        return
     seeds = {f"{args.seeds} (development)": parse_seeds(args.seeds)}
     if args.held_out:
         seeds[f"{args.held_out} (held out)"] = parse_seeds(args.held_out)

@@ -111,7 +111,7 @@ def _prior_of(scene, pass_id):
     return replace(reference_calibration(_data(scene, pass_id)), pass_id=pass_id)
 
 
-def test_the_prior_fills_carriers_the_pass_missed_and_tightens_sigma():
+def test_the_prior_fills_carriers_the_pass_missed_and_keeps_the_pass_sigma():
     prior = _prior_of(make_cal_scene(seed=8), "P-0")
     prior = replace(prior, sigma_rad=np.full(prior.sigma_rad.size, 0.05))
     scene = make_cal_scene(seed=9, offsets_rad=make_cal_scene(seed=8).offsets_rad)
@@ -137,7 +137,9 @@ def test_the_prior_fills_carriers_the_pass_missed_and_tightens_sigma():
     assert _all_cells_present(combined)
     filled = combined.frequency_hz == CHANNELS_HZ[0]
     assert set(combined.row_source[filled]) == {"prior"}
-    assert np.all(combined.sigma_rad[~filled] < 0.05)
+    # the pass's own sigma: a prior over the same reference tags is not independent evidence
+    np.testing.assert_allclose(combined.sigma_rad[~filled], 0.05)
+    assert np.all(combined.sigma_rad[filled] > 0.05)  # the prior's, grown by the drift
     for port, error in gauge_free_error_rad(combined, scene).items():
         assert np.max(np.abs(error)) < 1e-6, port
 

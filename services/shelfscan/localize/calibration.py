@@ -927,7 +927,10 @@ def combine_with_prior(
     combined sigma the antenna jumped (a cable or antenna swapped): the pass warns and its own
     offsets are kept alone. Otherwise the prior, moved by ``g`` into the pass's gauge and with
     sigma grown by ``prior_drift_rad``, is averaged in by inverse variance, and fills the carriers
-    the pass did not calibrate. Antennas only the prior has are taken from it.
+    the pass did not calibrate. Antennas only the prior has are taken from it. The averaged
+    offsets keep the pass's own sigma: the inverse-variance sigma ``(w_c + w_p)^(-1/2)`` assumes
+    errors independent from pass to pass, and measured over a dozen passes of one reader along
+    one aisle they are not (the error stayed where it was while that sigma fell fivefold).
     """
     params = params or CalibrationParams()
     if prior.source == "none" or prior.offset_rad.size == 0:
@@ -996,7 +999,9 @@ def combine_with_prior(
             wp = 1.0 / np.maximum(prior_sigma[p[ip]] ** 2, 1e-12)
             step = _wrap_mod(aligned - off[ic], current.modulus_rad) * wp / (wc + wp)
             off[ic] = np.mod(off[ic] + step, current.modulus_rad)
-            sig[ic] = 1.0 / np.sqrt(wc + wp)
+            # sig stays the pass's own: successive passes over one aisle calibrate on the same
+            # reference tags in the same reflections, so their errors are largely common and do
+            # not average out (docs/accuracy.md, "One reader, night after night")
         emit(*key, current.frequency_hz[c], off, sig, c_res, src)
         if usable_prior and common.size:
             only = np.setdiff1d(np.arange(p.size), ip)
