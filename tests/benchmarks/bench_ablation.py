@@ -61,6 +61,11 @@ class Variant:
     #: where shelfml's offsets come from: truth, core, self or none
     offsets: str = "core"
 
+    @property
+    def runs_hologram(self) -> bool:
+        """The hologram uses no offsets: on the shipped reads it would repeat the first row."""
+        return bool(self.overrides) or self.offsets == "core"
+
 
 VARIANTS = (
     Variant("as shipped (offsets: the core's calibration from reference tags)"),
@@ -73,7 +78,6 @@ VARIANTS = (
     Variant("motion error off", {"motion_error": False}),
     Variant("pi ambiguity off", {"pi_ambiguity": False}),
     Variant("all five off", ALL_OFF),
-    Variant("all five off, offsets from truth", ALL_OFF, offsets="truth"),
 )
 
 
@@ -129,14 +133,15 @@ def one_pass(variant: Variant, seed: int, every: int, tally: Tally) -> None:
         tally.cal_err_rad.append(gauge_free_errors(given, sorted(by_port), hz, by_port))
     refs = {r.epc for r in full.reference_tags}
     targets = sorted(set(truth["tags"]) - refs)
-    hologram, cpu = run_plugin("hologram", full)
-    tally.holo_cpu_s += cpu
-    tally.holo_reads += sum(g.n for g in full.groups if g.epc not in refs)
-    tally.holo_err_m.extend(
-        np.asarray(t.position_m) - np.asarray(truth["tags"][t.epc])
-        for t in hologram.tags
-        if t.epc in truth["tags"]
-    )
+    if variant.runs_hologram:
+        hologram, cpu = run_plugin("hologram", full)
+        tally.holo_cpu_s += cpu
+        tally.holo_reads += sum(g.n for g in full.groups if g.epc not in refs)
+        tally.holo_err_m.extend(
+            np.asarray(t.position_m) - np.asarray(truth["tags"][t.epc])
+            for t in hologram.tags
+            if t.epc in truth["tags"]
+        )
     subset = build_pass_data(sim.pass_id, sim.reads, sim.layout, epcs=targets[::every])
     subset = replace(subset, calibration=given)
     shelfml, cpu = run_plugin("shelfml", subset)
@@ -164,14 +169,14 @@ def one_pass(variant: Variant, seed: int, every: int, tally: Tally) -> None:
 
 def _norm_stats(errors: list) -> str:
     if not errors:
-        return "- / -"
+        return "as above"
     e = np.linalg.norm(np.asarray(errors), axis=1) * 100
     return f"{np.median(e):.1f} / {np.percentile(e, 90):.1f}"
 
 
 def _axes(errors: list) -> str:
     if not errors:
-        return "- / - / -"
+        return "as above"
     med = np.median(np.abs(np.asarray(errors)), axis=0) * 100
     return " / ".join(f"{v:.1f}" for v in med)
 
@@ -183,7 +188,8 @@ def row(variant: Variant, seeds_label: str, t: Tally) -> str:
         f"| {variant.label} | {seeds_label} | {variant.offsets}: {cal} | {_norm_stats(t.holo_err_m)} "
         f"| {_axes(t.holo_err_m)} | {_norm_stats(t.sml_err_m)} | {_axes(t.sml_err_m)} "
         f"| {slot} | {t.sml_true_flags} of {t.sml_misplaced} / {t.sml_false_flags} "
-        f"| {t.holo_reads / max(t.holo_cpu_s, 1e-9):,.0f} / {t.sml_reads / max(t.sml_cpu_s, 1e-9):,.0f} |"
+        f"| {f'{t.holo_reads / t.holo_cpu_s:,.0f}' if t.holo_cpu_s else '-'} "
+        f"/ {t.sml_reads / max(t.sml_cpu_s, 1e-9):,.0f} |"
     )
 
 
