@@ -115,11 +115,19 @@ def offsets_for(variant: Variant, sim, full_data, truth_cal):  # type: ignore[no
     return calibrate(full_data)
 
 
-def run_plugin(name: str, data) -> tuple[object, float]:  # type: ignore[no-untyped-def]
+def located(name: str, data, true_tags: dict, refs: set[str]):  # type: ignore[no-untyped-def]
+    """Plugin ``name`` on ``data``: its result, the located tags' errors (reference tags aside), its
+    CPU seconds and the reads it was given."""
     plugin = installed().get(name)
     start = time.process_time()
     result = plugin.cls().localize(data, plugin.cls.Params())
-    return result, time.process_time() - start
+    cpu_s = time.process_time() - start
+    errors = [
+        np.asarray(t.position_m) - np.asarray(true_tags[t.epc])
+        for t in result.tags
+        if t.epc in true_tags and t.epc not in refs
+    ]
+    return result, errors, cpu_s, sum(g.n for g in data.groups if g.epc not in refs)
 
 
 def one_pass(variant: Variant, seed: int, every: int, tally: Tally) -> None:
@@ -134,24 +142,16 @@ def one_pass(variant: Variant, seed: int, every: int, tally: Tally) -> None:
     refs = {r.epc for r in full.reference_tags}
     targets = sorted(set(truth["tags"]) - refs)
     if variant.runs_hologram:
-        hologram, cpu = run_plugin("hologram", full)
+        _, errors, cpu, reads = located("hologram", full, truth["tags"], refs)
+        tally.holo_err_m += errors
         tally.holo_cpu_s += cpu
-        tally.holo_reads += sum(g.n for g in full.groups if g.epc not in refs)
-        tally.holo_err_m.extend(
-            np.asarray(t.position_m) - np.asarray(truth["tags"][t.epc])
-            for t in hologram.tags
-            if t.epc in truth["tags"]
-        )
+        tally.holo_reads += reads
     subset = build_pass_data(sim.pass_id, sim.reads, sim.layout, epcs=targets[::every])
     subset = replace(subset, calibration=given)
-    shelfml, cpu = run_plugin("shelfml", subset)
+    shelfml, errors, cpu, reads = located("shelfml", subset, truth["tags"], refs)
+    tally.sml_err_m += errors
     tally.sml_cpu_s += cpu
-    tally.sml_reads += sum(g.n for g in subset.groups if g.epc not in refs)
-    tally.sml_err_m.extend(
-        np.asarray(t.position_m) - np.asarray(truth["tags"][t.epc])
-        for t in shelfml.tags
-        if t.epc in truth["tags"] and t.epc not in refs
-    )
+    tally.sml_reads += reads
     for item in shelfml.items:
         probs = item.slot_probabilities
         if not probs or item.item_id not in truth["items"]:
