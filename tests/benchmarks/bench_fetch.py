@@ -234,6 +234,36 @@ def process_tree_cpu_s(pid: int) -> float:
     return total
 
 
+def backend_pids(url: str) -> list[int]:
+    """The PostgreSQL backends connected to the benchmark's database (the server's pools)."""
+    conninfo = make_url(url).set(drivername="postgresql").render_as_string(hide_password=False)
+    with psycopg.connect(conninfo, autocommit=True) as conn:
+        rows = conn.execute(
+            "SELECT pid FROM pg_stat_activity WHERE datname = current_database() AND pid <> pg_backend_pid()"
+        ).fetchall()
+    return [pid for (pid,) in rows]
+
+
+def pids_cpu_s(pids: list[int]) -> dict[int, float]:
+    """User + system CPU seconds of each process still alive (Linux /proc; the PostgreSQL server
+    runs on this machine)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    out = {}
+    for pid in pids:
+        try:
+            fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        except (FileNotFoundError, ProcessLookupError):
+            continue
+        out[pid] = (int(fields[11]) + int(fields[12])) / tick
+    return out
+
+
+def postgres_cpu_s(url: str, before: dict[int, float]) -> float:
+    """CPU the database's backends spent since ``before``; a backend that connected since counts whole."""
+    after = pids_cpu_s(backend_pids(url))
+    return sum(cpu - before.get(pid, 0.0) for pid, cpu in after.items())
+
+
 def load_average() -> str:
     try:
         return Path("/proc/loadavg").read_text().split()[0]
@@ -261,6 +291,85 @@ def parse_wrk(out: str) -> dict[str, float]:
     return result
 
 
+def wrk_run(wrk, base, url, server_pid, args, token, name, delay_ms):  # type: ignore[no-untyped-def]
+    """One wrk run (warm-up, then measured), with the server's and PostgreSQL's CPU over it."""
+    with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
+        script.write(LUA % {"seed": 42, "items": args.items, "token": token})
+        if delay_ms:
+            script.write(LUA_DELAY % {"delay_ms": delay_ms})
+    log(f"{name}: warm-up 5 s")
+    subprocess.run(
+        [wrk, "-t2", f"-c{args.connections}", "-d5s", "-s", script.name, base],
+        check=True,
+        capture_output=True,
+    )
+    log(f"{name}: measuring {args.duration} s at {args.connections} connections, think time {delay_ms} ms")
+    cpu_before, load_before = process_tree_cpu_s(server_pid), load_average()
+    pg_before = pids_cpu_s(backend_pids(url))
+    out = subprocess.run(
+        [wrk, "-t2", f"-c{args.connections}", f"-d{args.duration}s", "--latency", "-s", script.name, base],
+        check=True,
+        capture_output=True,
+        text=True,
+    ).stdout
+    pg_s, server_s = postgres_cpu_s(url, pg_before), process_tree_cpu_s(server_pid) - cpu_before
+    print(out)
+    r = parse_wrk(out)
+    n = r["requests"] or float("nan")
+    r["cpu_ms"] = 1000.0 * server_s / n
+    r["pg_cpu_ms"] = 1000.0 * pg_s / n
+    r["load"] = f"{load_before} / {load_average()}"
+    r["think_ms"] = delay_ms
+    return r
+
+
+def batch_keys(n_items: int, size: int) -> dict[str, list[list[str]]]:
+    """Draws of ``size`` ids: known items, ids no item has, and half of each."""
+    rng = random.Random(11)
+
+    def known() -> list[str]:
+        return [item_id(i) for i in rng.sample(range(1, n_items + 1), size)]
+
+    def unknown() -> list[str]:
+        return [f"NOPE-{i:07d}" for i in rng.sample(range(1, 10 * n_items), size)]
+
+    draws = 64
+    return {
+        "known": [known() for _ in range(draws)],
+        "unknown": [unknown() for _ in range(draws)],
+        "mixed": [known()[: size // 2] + unknown()[size // 2 :] for _ in range(draws)],
+    }
+
+
+def time_batches(
+    base: str, token: str, draws: list[list[str]], repeats: int, url: str, server_pid: int
+) -> dict[str, float]:
+    """Median and slowest client time of ``repeats`` batch requests (after two warm-up ones), and
+    the server's and PostgreSQL's CPU per request over them."""
+    headers = {"Authorization": f"Bearer {token}"}
+    times_ms, located, not_found = [], 0, 0
+    with httpx.Client(base_url=base, headers=headers, timeout=60) as client:
+        for ids in draws[:2]:
+            client.post("/v1/locations/batch", json={"ids": ids}).raise_for_status()
+        cpu_before, pg_before = process_tree_cpu_s(server_pid), pids_cpu_s(backend_pids(url))
+        for ids in draws[2 : 2 + repeats]:
+            started = time.perf_counter()
+            response = client.post("/v1/locations/batch", json={"ids": ids})
+            body = response.json()
+            times_ms.append(1000.0 * (time.perf_counter() - started))
+            response.raise_for_status()
+            located, not_found = len(body["locations"]), len(body["not_found"])
+        cpu_s = process_tree_cpu_s(server_pid) - cpu_before + postgres_cpu_s(url, pg_before)
+    times_ms.sort()
+    return {
+        "p50_ms": times_ms[len(times_ms) // 2],
+        "max_ms": times_ms[-1],
+        "located": located,
+        "not_found": not_found,
+        "cpu_ms": 1000.0 * cpu_s / repeats,
+    }
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
@@ -282,6 +391,8 @@ def main() -> int:
         default=40,
         help="paced run: wait before each request (50 clients x 1/(40 ms + latency) ~ 1,000/s)",
     )
+    parser.add_argument("--batch-size", type=int, default=1000, help="ids per batch request")
+    parser.add_argument("--batch-repeats", type=int, default=20, help="batch requests timed per kind")
     parser.add_argument("--no-docs", action="store_true", help="do not write docs/benchmarks.md")
     args = parser.parse_args()
 
@@ -333,62 +444,43 @@ def main() -> int:
             return 1
         runs = {}
         for name, delay_ms in (("paced", args.think_ms), ("saturated", 0)):
-            with tempfile.NamedTemporaryFile("w", suffix=".lua", delete=False) as script:
-                script.write(LUA % {"seed": 42, "items": args.items, "token": token})
-                if delay_ms:
-                    script.write(LUA_DELAY % {"delay_ms": delay_ms})
-            log(f"{name}: warm-up 5 s")
-            subprocess.run(
-                [wrk, "-t2", f"-c{args.connections}", "-d5s", "-s", script.name, base],
-                check=True,
-                capture_output=True,
-            )
-            log(
-                f"{name}: measuring {args.duration} s at {args.connections} connections, think time {delay_ms} ms"
-            )
-            cpu_before, load_before = process_tree_cpu_s(server.pid), load_average()
-            out = subprocess.run(
-                [
-                    wrk,
-                    "-t2",
-                    f"-c{args.connections}",
-                    f"-d{args.duration}s",
-                    "--latency",
-                    "-s",
-                    script.name,
-                    base,
-                ],
-                check=True,
-                capture_output=True,
-                text=True,
-            ).stdout
-            print(out)
-            r = parse_wrk(out)
-            r["cpu_ms"] = (
-                1000.0 * (process_tree_cpu_s(server.pid) - cpu_before) / r["requests"]
-                if r["requests"]
-                else float("nan")
-            )
-            r["load"] = f"{load_before} / {load_average()}"
-            r["think_ms"] = delay_ms
-            runs[name] = r
+            runs[name] = wrk_run(wrk, base, url, server.pid, args, token, name, delay_ms)
+        batches = {
+            kind: time_batches(base, token, keys, args.batch_repeats, url, server.pid)
+            for kind, keys in batch_keys(args.items, args.batch_size).items()
+        }
     finally:
         server.terminate()
         try:
             server.wait(timeout=30)
         except subprocess.TimeoutExpired:
             server.kill()
-    paced = runs["paced"]
+    paced, saturated = runs["paced"], runs["saturated"]
     ok = all(r["non_2xx"] == 0 and r["socket_errors"] == 0 for r in runs.values())
-    verdict = "met" if paced.get("p99_ms", 1e9) < 20 and paced["rps"] >= 1000 else "NOT met"
+    worst_cpu_ms = max(r["cpu_ms"] + r["pg_cpu_ms"] for r in runs.values())
+    worst_batch_ms = max(b["p50_ms"] for b in batches.values())
+    targets = [
+        ("paced run p99 <= 5 ms", paced.get("p99_ms", 1e9) <= 5.0),
+        ("saturated run >= 2,000 requests/s", saturated["rps"] >= 2000),
+        ("server CPU per request, PostgreSQL's included, <= 0.4 ms", worst_cpu_ms <= 0.4),
+        (f"{args.batch_size:,}-id batch <= 50 ms (median)", worst_batch_ms <= 50.0),
+    ]
 
     def row(name: str, r: dict) -> str:  # type: ignore[type-arg]
         return (
             f"| {name} | {r['think_ms']} | {r.get('p50_ms', float('nan')):.2f} | {r.get('p90_ms', float('nan')):.2f} | "
             f"{r.get('p99_ms', float('nan')):.2f} | {r['rps']:.0f} | {r['requests']:.0f} | "
-            f"{r['non_2xx'] + r['socket_errors']:.0f} | {r['cpu_ms']:.2f} | {r['load']} |"
+            f"{r['non_2xx'] + r['socket_errors']:.0f} | {r['cpu_ms']:.3f} | {r['pg_cpu_ms']:.3f} | "
+            f"**{r['cpu_ms'] + r['pg_cpu_ms']:.3f}** | {r['load']} |"
         )
 
+    def batch_row(kind: str, b: dict) -> str:  # type: ignore[type-arg]
+        return (
+            f"| {kind} | {args.batch_size} | {b['p50_ms']:.1f} | {b['max_ms']:.1f} | {b['located']} | "
+            f"{b['not_found']} | {b['cpu_ms']:.1f} |"
+        )
+
+    verdicts = "\n".join(f"- {what}: **{'met' if met else 'NOT met'}**" for what, met in targets)
     table = f"""Command: `.venv/bin/python tests/benchmarks/bench_fetch.py --items {args.items} --connections {args.connections} --duration {args.duration} --processes {args.processes} --think-ms {args.think_ms}`
 
 `GET /v1/locations/{{item_id}}` for uniformly random items (with a `read` token); {args.items:,} items positioned in
@@ -401,15 +493,29 @@ PostgreSQL (bulk-loaded with COPY); `shelfscan serve --processes {args.processes
 - **saturated**: no think time; each client sends its next request as soon as the answer arrives, so requests/s is
   the most the server delivers and the latency is mostly queueing (Little's law: clients / throughput).
 
-| run | think time (ms) | p50 (ms) | p90 (ms) | p99 (ms) | requests/s | requests | errors | server CPU per request (ms) | load avg before / after |
-|---|---:|---:|---:|---:|---:|---:|---:|---:|---|
-{row("paced", runs["paced"])}
-{row("saturated", runs["saturated"])}
+| run | think time (ms) | p50 (ms) | p90 (ms) | p99 (ms) | requests/s | requests | errors | server CPU per request (ms) | PostgreSQL CPU per request (ms) | both (ms) | load avg before / after |
+|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|
+{row("paced", paced)}
+{row("saturated", saturated)}
 
-Target (paced run: p99 under 20 ms at 1,000 requests/s or more): **{verdict}**.
-Server CPU counts both server processes (user + system), not PostgreSQL or wrk. The load average is the 1-minute
-one of the whole machine: above {os.cpu_count()} it means other work competed for the cores during the run, and
-the latencies include that wait.
+`POST /v1/locations/batch` with {args.batch_size:,} ids, one request at a time on one connection, {args.batch_repeats}
+times each (a fresh random draw every time); the time is the client's, request sent to answer parsed:
+
+| ids | per request | median (ms) | slowest (ms) | located | not found | server + PostgreSQL CPU per request (ms) |
+|---|---:|---:|---:|---:|---:|---:|
+{batch_row("known (random item ids)", batches["known"])}
+{batch_row("unknown (ids no item has)", batches["unknown"])}
+{batch_row("mixed (half known, half unknown)", batches["mixed"])}
+
+Targets:
+{verdicts}
+
+Server CPU counts both server processes (user + system, from /proc), not wrk. PostgreSQL's CPU is the user +
+system time, from /proc/<pid>/stat, of the backends connected to the benchmark's database (pg_stat_activity)
+before and after the run: the server's pooled connections, which stay open through it; the postmaster's own
+background processes (WAL writer, checkpointer) are not counted, and a read-only run hardly wakes them. The load
+average is the 1-minute one of the whole machine: above {os.cpu_count()} it means other work competed for the
+cores during the run, and the latencies include that wait.
 """
     if not ok:
         table += "\nSome requests failed (non-2xx or socket errors): the numbers above are not valid.\n"

@@ -102,6 +102,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         description="Where every RFID-tagged item in the warehouse is, from robot passes.",
         docs_url=None,
         redoc_url=None,
+        # FastAPI's own OpenTelemetry hooks asked the global providers on every request; the
+        # service's metrics (/metrics) and request log are its own (docs/service.md).
+        telemetry={"tracing": False, "metrics": False, "logs": False},
     )
     app.state.settings = settings
     openapi.install(app)

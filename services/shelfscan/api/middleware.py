@@ -8,6 +8,7 @@ and log line.
 
 from __future__ import annotations
 
+import itertools
 import json
 import logging
 import time
@@ -22,6 +23,16 @@ log = logging.getLogger("shelfscan.http")
 #: Methods counted under their own name in metrics; anything else is "other", so a client
 #: inventing method names cannot grow the metric's label set.
 KNOWN_METHODS = frozenset({"GET", "HEAD", "POST", "PUT", "PATCH", "DELETE", "OPTIONS"})
+
+
+#: Request ids: this process's random prefix and a counter, unique across processes without a
+#: system call for randomness on every request (uuid4 reads 16 bytes from the kernel each time).
+_ID_PREFIX = uuid.uuid4().hex[:16]
+_ID_COUNTER = itertools.count()
+
+
+def new_request_id() -> str:
+    return f"{_ID_PREFIX}{next(_ID_COUNTER) & 0xFFFFFFFFFFFFFFFF:016x}"
 
 
 def _has_nul(scope) -> bool:  # type: ignore[no-untyped-def]
@@ -53,13 +64,15 @@ class RequestContext:
     def __init__(self, app, access_log: bool = True) -> None:  # type: ignore[no-untyped-def]
         self.app = app
         self.access_log = access_log
+        # The metric children of each (method, route, status): looked up once, not per request.
+        self._children: dict[tuple[str, str, int], tuple] = {}  # type: ignore[type-arg]
 
     async def __call__(self, scope, receive, send) -> None:  # type: ignore[no-untyped-def]
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
         incoming = dict(scope["headers"]).get(b"x-request-id")
-        rid = incoming.decode("latin-1")[:128] if incoming else uuid.uuid4().hex
+        rid = incoming.decode("latin-1")[:128] if incoming else new_request_id()
         token = request_id.set(rid)
         started = time.perf_counter()
         status = [500]
@@ -101,16 +114,32 @@ class RequestContext:
             route = scope.get("route")
             template = getattr(route, "path_format", None) or getattr(route, "path", None) or "unmatched"
             method = scope["method"] if scope["method"] in KNOWN_METHODS else "other"
-            HTTP_REQUESTS.labels(method=method, route=template, status=str(status[0])).inc()
-            HTTP_SECONDS.labels(method=method, route=template).observe(elapsed)
-            if self.access_log:
-                log.info(
-                    "request",
-                    extra={
-                        "method": scope["method"],
-                        "path": scope["path"],
-                        "status": status[0],
-                        "duration_ms": round(elapsed * 1000, 2),
-                    },
+            children = self._children.get((method, template, status[0]))
+            if children is None:
+                children = (
+                    HTTP_REQUESTS.labels(method=method, route=template, status=str(status[0])),
+                    HTTP_SECONDS.labels(method=method, route=template),
+                )
+                self._children[(method, template, status[0])] = children
+            children[0].inc()
+            children[1].observe(elapsed)
+            if self.access_log and log.isEnabledFor(logging.INFO):
+                # made by hand: Logger.info would walk the stack for a source line no one reads
+                log.handle(
+                    log.makeRecord(
+                        log.name,
+                        logging.INFO,
+                        __file__,
+                        0,
+                        "request",
+                        (),
+                        None,
+                        extra={
+                            "method": scope["method"],
+                            "path": scope["path"],
+                            "status": status[0],
+                            "duration_ms": round(elapsed * 1000, 2),
+                        },
+                    )
                 )
             request_id.reset(token)

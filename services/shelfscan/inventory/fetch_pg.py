@@ -24,7 +24,8 @@ class AsyncLocator:
         self.conninfo = url.set(drivername="postgresql").render_as_string(hide_password=False)
         self.sql = sql
         self._slots = asyncio.Semaphore(size)
-        self._idle: list[psycopg.AsyncConnection[Any]] = []
+        #: Idle connections, each with its cursor: a cursor is reused, not built per request.
+        self._idle: list[tuple[psycopg.AsyncConnection[Any], psycopg.AsyncCursor[dict[str, Any]]]] = []
 
     async def fetch(self, key: str) -> dict[str, Any] | None:
         async with self._slots:
@@ -33,27 +34,32 @@ class AsyncLocator:
             except psycopg.OperationalError:
                 # The server restarted or dropped an idle connection: drop the idle ones, retry once afresh.
                 while self._idle:
-                    await self._idle.pop().close()
+                    await self._idle.pop()[0].close()
                 return await self._fetch_on(None, key)
 
-    async def _fetch_on(self, conn: psycopg.AsyncConnection[Any] | None, key: str) -> dict[str, Any] | None:
-        if conn is None:
+    async def _fetch_on(
+        self,
+        idle: tuple[psycopg.AsyncConnection[Any], psycopg.AsyncCursor[dict[str, Any]]] | None,
+        key: str,
+    ) -> dict[str, Any] | None:
+        if idle is None:
             conn = await psycopg.AsyncConnection.connect(self.conninfo, autocommit=True)
-        try:
             # rows by column name, as every other reader of the location query takes them
-            cursor = conn.cursor(row_factory=dict_row)
+            idle = (conn, conn.cursor(row_factory=dict_row))
+        conn, cursor = idle
+        try:
             await cursor.execute(self.sql, {"key": key})
             row = await cursor.fetchone()
         except BaseException:
             # A broken or cancelled connection is never reused.
             await conn.close()
             raise
-        self._idle.append(conn)
+        self._idle.append(idle)
         return row
 
     async def close(self) -> None:
         while self._idle:
-            await self._idle.pop().close()
+            await self._idle.pop()[0].close()
 
 
 def compile_for_postgresql(statement: Any) -> str:

@@ -14,8 +14,8 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from sqlalchemy import Connection, Select, bindparam, func, select
-from sqlalchemy.orm import Session, aliased
+from sqlalchemy import ARRAY, ColumnElement, Connection, Select, String, any_, bindparam, func, select
+from sqlalchemy.orm import InstrumentedAttribute, Session, aliased
 
 from shelfscan.epcs.gs1 import ItemKey, parse_key
 from shelfscan.epcs.service import epcs_of_identities
@@ -217,6 +217,22 @@ def locate_fast(connection: Connection, key: str) -> dict[str, Any]:
     return locate(connection, key)
 
 
+def among(
+    session: Session | Connection, column: InstrumentedAttribute[str], values: Sequence[str] | set[str]
+) -> ColumnElement[bool]:
+    """``column`` is one of ``values``: one array parameter on PostgreSQL (``= ANY(%s)``), ``IN``
+    elsewhere.
+
+    An ``IN`` list of a thousand values is a thousand bind parameters, each rendered into the SQL,
+    and psycopg splits that text again on every execution: at a 1,000-id batch that cost more CPU
+    than the database's work, and the statement text differs with every batch size.
+    """
+    connection = session if isinstance(session, Connection) else session.connection()
+    if connection.dialect.name == "postgresql":
+        return column == any_(bindparam(None, sorted(values), type_=ARRAY(String)))
+    return column.in_(sorted(values))
+
+
 def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str, Any]:
     """Batch form of :func:`locate`: ``{"locations": [...], "not_found": [{"id", "reason"}]}``, in
     the order asked. Item ids take one query, EPCs one more (and GS1 URIs one more before it), and
@@ -224,7 +240,8 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
     if not keys:
         return {"locations": [], "not_found": []}
     by_item = {
-        row.item_id: row for row in session.execute(location_query().where(Item.item_id.in_(set(keys))))
+        row.item_id: row
+        for row in session.execute(location_query().where(among(session, Item.item_id, set(keys))))
     }
     results: dict[str, dict[str, Any]] = {k: location_json(by_item[k]) for k in keys if k in by_item}
     rest = [k for k in keys if k not in results]
@@ -235,7 +252,7 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
             location_query()
             .add_columns(Tag.epc.label("tag_epc"))
             .join(Tag, Tag.item_pk == Item.id)
-            .where(Tag.epc.in_(sorted(wanted)))
+            .where(among(session, Tag.epc, wanted))
         )
         by_epc = {row.tag_epc: row for row in session.execute(tag_query)}
         for key in rest:
@@ -296,14 +313,18 @@ def _why_not_found_many(
     if not keys:
         return {}
     epcs = {epc for k in keys for epc in candidates[k]}
-    items = set(session.scalars(select(Item.item_id).where(Item.item_id.in_(set(keys)))))
+    items = set(session.scalars(select(Item.item_id).where(among(session, Item.item_id, set(keys)))))
     tag_items = {
         epc: item_id
         for epc, item_id in session.execute(
-            select(Tag.epc, Item.item_id).join(Item, Tag.item_pk == Item.id).where(Tag.epc.in_(epcs))
+            select(Tag.epc, Item.item_id)
+            .join(Item, Tag.item_pk == Item.id)
+            .where(among(session, Tag.epc, epcs))
         )
     }
-    estimated = set(session.scalars(select(TagEstimate.epc).where(TagEstimate.epc.in_(epcs)).distinct()))
+    estimated = set(
+        session.scalars(select(TagEstimate.epc).where(among(session, TagEstimate.epc, epcs)).distinct())
+    )
     reasons: dict[str, str | None] = {}
     for key in keys:
         tagged = [e for e in candidates[key] if e in tag_items]

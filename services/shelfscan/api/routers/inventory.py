@@ -6,11 +6,11 @@ from typing import Annotated, Any, Literal
 
 from fastapi import APIRouter, Query, Request
 from fastapi.concurrency import run_in_threadpool
-from fastapi.responses import JSONResponse
 from pydantic import BaseModel, Field
 from starlette.routing import Route
 
 from shelfscan.api.deps import ReadAccess, SessionDep, read_only, require
+from shelfscan.api.json_bytes import OrjsonResponse
 from shelfscan.inventory import locate, queries
 
 router = APIRouter(tags=["inventory"], dependencies=[ReadAccess])
@@ -96,7 +96,7 @@ _NOT_FOUND = {404: {"description": "unknown id, or known but never located; deta
 
 
 @router.get("/locations/{key:path}", response_model=ItemLocation, responses=_NOT_FOUND)
-async def fetch_location(key: str, request: Request) -> JSONResponse:
+async def fetch_location(key: str, request: Request) -> OrjsonResponse:
     """The newest position of an item, by item id or by the EPC of one of its tags: in hex, as an
     EPC URI (``urn:epc:id:sgtin:...``) or as a GS1 Digital Link URI, URL-encoded (its slashes may
     stay, or be sent as ``%2F``)."""
@@ -109,19 +109,19 @@ async def fetch_location_by_query(
     key: str = Query(
         ..., min_length=1, description="item id, EPC hex, EPC URI or GS1 Digital Link URI (URL-encoded)"
     ),
-) -> JSONResponse:
+) -> OrjsonResponse:
     """``GET /v1/locations/{key}`` with the key as a query parameter: the form for a GS1 Digital
     Link URI, whose slashes some proxies do not pass in a path."""
     return await _locate(request, key)
 
 
-async def _locate(request: Request, key: str) -> JSONResponse:
+async def _locate(request: Request, key: str) -> OrjsonResponse:
     locator = request.app.state.locator
     if locator is not None:
         row = await locator.fetch(key)
         if row is not None:
-            return JSONResponse(locate.location_json(row))
-    return JSONResponse(
+            return OrjsonResponse(locate.location_json(row))
+    return OrjsonResponse(
         await run_in_threadpool(read_only, request, lambda conn: locate.locate_fast(conn, key))
     )
 
@@ -129,7 +129,7 @@ async def _locate(request: Request, key: str) -> JSONResponse:
 _check_read = require("read")
 
 
-async def fetch_location_lane(request: Request) -> JSONResponse:
+async def fetch_location_lane(request: Request) -> OrjsonResponse:
     """``fetch_location`` as a plain Starlette endpoint, routed ahead of the FastAPI one.
 
     FastAPI's dependency and parameter machinery was a third of the server's CPU per fetch at the
@@ -148,10 +148,10 @@ FAST_LANES = [FETCH_LANE]
 
 
 @router.post("/locations/batch", response_model=BatchResponse)
-async def fetch_locations(body: BatchRequest, request: Request) -> JSONResponse:
+async def fetch_locations(body: BatchRequest, request: Request) -> OrjsonResponse:
     """Many items at once; ids that have no position are listed in ``not_found`` with the reason."""
     keys = locate.parse_keys(body.ids)
-    return JSONResponse(
+    return OrjsonResponse(
         await run_in_threadpool(read_only, request, lambda conn: locate.locate_many(conn, keys))
     )
 
