@@ -2,8 +2,14 @@
 
 from __future__ import annotations
 
+import random
+from datetime import UTC, datetime
+
 import shelfscan.models  # noqa: F401  (complete metadata)
 from shelfscan.inventory.locate import locate_many
+from shelfscan.inventory.models import ItemPosition
+from shelfscan.passes.models import Pass
+from shelfscan.sites.models import Item
 from shelfscan.sites.service import import_layout
 from sqlalchemy import event
 from sqlalchemy.orm import Session
@@ -29,3 +35,58 @@ def test_a_thousand_unknown_ids_take_a_handful_of_queries(engine):
     assert reasons["ITEM-1"] == "item 'ITEM-1' is in the layout but has not been located by any pass yet"
     assert "belongs to item 'ITEM-1'" in reasons["E2800000000000000000AAAA"]
     assert len(statements) <= 6, statements
+
+
+def _positioned_layout(engine, n_items: int) -> None:  # type: ignore[no-untyped-def]
+    """``n_items`` items in one slot, each with a current position from one pass."""
+    layout = {
+        "site_id": "S",
+        "slots": [{"slot_id": "A01-B01-L1", "min_m": [0, 0, 0], "max_m": [1, 1, 1]}],
+        "items": [
+            {"item_id": f"ITEM-{i:04d}", "slot_id": "A01-B01-L1", "tags": [{"epc": f"E280{i:020X}"}]}
+            for i in range(n_items)
+        ],
+    }
+    import_layout(engine, layout, source_name="test")
+    seen = datetime(2026, 12, 1, 2, 0, tzinfo=UTC)
+    with Session(engine) as session, session.begin():
+        run = Pass(pass_id="P1", source_sha256="0" * 64, source_name="t", source_format="csv")
+        session.add(run)
+        session.flush()
+        for item in session.query(Item):
+            i = int(item.item_id.split("-")[1])
+            session.add(
+                ItemPosition(
+                    item_pk=item.id,
+                    x_m=0.001 * i,
+                    y_m=0.5,
+                    z_m=0.5,
+                    sigma_x_m=0.03,
+                    sigma_y_m=0.03,
+                    sigma_z_m=0.03,
+                    slot_pk=item.slot_pk,
+                    pass_pk=run.id,
+                    plugin="mrl",
+                    observed_at=seen,
+                )
+            )
+
+
+def test_a_thousand_id_batch_answers_every_known_id_in_order_and_marks_the_unknown(engine):
+    _positioned_layout(engine, 600)
+    rng = random.Random(3)
+    known = [f"ITEM-{i:04d}" for i in rng.sample(range(600), 600)]
+    unknown = [f"NOPE-{k}" for k in range(400)]
+    keys = known[:300] + unknown[:200] + known[300:] + unknown[200:]
+    statements: list[str] = []
+    event.listen(engine, "before_cursor_execute", lambda *a: statements.append(a[2]))
+    with Session(engine) as session:
+        found = locate_many(session, keys)
+    assert [loc["item_id"] for loc in found["locations"]] == known
+    assert all(loc["slot_id"] == "A01-B01-L1" and loc["pass_id"] == "P1" for loc in found["locations"])
+    first = found["locations"][0]
+    assert first["position_m"] == [0.001 * int(first["item_id"][5:]), 0.5, 0.5]
+    assert [nf["id"] for nf in found["not_found"]] == unknown
+    assert found["not_found"][0]["reason"] == "no item with id 'NOPE-0' and no EPC 'NOPE-0' is known"
+    # one array (or IN) parameter per query, not a thousand: the statement text has no trace of the ids
+    assert len(statements) <= 6 and not any("NOPE" in s or "ITEM-" in s for s in statements)
