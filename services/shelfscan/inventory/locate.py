@@ -14,6 +14,7 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
+from psycopg.rows import dict_row
 from sqlalchemy import ARRAY, ColumnElement, Connection, Select, String, any_, bindparam, func, select
 from sqlalchemy.orm import InstrumentedAttribute, Session, aliased
 
@@ -239,10 +240,7 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
     the reasons for what is not found three more, however many ids the batch has."""
     if not keys:
         return {"locations": [], "not_found": []}
-    by_item = {
-        row.item_id: row
-        for row in session.execute(location_query().where(among(session, Item.item_id, set(keys))))
-    }
+    by_item = _rows_by_item_id(session, set(keys))
     results: dict[str, dict[str, Any]] = {k: location_json(by_item[k]) for k in keys if k in by_item}
     rest = [k for k in keys if k not in results]
     candidates, reasons = epc_candidates(session, rest)
@@ -269,6 +267,32 @@ def locate_many(session: Session | Connection, keys: Sequence[str]) -> dict[str,
     return {
         "locations": [results[k] for k in keys if k in results],
         "not_found": [nf for nf in not_found if nf["reason"] is not None],
+    }
+
+
+#: The batch statement, for the PostgreSQL driver path of :func:`_rows_by_item_id`.
+BY_ITEM_IDS = location_query().where(Item.item_id == any_(bindparam("keys", type_=ARRAY(String))))
+_by_item_ids_sql: list[str] = []
+
+
+def _rows_by_item_id(session: Session | Connection, keys: set[str]) -> dict[str, Mapping[str, Any]]:
+    """The location rows of the items among ``keys``, by item id.
+
+    On a PostgreSQL connection of its own (the API's), the precompiled statement runs on the
+    driver's cursor, whose rows are plain dicts: at a thousand rows SQLAlchemy's row objects and
+    result processing cost as much CPU as the query. psycopg gives the JSON columns decoded and
+    the times zone-aware, as the ORM path does.
+    """
+    if isinstance(session, Connection) and session.dialect.name == "postgresql":
+        if not _by_item_ids_sql:
+            _by_item_ids_sql.append(str(BY_ITEM_IDS.compile(dialect=session.dialect)))
+        driver = session.connection.driver_connection
+        with driver.cursor(row_factory=dict_row) as cursor:  # type: ignore[union-attr]
+            cursor.execute(_by_item_ids_sql[0], {"keys": sorted(keys)})
+            return {row["item_id"]: row for row in cursor}
+    return {
+        row.item_id: row
+        for row in session.execute(location_query().where(among(session, Item.item_id, keys)))
     }
 
 
