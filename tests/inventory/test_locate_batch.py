@@ -1,17 +1,21 @@
-"""A fetch batch costs a fixed number of queries, however many of its ids are unknown."""
+"""Fetch-location's query paths: a batch costs a fixed number of queries, however many of its ids
+are unknown, and the PostgreSQL lane answers exactly as the general path does."""
 
 from __future__ import annotations
 
+import asyncio
 import random
 from datetime import UTC, datetime
 
+import pytest
 import shelfscan.models  # noqa: F401  (complete metadata)
-from shelfscan.inventory.locate import locate_many
+from shelfscan.inventory.fetch_pg import AsyncLocator, compile_for_postgresql
+from shelfscan.inventory.locate import BY_ITEM_ID, locate_many, location_json
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.passes.models import Pass
 from shelfscan.sites.models import Item
 from shelfscan.sites.service import import_layout
-from sqlalchemy import event
+from sqlalchemy import event, select, text
 from sqlalchemy.orm import Session
 
 LAYOUT = {
@@ -90,3 +94,37 @@ def test_a_thousand_id_batch_answers_every_known_id_in_order_and_marks_the_unkno
     assert found["not_found"][0]["reason"] == "no item with id 'NOPE-0' and no EPC 'NOPE-0' is known"
     # one array (or IN) parameter per query, not a thousand: the statement text has no trace of the ids
     assert len(statements) <= 6 and not any("NOPE" in s or "ITEM-" in s for s in statements)
+
+
+def test_the_postgresql_lane_answers_as_the_general_path_and_survives_a_dropped_connection(backend, engine):
+    if backend != "postgresql":
+        pytest.skip("the async lane is PostgreSQL's")
+    _positioned_layout(engine, 3)
+    with Session(engine) as session, session.begin():
+        position = session.get(
+            ItemPosition, session.scalar(select(Item.id).where(Item.item_id == "ITEM-0001"))
+        )
+        position.orientation_candidates = [{"quaternion_xyzw": [0, 0, 0, 1], "probability": 1.0}]
+        position.qx, position.qy, position.qz, position.qw = 0.0, 0.0, 0.0, 1.0
+    locator = AsyncLocator(engine.url, compile_for_postgresql(BY_ITEM_ID), size=2)
+
+    async def drill() -> list:  # type: ignore[type-arg]
+        # a value PostgreSQL refuses (not UTF-8) costs the lane its connection: first, so one is left
+        answers = [await locator.fetch("bad \udcff")]
+        answers += [await locator.fetch("ITEM-0001"), await locator.fetch("NOPE")]
+        # the server ends the lane's backend between two fetches (a restart, an idle timeout)
+        pid = locator._idle[0].pgconn.backend_pid
+        with engine.connect() as conn:
+            conn.execute(text("SELECT pg_terminate_backend(:pid)"), {"pid": pid})
+        await asyncio.sleep(0.2)
+        answers.append(await locator.fetch("ITEM-0002"))  # a dead lane is never the one asked
+        await locator.close()
+        return answers
+
+    refused, lane_row, unknown, after_drop = asyncio.run(drill())
+    with Session(engine) as session:
+        general = locate_many(session, ["ITEM-0001", "ITEM-0002"])["locations"]
+    assert location_json(lane_row) == general[0]
+    assert general[0]["orientation_candidates"] == [{"quaternion_xyzw": [0, 0, 0, 1], "probability": 1.0}]
+    assert unknown is None and refused is None  # the general path answers these (404, 422)
+    assert after_drop is not None and location_json(after_drop) == general[1]
