@@ -37,9 +37,10 @@ def new_request_id() -> str:
 
 def _has_nul(scope) -> bool:  # type: ignore[no-untyped-def]
     raw_path = scope.get("raw_path") or scope["path"].encode("utf-8", "surrogateescape")
-    return b"\x00" in unquote_to_bytes(raw_path) or b"\x00" in unquote_to_bytes(
-        scope.get("query_string", b"")
-    )
+    query = scope.get("query_string", b"")
+    if b"%" not in raw_path and b"%" not in query:  # nothing escaped: the bytes are what they say
+        return b"\x00" in raw_path or b"\x00" in query
+    return b"\x00" in unquote_to_bytes(raw_path) or b"\x00" in unquote_to_bytes(query)
 
 
 async def send_json(send, status: int, body: dict, headers: dict[str, str] | None = None) -> None:  # type: ignore[no-untyped-def, type-arg]
