@@ -10,7 +10,8 @@ On the database bench_fetch.py seeded (10^6 items), it measures
 2. the CPU per ``GET /v1/locations/{item_id}`` through the whole ASGI app (middleware, routing,
    auth, the async PostgreSQL lane, JSON) called in-process, 20 requests in flight, without an
    HTTP server: the server's CPU per request in bench_fetch.py minus this is the HTTP layer's
-   (uvicorn's protocol, its parser, the socket calls).
+   (uvicorn's protocol, its parser, the socket calls); again without the access log, and with the
+   database's answer stubbed out (what the app itself costs).
 
 Prints a table; writes nothing. Not part of pytest.
 """
@@ -62,14 +63,20 @@ def statement_costs(url: str, n: int) -> list[tuple[str, float, float]]:
     return out
 
 
-async def asgi_costs(url: str, token: str, n: int, in_flight: int = 20) -> tuple[float, float]:
-    """(server CPU us, PostgreSQL CPU us) per fetch through the ASGI app, no HTTP server."""
+async def asgi_costs(
+    url: str, token: str, n: int, *, access_log: bool = True, stub_database: bool = False, in_flight: int = 20
+) -> tuple[float, float]:
+    """(server CPU us, PostgreSQL CPU us) per fetch through the ASGI app, no HTTP server.
+
+    ``stub_database``: the PostgreSQL lane answers every fetch with one row it fetched before,
+    leaving the app's own CPU (middleware, routing, auth, JSON).
+    """
     os.environ.update({"SHELFSCAN_DATABASE_URL": url, "SHELFSCAN_SERVE_WORKER": "false"})
     from shelfscan.api.app import create_app
     from shelfscan.config import get_settings
     from shelfscan.observability.logging import configure
 
-    settings = get_settings()
+    settings = get_settings().model_copy(update={"access_log": access_log})
     configure(settings.log_level)
     app = create_app(settings)
     rng = random.Random(6)
@@ -107,6 +114,13 @@ async def asgi_costs(url: str, token: str, n: int, in_flight: int = 20) -> tuple
             await fetch()
 
     async with app.router.lifespan_context(app):
+        if stub_database:
+            row = await app.state.locator.fetch("ITEM-0000001")
+
+            async def fixed(key: str) -> dict[str, object]:
+                return row
+
+            app.state.locator.fetch = fixed
         await asyncio.gather(*(client(20) for _ in range(in_flight)))  # connections open, statements prepared
         statuses.clear()
         pg0, c0 = pids_cpu_s(backend_pids(url)), time.process_time()
@@ -136,8 +150,17 @@ def main() -> int:
     print("|---|---:|---:|")
     for name, pg_us, client_us in statement_costs(url, args.n):
         print(f"| statement: {name} | {pg_us:.0f} | {client_us:.0f} (psycopg, sync) |")
-    server_us, pg_us = asyncio.run(asgi_costs(url, make_token(url), args.n))
-    print(f"| ASGI app, no HTTP server: GET /v1/locations/{{item_id}} | {pg_us:.0f} | {server_us:.0f} |")
+    token = make_token(url)
+    for label, options in (
+        ("whole fetch", {}),
+        ("access log off", {"access_log": False}),
+        ("database answer stubbed (the app alone)", {"stub_database": True}),
+        ("database stubbed, access log off", {"stub_database": True, "access_log": False}),
+    ):
+        server_us, pg_us = asyncio.run(asgi_costs(url, token, args.n, **options))  # type: ignore[arg-type]
+        print(
+            f"| ASGI app, no HTTP server, GET /v1/locations/{{item_id}}: {label} | {pg_us:.0f} | {server_us:.0f} |"
+        )
     print(f"\nload average before / after: {load_before} / {Path('/proc/loadavg').read_text().split()[0]}")
     return 0
 
