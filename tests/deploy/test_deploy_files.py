@@ -11,6 +11,7 @@ import click
 import pytest
 from shelfscan.cli.main import cli
 from shelfscan.config import Settings
+from shelfscan.observability.metrics import JOBS_IN_QUEUE
 
 # PyYAML comes with deploy/check's tools; deploy/check runs this file again once they are installed.
 yaml = pytest.importorskip(
@@ -106,3 +107,57 @@ def test_every_command_the_deployment_runs_parses(where, args):
 def test_the_four_roles_are_all_deployed():
     runs = {tuple(args[:1]) for _, args in _commands()}
     assert {("migrate",), ("serve",), ("worker",), ("nightly",)} <= runs
+
+
+def _manifests(folder: str) -> list[dict]:
+    return [
+        doc
+        for path in sorted((DEPLOY / folder).glob("*.yaml"))
+        for doc in yaml.safe_load_all(path.read_text())
+        if isinstance(doc, dict) and "kind" in doc and doc["kind"] != "Kustomization"
+    ]
+
+
+def _exported_job_states() -> set[str]:
+    """The states the /metrics route sets on the queue gauge (api/routers/health.py)."""
+    source = (REPO / "services" / "shelfscan" / "api" / "routers" / "health.py").read_text()
+    loop = re.search(r"for state in \(([^)]*)\):\s*\n\s*JOBS_IN_QUEUE", source)
+    assert loop is not None, "health.py no longer sets JOBS_IN_QUEUE per state in a loop: update this test"
+    return set(re.findall(r'"(\w+)"', loop.group(1)))
+
+
+def test_the_autoscalers_scale_the_worker_deployment_on_the_exported_queue_depth():
+    workers = {d["metadata"]["name"] for d in _manifests("k8s") if d["kind"] == "Deployment"}
+    scalers = {d["kind"]: d for d in _manifests("k8s-autoscaling")}
+    assert set(scalers) == {"ScaledObject", "HorizontalPodAutoscaler"}
+    states = _exported_job_states()
+    for kind, doc in scalers.items():
+        spec = doc["spec"]
+        target = spec["scaleTargetRef"]
+        assert (target["kind"], target["name"]) == ("Deployment", "shelfscan-worker"), kind
+        assert target["name"] in workers, kind
+        lo, hi = (
+            (spec["minReplicaCount"], spec["maxReplicaCount"])
+            if kind == "ScaledObject"
+            else (spec["minReplicas"], spec["maxReplicas"])
+        )
+        assert 1 <= lo < hi, kind
+    (trigger,) = scalers["ScaledObject"]["spec"]["triggers"]
+    query = trigger["metadata"]["query"]
+    assert set(re.findall(r"\b(shelfscan_\w+)\{", query)) == {JOBS_IN_QUEUE.name}
+    assert set(re.findall(r'state="(\w+)"', query)) <= states
+    (metric,) = scalers["HorizontalPodAutoscaler"]["spec"]["metrics"]
+    assert metric["external"]["metric"]["name"] == JOBS_IN_QUEUE.name
+    (selector,) = metric["external"]["metric"]["selector"]["matchExpressions"]
+    assert selector["key"] == "state" and set(selector["values"]) <= states
+
+
+def test_the_autoscaling_overlay_hands_the_replica_count_to_the_autoscaler():
+    overlay = yaml.safe_load((DEPLOY / "k8s-autoscaling" / "kustomization.yaml").read_text())
+    assert "../k8s" in overlay["resources"]
+    listed = set(overlay["resources"]) - {"../k8s"}
+    assert listed == {"worker-scaledobject.yaml"}, "the overlay applies exactly one autoscaler"
+    (patch,) = [p for p in overlay["patches"] if p["target"]["name"] == "shelfscan-worker"]
+    assert yaml.safe_load(patch["patch"]) == [{"op": "remove", "path": "/spec/replicas"}]
+    worker = next(d for d in _manifests("k8s") if d["metadata"]["name"] == "shelfscan-worker")
+    assert "replicas" in worker["spec"], "the base sets replicas, which the overlay removes"
