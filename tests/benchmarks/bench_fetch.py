@@ -220,14 +220,15 @@ end
 
 
 def process_tree_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of a process and its children (Linux /proc)."""
+    """User + system CPU seconds of a process and its children (Linux /proc): the live ones, and
+    those that exited and were waited for (``cutime``/``cstime``, e.g. an ingest's parse process)."""
     tick = os.sysconf("SC_CLK_TCK")
     total, todo = 0.0, [pid]
     while todo:
         p = todo.pop()
         try:
             fields = Path(f"/proc/{p}/stat").read_text().rsplit(")", 1)[1].split()
-            total += (int(fields[11]) + int(fields[12])) / tick
+            total += sum(int(f) for f in fields[11:15]) / tick
             todo.extend(int(c) for c in Path(f"/proc/{p}/task/{p}/children").read_text().split())
         except (FileNotFoundError, ProcessLookupError, IndexError):
             continue

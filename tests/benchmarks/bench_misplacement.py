@@ -161,10 +161,24 @@ def _ratio(a: int, b: int) -> str:
     return f"{a / b:.2f}" if b else "-"
 
 
+def headline(pooled: Pooled) -> dict[str, str]:
+    """The figures another benchmark sets beside this one's (bench_night.py), as the table prints them."""
+    err_cm = 100 * np.linalg.norm(np.array(pooled.err_xyz_m), axis=1) if pooled.err_xyz_m else np.zeros(0)
+    return {
+        "misplaced_truth": str(pooled.misplaced_truth),
+        "flagged": str(pooled.flagged),
+        "precision_recall": f"{_ratio(pooled.hits, pooled.flagged)} / {_ratio(pooled.found, pooled.misplaced_truth)}",
+        "uncertain_share": _ratio(pooled.uncertain, pooled.read_items),
+        "tags_located": f"{pooled.tags_located}/{pooled.tags_truth}",
+        "err_cm": f"{np.median(err_cm):.1f} / {np.percentile(err_cm, 90):.1f}" if err_cm.size else "-",
+    }
+
+
 def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
     err = np.abs(np.array(pooled.err_xyz_m)) if pooled.err_xyz_m else np.zeros((0, 3))
     sig = np.array(pooled.sigma_xyz_m) if pooled.sigma_xyz_m else np.zeros((0, 3))
     norm_cm = 100 * np.linalg.norm(err, axis=1) if err.size else np.zeros(0)
+    head = headline(pooled)
     lines = [
         f"Command: `.venv/bin/python tests/benchmarks/bench_misplacement.py {' '.join(args.argv)}`",
         "",
@@ -177,7 +191,7 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
         "|---|---|",
         f"| misplaced in truth | {pooled.misplaced_truth} |",
         f"| flagged misplaced | {pooled.flagged} |",
-        f"| precision / recall | {_ratio(pooled.hits, pooled.flagged)} / {_ratio(pooled.found, pooled.misplaced_truth)} |",
+        f"| precision / recall | {head['precision_recall']} |",
         f"| flags naming the true slot | {_ratio(pooled.hits_true_slot, pooled.hits)} |",
         f"| uncertain (of read items) | {pooled.uncertain} of {pooled.read_items}"
         f" ({_ratio(pooled.uncertain, pooled.read_items)}); truly misplaced among them: {pooled.uncertain_misplaced} |",
@@ -191,7 +205,7 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
         within3 = np.mean(z <= 3, axis=0)
         sharp = np.median(sig, axis=0) / np.maximum(np.median(err, axis=0), 1e-9)
         lines += [
-            f"| per-tag 3D error median / P90 (cm) | {np.median(norm_cm):.1f} / {np.percentile(norm_cm, 90):.1f} |",
+            f"| per-tag 3D error median / P90 (cm) | {head['err_cm']} |",
             f"| per-axis median x / y / z (cm) | {med[0]:.1f} / {med[1]:.1f} / {med[2]:.1f} |",
             f"| per-axis P90 x / y / z (cm) | {p90[0]:.1f} / {p90[1]:.1f} / {p90[2]:.1f} |",
             "| within 2 sigma x / y / z | " + " / ".join(f"{v:.0%}" for v in within2) + " |",
