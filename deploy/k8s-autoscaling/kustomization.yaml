@@ -14,3 +14,8 @@ patches:
     patch: |-
       - op: remove
         path: /spec/replicas
+      # a worker is one busy thread: a whole core each, so the scheduler packs one per core and
+      # the workers' count is the cores localizing (docs/scaling.md sizes them in cores)
+      - op: replace
+        path: /spec/template/spec/containers/0/resources/requests/cpu
+        value: "1"

@@ -3,8 +3,9 @@
 # every pod reports the whole queue and max() picks one copy of it. A worker runs one job at a
 # time, so the target is one job per worker: a night's localization queues one shard per aisle
 # and the workers grow towards the shard count, up to maxReplicaCount.
-# maxReplicaCount: docs/scaling.md (a 500,000-item site, 10^8 reads a night, needs about 40
-# workers of one core each to localize within 6 hours at this machine's measured CPU per read).
+# maxReplicaCount: docs/scaling.md (a 500,000-item site, 10^8 reads a night, is 18.6 core-hours
+# of localization at the measured CPU per read: 40 workers of one core clear a whole night queued
+# at once in about 30 minutes; keeping up as passes arrive over the night takes about 4).
 # Scaling down: a worker that gets SIGTERM finishes the job in hand (terminationGracePeriodSeconds
 # in worker.yaml); one killed before it is done hands the job back when its lease runs out.
 apiVersion: keda.sh/v1alpha1

@@ -49,11 +49,12 @@ import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from datetime import date, datetime, timedelta
+from datetime import UTC, date, datetime, timedelta
 from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -171,7 +172,30 @@ def localize_timeline(
         "shards_wall_s": (last - queued).total_seconds(),
         "finish_wall_s": (parse_iso(parent["finished_at"]) - last).total_seconds(),
         "shards_cpu_s": sum(float((j["result"] or {}).get("cpu_s", 0.0)) for j in jobs),
+        "shard_cpu_s": sorted(float((j["result"] or {}).get("cpu_s", 0.0)) for j in jobs),
     }
+
+
+def two_worker_critical_path_s(one_worker: dict[str, Any]) -> tuple[float, float]:
+    """The localize stage of the one-worker run, in CPU seconds, and what its critical path would be
+    on two free cores: the serial part (start-up, plan, finish: the worker's CPU less its shards')
+    plus the longest-processing-time schedule of the measured shard CPUs on two workers.
+
+    On a machine shared with other work this is the figure that does not depend on the load; the
+    wall time of two workers is measured beside it."""
+    total_s = one_worker["localize"].cpu_s
+    shards = sorted(one_worker["timeline"].get("shard_cpu_s", []), reverse=True)
+    serial_s = total_s - sum(shards)
+    loads = [0.0, 0.0]
+    for cpu_s in shards:  # LPT: each shard to the less loaded worker, longest first
+        loads[loads.index(min(loads))] += cpu_s
+    return total_s, serial_s + max(loads)
+
+
+def fit_line(x: list[float], y: list[float]) -> tuple[float, float]:
+    """Least-squares ``y = a + b x`` over the sizes: ``a`` the fixed cost, ``b`` the cost per unit."""
+    b, a = np.polyfit(np.asarray(x, float), np.asarray(y, float), 1)
+    return float(a), float(b)
 
 
 def one_night(url: str, files: Path, workers: int, last: bool) -> dict[str, Any]:
@@ -272,6 +296,7 @@ def one_night(url: str, files: Path, workers: int, last: bool) -> dict[str, Any]
         pooled = Pooled()
         score_pass(files, url, pooled, uncertain_cmd=True, plugin="auto")
         out["accuracy"] = headline(pooled)
+        out["error_by_aisle_cm"] = error_by_aisle_cm(files, out["tags"])
     return out
 
 
@@ -292,6 +317,24 @@ def aisle_reference(seeds: list[int], work: Path) -> dict[str, Any]:
     return {"accuracy": headline(pooled), "plugins": plugins}
 
 
+def error_by_aisle_cm(files: Path, tags: list) -> dict[str, float]:
+    """Median 3D error of the located tags by the aisle their item truly stands in (the robot
+    drives the aisles in the order of their ids), to show an error that grows along the night."""
+    layout = json.loads((files / "layout.json").read_text())
+    truth = json.loads((files / "truth.json").read_text())
+    aisle_of_slot = {s["slot_id"]: s.get("aisle_id") for s in layout["slots"]}
+    item_of_epc = {t["epc"]: it["item_id"] for it in layout["items"] for t in it.get("tags", [])}
+    errors: dict[str, list[float]] = {}
+    for epc, _, position_m, _ in tags:
+        item = item_of_epc.get(epc)
+        if item is None or epc not in truth["tags"] or item not in truth["items"]:
+            continue
+        aisle = aisle_of_slot.get(truth["items"][item]["slot_id"])
+        error_m = np.linalg.norm(np.asarray(position_m) - np.asarray(truth["tags"][epc]))
+        errors.setdefault(str(aisle), []).append(float(error_m))
+    return {aisle: 100 * float(np.median(v)) for aisle, v in sorted(errors.items())}
+
+
 def tag_methods(plugins: dict[str, Any]) -> dict[str, int]:
     return {name: int(run["tags"] if isinstance(run, dict) else run) for name, run in plugins.items()}
 
@@ -307,11 +350,11 @@ def us_per_read(t: Timed, reads: int) -> str:
     return f"{1e6 * t.cpu_s / reads:,.0f}"
 
 
-def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: str) -> str:
+def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: str, measured: str) -> str:
     lines = [
         f"`.venv/bin/python {command}`",
         "",
-        f"Measured {datetime.now().strftime('%Y-%m-%d %H:%M')} UTC on the 2-core machine, PostgreSQL, "
+        f"Measured {measured} UTC on the 2-core machine, PostgreSQL, "
         "`auto`; CPU is user + sys of the shelfscan processes (PostgreSQL's not counted).",
         "",
         "| size | reads | stage | workers | wall (s) | CPU (s) | CPU µs per read | reads/s (wall) | peak RSS per process (MB) | load average |",
@@ -335,6 +378,7 @@ def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: 
         "largest RSS of any process (MB) |",
         "|---|---|---|---|---|---|---|---|---|",
     ]
+    paths = []
     for s in sizes:
         one = next(r for r in s["runs"] if r["workers"] == 1)
         two = next(r for r in s["runs"] if r["workers"] == 2)
@@ -349,6 +393,39 @@ def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: 
             f"{tl.get('shards', 0)} | {tl.get('shards_cpu_s', 0):.1f} | {'yes' if one['tags'] == two['tags'] else 'NO'} | "
             f"{rss:.0f} |"
         )
+        paths.append(
+            (s["label"], one["reads"], one["timeline"].get("shards", 0), *two_worker_critical_path_s(one))
+        )
+    lines += [
+        "",
+        "Localize on two free cores, from the one-worker run's CPU (serial part + the shards' CPU scheduled on two):",
+        "",
+        "| size | reads | shards | one worker, CPU (s) | critical path on two (s) | 1 -> 2 workers, CPU-bound |",
+        "|---|---|---|---|---|---|",
+        *(
+            f"| {label} | {reads:,} | {n} | {t1:.1f} | {t2:.1f} | {t1 / t2:.2f}x |"
+            for label, reads, n, t1, t2 in paths
+        ),
+    ]
+    if len(sizes) >= 2:
+        lines += [
+            "",
+            "CPU against reads over the sizes (least squares `CPU = fixed + per read x reads`), and what that gives "
+            "for the full warehouse night (10^7 reads) and for 10^8 reads:",
+            "",
+            "| stage | fixed CPU (s) | CPU µs per read | CPU for 10^7 reads (h) | CPU for 10^8 reads (h) |",
+            "|---|---|---|---|---|",
+        ]
+        for name, key, workers in (
+            ("ingest over HTTP (server)", "ingest", 2),
+            ("localize `auto` (one worker)", "localize", 1),
+            ("nightly report", "nightly", 2),
+        ):
+            runs = [next(r for r in s["runs"] if r["workers"] == workers) for s in sizes]
+            a, b = fit_line([r["reads"] for r in runs], [r[key].cpu_s for r in runs])
+            lines.append(
+                f"| {name} | {a:.1f} | {1e6 * b:,.1f} | {(a + b * 1e7) / 3600:.2f} | {(a + b * 1e8) / 3600:.1f} |"
+            )
     header = "| what | " + " | ".join(f"night {s['label']}" for s in sizes)
     header += " | single aisles |" if aisles else " |"
     lines += ["", header, "|---" * (len(sizes) + 1 + bool(aisles)) + "|"]
@@ -370,24 +447,62 @@ def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: 
     if aisles:
         methods.append(methods_text(aisles["plugins"]))
     lines.append("| tags by the method `auto` chose | " + " | ".join(methods) + " |")
+    by_aisle = [next(r for r in s["runs"] if "accuracy" in r).get("error_by_aisle_cm", {}) for s in sizes]
+    lines.append(
+        "| per-tag 3D error median by aisle, in driving order (cm) | "
+        + " | ".join(", ".join(f"{v:.0f}" for v in b.values()) for b in by_aisle)
+        + (" | - |" if aisles else " |")
+    )
     if aisles:
         lines += ["", f"Single aisles: `aisle` seeds {aisles['seeds']}, the same command line on SQLite."]
     return "\n".join(lines)
+
+
+def _save(
+    path: Path | None, results: list[dict[str, Any]], aisles: dict[str, Any] | None, measured: str | None
+) -> None:
+    """The raw results so far, so a long run that stops keeps the sizes it finished."""
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        saved = {"sizes": results, "aisles": aisles, "measured": measured}
+        path.write_text(json.dumps(saved, default=lambda o: o.__dict__, indent=1))
+
+
+def _timed(d: dict[str, Any]) -> Any:
+    return Timed(**d) if set(d) == {"wall_s", "cpu_s", "rss_mb"} else d
 
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--size", dest="sizes", action="append", default=[], metavar="AISLESxBAYS")
     parser.add_argument("--seed", type=int, default=1)
+    parser.add_argument(
+        "--set",
+        dest="sets",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="more simulator overrides",
+    )
     parser.add_argument("--aisle-seeds", default="1-3", help="single-aisle reference passes ('' for none)")
     parser.add_argument("--db-url", default=DEFAULT_URL)
     parser.add_argument("--save", type=Path, default=None, help="also write the raw results as JSON")
+    parser.add_argument(
+        "--render", type=Path, default=None, metavar="JSON", help="only make the tables of an earlier --save"
+    )
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
     sizes = args.sizes or ["4x6"]
     work = Path(tempfile.mkdtemp(prefix="bench-night-"))
-    results = []
-    for size in sizes:
+    results: list[dict[str, Any]] = []
+    aisles = None
+    started = datetime.now(UTC).strftime("%Y-%m-%d %H:%M")
+    measured = None
+    if args.render is not None:
+        saved = json.loads(args.render.read_text(), object_hook=_timed)
+        results, aisles, sizes = saved["sizes"], saved["aisles"], [s["size"] for s in saved["sizes"]]
+        measured = saved.get("measured")
+    for size in sizes if args.render is None else []:
         if not re.fullmatch(r"\d+x\d+", size):
             raise SystemExit(f"--size {size!r}: give AISLESxBAYS, e.g. 4x6")
         n_aisles, n_bays = (int(v) for v in size.split("x"))
@@ -408,6 +523,7 @@ def main(argv: list[str] | None = None) -> None:
             f"n_bays={n_bays}",
             "--set",
             f"n_misplaced={n_misplaced}",
+            *(a for kv in args.sets for a in ("--set", kv)),
             timed=True,
         )
         log(f"{size}: simulated in {sim.wall_s:.1f} s")
@@ -415,24 +531,24 @@ def main(argv: list[str] | None = None) -> None:
         results.append(
             {"label": f"{size} ({n_misplaced} misplaced)", "size": size, "simulate": sim, "runs": runs}
         )
-    aisles = None
-    if args.aisle_seeds:
+        _save(args.save, results, None, None)
+    if args.aisle_seeds and args.render is None:
         seeds = parse_seeds(args.aisle_seeds)
         aisles = {**aisle_reference(seeds, work), "seeds": args.aisle_seeds}
     command = "tests/benchmarks/bench_night.py " + shlex.join(
         [
             *(a for s in sizes for a in ("--size", s)),
+            *(a for kv in args.sets for a in ("--set", kv)),
             "--seed",
             str(args.seed),
             "--aisle-seeds",
             args.aisle_seeds,
         ]
     )
-    body = report(results, aisles, command)
+    measured = measured or f"{started}-{datetime.now(UTC).strftime('%H:%M')}"
+    body = report(results, aisles, command, measured)
     print(body)
-    if args.save is not None:
-        args.save.parent.mkdir(parents=True, exist_ok=True)
-        args.save.write_text(json.dumps(results, default=lambda o: o.__dict__, indent=1))
+    _save(args.save, results, aisles, measured)
     if not args.no_write:
         replace_block(DOC, "night", body)
 

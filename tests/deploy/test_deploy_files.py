@@ -158,6 +158,6 @@ def test_the_autoscaling_overlay_hands_the_replica_count_to_the_autoscaler():
     listed = set(overlay["resources"]) - {"../k8s"}
     assert listed == {"worker-scaledobject.yaml"}, "the overlay applies exactly one autoscaler"
     (patch,) = [p for p in overlay["patches"] if p["target"]["name"] == "shelfscan-worker"]
-    assert yaml.safe_load(patch["patch"]) == [{"op": "remove", "path": "/spec/replicas"}]
+    assert {"op": "remove", "path": "/spec/replicas"} in yaml.safe_load(patch["patch"])
     worker = next(d for d in _manifests("k8s") if d["metadata"]["name"] == "shelfscan-worker")
     assert "replicas" in worker["spec"], "the base sets replicas, which the overlay removes"
