@@ -2,8 +2,8 @@
 worker and on two, the nightly report, and the night's accuracy against truth.
 
     .venv/bin/python tests/benchmarks/bench_night.py [--size AISLESxBAYS ...] [--seed N]
-        [--aisle-seeds 1-3] [--db-url postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_night]
-        [--no-write]
+        [--aisle-seeds 1-3] [--set KEY=VALUE ...] [--block NAME] [--save FILE] [--render FILE]
+        [--db-url postgresql+psycopg://postgres@127.0.0.1:5432/shelfscan_night] [--no-write]
 
 For each ``--size`` (default ``4x6``: ``--set n_aisles=4 --set n_bays=6`` of the ``warehouse``
 preset; give two or three to see how each stage grows) it simulates the night's pass
@@ -31,9 +31,12 @@ face, so ``n_misplaced = 0.3 x 2 faces x aisles x bays``), so that precision and
 the ``--aisle-seeds`` single-aisle passes, which run through the same command line (SQLite, one
 process, as bench_misplacement.py) to give the methods ``auto`` chose there and their accuracy.
 
-The tables go to the ``night`` block of docs/benchmarks.md under the command that made them. Wall
-times on a shared machine depend on its load: the load average is printed beside them. Not
-collected by pytest.
+The tables go to the ``night`` block of docs/benchmarks.md (``--block``) under the command that
+made them. ``--set`` passes more simulator overrides (``--set gyro_drift_rad_s=0 --set
+odometry_scale_error=0``: a robot whose reported pose does not drift). ``--save FILE`` keeps the raw
+results, written after each size; ``--render FILE`` makes the tables again from them without
+running anything. Wall times on a shared machine depend on its load: the load average is printed
+beside them. Not collected by pytest.
 """
 
 from __future__ import annotations
@@ -490,6 +493,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--render", type=Path, default=None, metavar="JSON", help="only make the tables of an earlier --save"
     )
+    parser.add_argument("--block", default="night", help="the docs/benchmarks.md block to write")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
     sizes = args.sizes or ["4x6"]
@@ -543,6 +547,8 @@ def main(argv: list[str] | None = None) -> None:
             str(args.seed),
             "--aisle-seeds",
             args.aisle_seeds,
+            *(["--db-url", args.db_url] if args.db_url != DEFAULT_URL else []),
+            *(["--block", args.block] if args.block != "night" else []),
         ]
     )
     measured = measured or f"{started}-{datetime.now(UTC).strftime('%H:%M')}"
@@ -550,7 +556,7 @@ def main(argv: list[str] | None = None) -> None:
     print(body)
     _save(args.save, results, aisles, measured)
     if not args.no_write:
-        replace_block(DOC, "night", body)
+        replace_block(DOC, args.block, body)
 
 
 if __name__ == "__main__":
