@@ -419,13 +419,16 @@ def report(sizes: list[dict[str, Any]], aisles: dict[str, Any] | None, command: 
             "| stage | fixed CPU (s) | CPU µs per read | CPU for 10^7 reads (h) | CPU for 10^8 reads (h) |",
             "|---|---|---|---|---|",
         ]
-        for name, key, workers in (
-            ("ingest over HTTP (server)", "ingest", 2),
-            ("localize `auto` (one worker)", "localize", 1),
-            ("nightly report", "nightly", 2),
+        shards_s: Callable[[dict[str, Any]], float] = lambda r: sum(r["timeline"].get("shard_cpu_s", []))
+        for name, cpu_s, workers in (
+            ("ingest over HTTP (server)", lambda r: r["ingest"].cpu_s, 2),
+            ("localize `auto` (one worker)", lambda r: r["localize"].cpu_s, 1),
+            ("... its serial part: start-up, plan, finish", lambda r: r["localize"].cpu_s - shards_s(r), 1),
+            ("... its shards", shards_s, 1),
+            ("nightly report", lambda r: r["nightly"].cpu_s, 2),
         ):
             runs = [next(r for r in s["runs"] if r["workers"] == workers) for s in sizes]
-            a, b = fit_line([r["reads"] for r in runs], [r[key].cpu_s for r in runs])
+            a, b = fit_line([r["reads"] for r in runs], [cpu_s(r) for r in runs])
             lines.append(
                 f"| {name} | {a:.1f} | {1e6 * b:,.1f} | {(a + b * 1e7) / 3600:.2f} | {(a + b * 1e8) / 3600:.1f} |"
             )
