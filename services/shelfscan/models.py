@@ -12,7 +12,7 @@ from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.jobs.models import Job
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.models import Pass, ReadBlock
 from shelfscan.reports.models import Report
 from shelfscan.sites.models import Item, ReferenceTag, Site, Slot, Surface, Tag
 
@@ -28,7 +28,7 @@ __all__ = [
     "Pass",
     "PassCalibrationRow",
     "PassErrorModel",
-    "Read",
+    "ReadBlock",
     "ReferenceTag",
     "Site",
     "Slot",

@@ -1,9 +1,9 @@
-"""Writing a pass's reads into ``reads``, inside the caller's one transaction.
+"""Writing a pass's reads into ``read_blocks``, inside the caller's one transaction.
 
-PostgreSQL gets binary ``COPY`` (see :mod:`shelfscan.ingest.pg_copy`); SQLite gets one prepared
-``executemany`` per chunk on the raw DBAPI connection. Rows of a chunk are written in primary-key
-order ``(epc_pk, seq)``, which keeps index inserts local. A writer thread stores one chunk while
-the caller parses the next (libpq and SQLite release the GIL while they work).
+Each chunk becomes one block per EPC it read (:mod:`shelfscan.passes.block_store`), so a tag's
+reads of a pass are a block per chunk they fall in; the loader concatenates them in ``seq``
+order. A writer thread encodes and stores one chunk while the caller parses the next (zlib,
+libpq and SQLite release the GIL while they work).
 """
 
 from __future__ import annotations
@@ -17,9 +17,7 @@ from sqlalchemy import Connection
 
 from shelfscan.epcs.service import intern_epcs
 from shelfscan.ingest.batch import Batch
-from shelfscan.ingest.pg_copy import COLUMNS, HEADER, TRAILER, encode_rows
-
-_COPY_SQL = f"COPY reads ({', '.join(COLUMNS)}) FROM STDIN (FORMAT BINARY)"
+from shelfscan.passes.block_store import write_blocks
 
 
 class ReadStore:
@@ -28,7 +26,6 @@ class ReadStore:
     def __init__(self, connection: Connection, pass_pk: int) -> None:
         self.connection = connection
         self.pass_pk = pass_pk
-        self.postgres = connection.dialect.name == "postgresql"
         self.epc_keys: dict[str, int] = {}
         self.epcs_seen: set[int] = set()
         self.stored = 0
@@ -63,56 +60,10 @@ class ReadStore:
                 "doppler_hz",
             )
         }
-        values["pass_pk"] = np.full(n, self.pass_pk, dtype=np.int64)
-        values["epc_pk"] = epc_pk[order]
         values["seq"] = seq[order]
         values["frequency_hz"] = np.rint(c["frequency_hz"][order]).astype(np.int64)
-        reader_ids = c["reader_id"][order]
-        if self.postgres:
-            self._copy(values, reader_ids)
-        else:
-            self._insert(values, reader_ids)
+        write_blocks(self.connection, self.pass_pk, epc_pk[order], values, c["reader_id"][order])
         self.stored += n
-
-    def _copy(self, values: dict[str, np.ndarray], reader_ids: np.ndarray) -> None:
-        payload = HEADER + encode_rows(values, reader_ids) + TRAILER
-        cursor = self.connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
-        try:
-            with cursor.copy(_COPY_SQL) as copy:
-                copy.write(payload)
-        finally:
-            cursor.close()
-
-    def _insert(self, values: dict[str, np.ndarray], reader_ids: np.ndarray) -> None:
-        # Columns unknown for the whole chunk are left out (they default to NULL): binding a
-        # parameter costs about as much as storing it.
-        names: list[str] = []
-        columns: list[object] = []
-        for name in COLUMNS[:-1]:
-            array = values[name]
-            if name == "channel_index":
-                unknown = array == -1
-                if unknown.all():
-                    continue
-                columns.append(
-                    [None if v == -1 else v for v in array.tolist()] if unknown.any() else array.tolist()
-                )
-            elif array.dtype.kind == "f" and np.isnan(array).all():
-                continue
-            else:
-                # SQLite stores a bound NaN as NULL, which is what NaN (unknown) means here.
-                columns.append(array.tolist())
-            names.append(name)
-        readers = reader_ids.tolist()
-        if any(r is not None for r in readers):
-            names.append("reader_id")
-            columns.append(readers)
-        sql = f"INSERT INTO reads ({', '.join(names)}) VALUES ({', '.join('?' * len(names))})"
-        cursor = self.connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
-        try:
-            cursor.executemany(sql, zip(*columns))
-        finally:
-            cursor.close()
 
 
 class BackgroundWriter:

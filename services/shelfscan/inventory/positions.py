@@ -27,7 +27,8 @@ from shelfscan.inventory.pass_error_models import Models, load_models, model_of
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.inventory.slot_fusion import MISPLACED
 from shelfscan.inventory.slot_table import load_slots
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.models import Pass
+from shelfscan.passes.reads import iter_reads
 from shelfscan.sites.models import Item, Tag
 
 #: SQLite allows 32766 bound parameters; stay well below it.
@@ -144,20 +145,30 @@ def _read_directions(
     """Mean antenna position of the reads of each item's tags, per (pass, item): where it was seen from."""
     if not pass_pks:
         return {}
-    query = (
-        select(
-            Read.pass_pk,
-            Tag.item_pk,
-            func.avg(Read.antenna_x_m),
-            func.avg(Read.antenna_y_m),
-            func.avg(Read.antenna_z_m),
+    item_of_epc = dict(
+        session.execute(
+            select(Epc.id, Tag.item_pk).join(Tag, Tag.epc == Epc.epc).where(Tag.item_pk.in_(item_pks))
         )
-        .join(Epc, Epc.id == Read.epc_pk)
-        .join(Tag, Tag.epc == Epc.epc)
-        .where(Read.pass_pk.in_(sorted(pass_pks)), Tag.item_pk.in_(item_pks))
-        .group_by(Read.pass_pk, Tag.item_pk)
     )
-    return {(p, i): np.array([x, y, z], dtype=float) for p, i, x, y, z in session.execute(query)}
+    if not item_of_epc:
+        return {}
+    connection = session.connection()
+    out: dict[tuple[int, int], np.ndarray] = {}
+    for pass_pk in sorted(pass_pks):
+        sums: dict[int, np.ndarray] = defaultdict(lambda: np.zeros(4))
+        for raw, _ in iter_reads(connection, pass_pk, list(item_of_epc)):
+            items, inverse = np.unique(
+                [item_of_epc[int(e)] for e in raw["epc_pk"].tolist()], return_inverse=True
+            )
+            xyz = np.column_stack(
+                [raw["antenna_x_m"], raw["antenna_y_m"], raw["antenna_z_m"], np.ones(len(inverse))]
+            )
+            part = np.zeros((len(items), 4))
+            np.add.at(part, inverse, xyz)
+            for item_pk, row in zip(items.tolist(), part, strict=True):
+                sums[item_pk] += row
+        out.update({(pass_pk, i): s[:3] / s[3] for i, s in sums.items()})
+    return out
 
 
 def _position_row(

@@ -29,7 +29,7 @@ from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import load_models, model_of
 from shelfscan.inventory.slot_fusion import UNCERTAIN
 from shelfscan.inventory.slot_table import load_slots
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.models import Pass, ReadBlock
 from shelfscan.sites.models import Item, ReferenceTag, Slot, Tag
 
 
@@ -300,7 +300,9 @@ def unexpected_epcs(session: Session, *, pass_id: str | None = None) -> dict[str
     known_set = set(session.scalars(known))
     read_epcs = set(
         session.scalars(
-            select(Epc.epc).where(Epc.id.in_(select(Read.epc_pk).where(Read.pass_pk == pass_pk).distinct()))
+            select(Epc.epc).where(
+                Epc.id.in_(select(ReadBlock.epc_pk).where(ReadBlock.pass_pk == pass_pk).distinct())
+            )
         )
     )
     located = {e.epc: e for e in session.scalars(select(TagEstimate).where(TagEstimate.pass_pk == pass_pk))}

@@ -1,26 +1,33 @@
 """Robot passes and their raw reads.
 
-``reads`` is the big table (designed for 10^8 rows): one row per tag singulation, 4-byte floats for
-everything measured (phase, RSSI, antenna position and boresight; 4-byte floats keep 0.1 mm over
-1 km), an 8-byte time, and EPCs interned through ``epcs`` so a row carries a 4-byte key instead
-of a 24-character string. Its primary key ``(pass_pk, epc_pk, seq)`` is the index that serves
-"all reads of one pass grouped by EPC" directly; on SQLite the table is ``WITHOUT ROWID``, so the
-rows themselves are stored in that order.
+Raw reads are the bulk of the data (designed for 10^8 of them). They are stored in ``read_blocks``:
+one row per (pass, EPC, ingest chunk) holding that tag's reads of the chunk as one compressed
+column block (the codec and its byte layout: :mod:`shelfscan.passes.blocks`). A row carries the
+keys once for all its reads, so a read costs about 25 bytes on PostgreSQL where a row per read
+cost 148 (docs/benchmarks.md, storage). EPCs are interned through ``epcs`` (a 4-byte key).
 
-``reads`` has no foreign keys, by measurement: on PostgreSQL the two per-row referential checks
-(``passes``, ``epcs``) took two thirds of a 10^6-row ``psql \\copy`` into this table (21.7 s with
-both, 14.7 s with one, 7.1 s with none, 2026-12-13 on the 2-core development machine).
-Ingestion is the only writer and takes both keys from rows it holds in the same transaction, and
-``epcs`` rows are never deleted; deleting a pass still deletes its reads, through the
-``trg_passes_delete_reads`` trigger created by the migration (one statement per deleted pass
-instead of one check per read).
+The primary key ``(pass_pk, epc_pk, first_seq)`` serves both questions the loaders ask: "all
+reads of one pass" and "the reads of these EPCs in one pass" (a shard's tags), each an index range
+scan; the blocks of one tag come back in file order by ``first_seq`` and each block keeps its
+reads' ``seq``, so equal timestamps keep their order. ``readers`` is NULL unless the robot named
+its reader(s): then a JSON list the block's ``reader_code`` values index. ``data`` is stored by
+PostgreSQL without its own compression (``STORAGE EXTERNAL``): it is zlib already.
+
+``read_blocks`` has no foreign keys. Ingestion is the only writer and takes both keys from rows it
+holds in the same transaction, and ``epcs`` rows are never deleted; deleting a pass still deletes
+its reads, through the ``trg_passes_delete_reads`` trigger (created in 0001, pointed at
+``read_blocks`` by 0010). The trigger rather than ``ON DELETE CASCADE``: SQLite's batch migrations
+rebuild a table by dropping it, and with foreign keys on that drop runs the cascade (and not
+triggers), so a later migration of ``passes`` would silently delete every read. (Row per read, the
+per-row foreign-key checks also cost two thirds of a bulk ``COPY``: 21.7 s against 7.1 s for 10^6
+rows, 2026-12-13.)
 """
 
 from __future__ import annotations
 
 from datetime import datetime
 
-from sqlalchemy import REAL, BigInteger, Float, Integer, SmallInteger, String
+from sqlalchemy import BigInteger, Integer, LargeBinary, String, Text
 from sqlalchemy.orm import Mapped, mapped_column
 
 from shelfscan.db.base import Base, JsonType, UtcDateTime, utcnow
@@ -51,27 +58,17 @@ class Pass(Base):
     reads_pruned_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
 
 
-class Read(Base):
-    __tablename__ = "reads"
-    __table_args__ = {"sqlite_with_rowid": False}
+class ReadBlock(Base):
+    __tablename__ = "read_blocks"
 
     #: ``passes.id`` (no foreign key: see the module docstring).
     pass_pk: Mapped[int] = mapped_column(Integer, primary_key=True)
     #: ``epcs.id`` (no foreign key: see the module docstring).
     epc_pk: Mapped[int] = mapped_column(Integer, primary_key=True)
-    #: Order of the read within its pass (file order), so equal timestamps stay distinct.
-    seq: Mapped[int] = mapped_column(Integer, primary_key=True)
-    t_s: Mapped[float] = mapped_column(Float(53))
-    antenna_port: Mapped[int] = mapped_column(SmallInteger)
-    phase_rad: Mapped[float] = mapped_column(REAL)
-    rssi_dbm: Mapped[float] = mapped_column(REAL)
-    frequency_hz: Mapped[int] = mapped_column(Integer)
-    antenna_x_m: Mapped[float] = mapped_column(REAL)
-    antenna_y_m: Mapped[float] = mapped_column(REAL)
-    antenna_z_m: Mapped[float] = mapped_column(REAL)
-    boresight_x: Mapped[float | None] = mapped_column(REAL)
-    boresight_y: Mapped[float | None] = mapped_column(REAL)
-    boresight_z: Mapped[float | None] = mapped_column(REAL)
-    channel_index: Mapped[int | None] = mapped_column(SmallInteger)
-    doppler_hz: Mapped[float | None] = mapped_column(REAL)
-    reader_id: Mapped[str | None] = mapped_column(String(64))
+    #: ``seq`` (order in the pass, file order) of the block's first read.
+    first_seq: Mapped[int] = mapped_column(Integer, primary_key=True)
+    n_reads: Mapped[int] = mapped_column(Integer)
+    #: JSON list of the reader ids the block's reads name; NULL when none does.
+    readers: Mapped[str | None] = mapped_column(Text)
+    #: The compressed block (:mod:`shelfscan.passes.blocks`).
+    data: Mapped[bytes] = mapped_column(LargeBinary)

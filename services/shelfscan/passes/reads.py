@@ -1,42 +1,51 @@
-"""Loading a pass's reads back as a :data:`~shelfscan.passes.table.ReadTable`.
+"""Loading a pass's reads back from ``read_blocks`` as a :data:`~shelfscan.passes.table.ReadTable`.
 
-Rows are fetched in primary-key order ``(pass_pk, epc_pk, seq)``, which the index serves without
-sorting, through the raw DBAPI cursor (no ORM objects); the final order by EPC string, reader,
-antenna and time is one numpy lexsort.
+Blocks are fetched in primary-key order ``(pass_pk, epc_pk, first_seq)``, which the index serves
+without sorting, through the raw DBAPI cursor; :func:`~shelfscan.passes.blocks.decode_blocks`
+turns them into columns in ``(epc_pk, seq)`` order, and the final order by EPC string, reader,
+antenna and time is one numpy lexsort (stable, so equal keys keep file order).
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import json
+from collections.abc import Iterator, Sequence
 
 import numpy as np
 from sqlalchemy import Connection, Engine, select
 from sqlalchemy.orm import Session
 
 from shelfscan.epcs.models import Epc
+from shelfscan.passes.blocks import decode_blocks
 from shelfscan.passes.table import ReadTable, empty_table, make_table
 
-_SELECT = (
-    "SELECT epc_pk, t_s, antenna_port, reader_id, phase_rad, rssi_dbm, frequency_hz, antenna_x_m, antenna_y_m, "
-    "antenna_z_m, boresight_x, boresight_y, boresight_z, channel_index, doppler_hz FROM reads WHERE pass_pk = {p}"
-)
+_SELECT = "SELECT epc_pk, first_seq, n_reads, readers, data FROM read_blocks WHERE pass_pk = {p}"
 #: EPC keys per ``IN (...)`` list: below SQLite's bound-parameter limit.
 _BATCH = 5_000
+#: Blocks per round trip when streaming a pass (about 10^5 reads, a few MB decoded).
+STREAM_BLOCKS = 2_000
 
 
 def _fetch(connection: Connection, pass_pk: int, epc_pks: list[int] | None) -> list[tuple]:
     cursor = connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
-    mark = "%s" if connection.dialect.name == "postgresql" else "?"
+    postgres = connection.dialect.name == "postgresql"
+    mark = "%s" if postgres else "?"
     try:
         if epc_pks is None:
-            cursor.execute(_SELECT.format(p=mark) + " ORDER BY epc_pk, seq", (pass_pk,))
+            cursor.execute(_SELECT.format(p=mark) + " ORDER BY epc_pk, first_seq", (pass_pk,))
+            return cursor.fetchall()
+        if postgres:
+            cursor.execute(
+                _SELECT.format(p=mark) + " AND epc_pk = ANY(%s) ORDER BY epc_pk, first_seq",
+                (pass_pk, epc_pks),
+            )
             return cursor.fetchall()
         rows: list[tuple] = []
         for start in range(0, len(epc_pks), _BATCH):
             batch = epc_pks[start : start + _BATCH]
             sql = (
                 _SELECT.format(p=mark)
-                + f" AND epc_pk IN ({', '.join([mark] * len(batch))}) ORDER BY epc_pk, seq"
+                + f" AND epc_pk IN ({', '.join([mark] * len(batch))}) ORDER BY epc_pk, first_seq"
             )
             cursor.execute(sql, (pass_pk, *batch))
             rows.extend(cursor.fetchall())
@@ -45,60 +54,72 @@ def _fetch(connection: Connection, pass_pk: int, epc_pks: list[int] | None) -> l
         cursor.close()
 
 
-#: Every row of the PostgreSQL fast path has this binary COPY layout: NULLs are replaced in SQL by
-#: the table's "unknown" values and ``reader_id`` by its index in the pass's reader list.
-_PG_FIELDS = (
-    ("epc_pk", ">i4"),
-    ("t_s", ">f8"),
-    ("antenna_port", ">i2"),
-    ("reader_code", ">i4"),
-    ("phase_rad", ">f4"),
-    ("rssi_dbm", ">f4"),
-    ("frequency_hz", ">i4"),
-    ("antenna_x_m", ">f4"),
-    ("antenna_y_m", ">f4"),
-    ("antenna_z_m", ">f4"),
-    ("boresight_x", ">f4"),
-    ("boresight_y", ">f4"),
-    ("boresight_z", ">f4"),
-    ("channel_index", ">i2"),
-    ("doppler_hz", ">f4"),
-)
-_PG_DTYPE = np.dtype(
-    [("count", ">i2")] + [part for name, t in _PG_FIELDS for part in ((f"{name}__len", ">i4"), (name, t))]
-)
-_PG_HEADER_BYTES = 11 + 4 + 4
+def _decode(rows: list[tuple]) -> tuple[dict[str, np.ndarray], list[str]]:
+    """Columns of the fetched block rows (plus ``epc_pk``); ``reader_code`` indexes the returned
+    pass-wide sorted reader list (-1 = unknown)."""
+    epc_pk, first_seq, n_reads, reader_lists, data = zip(*rows)
+    raw = decode_blocks(data, n_reads, first_seq)
+    counts = np.asarray(n_reads, dtype=np.int64)
+    raw["epc_pk"] = np.repeat(np.asarray(epc_pk, dtype=np.int64), counts)
+    named = [(k, json.loads(r)) for k, r in enumerate(reader_lists) if r is not None]
+    readers = sorted({name for _, names in named for name in names})
+    if named:
+        # block-local codes -> codes into the pass-wide list
+        rank = {name: i for i, name in enumerate(readers)}
+        ends = np.cumsum(counts)
+        code = raw["reader_code"]
+        for k, names in named:
+            local = code[ends[k] - counts[k] : ends[k]]
+            to_global = np.asarray([rank[name] for name in names] + [-1], dtype=np.int64)
+            local[:] = to_global[local]  # -1 picks the appended -1
+    return raw, readers
 
 
-def _fetch_pg(
-    connection: Connection, pass_pk: int, epc_pks: list[int] | None
-) -> tuple[dict[str, np.ndarray], list[str | None]]:
-    """Binary ``COPY (SELECT ...) TO STDOUT`` parsed by one ``np.frombuffer``: no Python object per value."""
+def iter_reads(
+    connection: Connection, pass_pk: int, epc_pks: Sequence[int] | None = None, blocks: int = STREAM_BLOCKS
+) -> Iterator[tuple[dict[str, np.ndarray], list[str]]]:
+    """The pass's decoded reads a few thousand blocks at a time, in ``(epc_pk, seq)`` order, in
+    bounded memory (keyset pagination on the primary key); per chunk as :func:`_decode`."""
+    if epc_pks is None:
+        yield from _pages(connection, pass_pk, None, blocks)
+        return
+    keys = sorted({int(k) for k in epc_pks})
+    for start in range(0, len(keys), _BATCH):
+        yield from _pages(connection, pass_pk, keys[start : start + _BATCH], blocks)
+
+
+def _pages(
+    connection: Connection, pass_pk: int, keys: list[int] | None, blocks: int
+) -> Iterator[tuple[dict[str, np.ndarray], list[str]]]:
+    postgres = connection.dialect.name == "postgresql"
+    mark = "%s" if postgres else "?"
+    wanted = ""
+    extra: tuple = ()
+    if keys is not None:
+        if postgres:
+            wanted, extra = " AND epc_pk = ANY(%s)", (keys,)
+        else:
+            wanted, extra = f" AND epc_pk IN ({', '.join(['?'] * len(keys))})", tuple(keys)
+    sql = (
+        _SELECT.format(p=mark)
+        + wanted
+        + f" AND (epc_pk > {mark} OR (epc_pk = {mark} AND first_seq > {mark}))"
+        + f" ORDER BY epc_pk, first_seq LIMIT {int(blocks)}"
+    )
+    after = (-1, -1)
     cursor = connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
     try:
-        cursor.execute(
-            "SELECT DISTINCT reader_id FROM reads WHERE pass_pk = %s AND reader_id IS NOT NULL", (pass_pk,)
-        )
-        readers: list[str | None] = sorted(r for (r,) in cursor.fetchall())
-        where = "pass_pk = %s" + ("" if epc_pks is None else " AND epc_pk = ANY(%s)")
-        params: tuple = (pass_pk,) if epc_pks is None else (pass_pk, epc_pks)
-        sql = (
-            "COPY (SELECT epc_pk, t_s, antenna_port, COALESCE(array_position(%s::text[], reader_id::text), 0) - 1, "
-            "phase_rad, rssi_dbm, frequency_hz, antenna_x_m, antenna_y_m, antenna_z_m, "
-            "COALESCE(boresight_x, 'NaN'), COALESCE(boresight_y, 'NaN'), COALESCE(boresight_z, 'NaN'), "
-            "COALESCE(channel_index, -1)::int2, COALESCE(doppler_hz, 'NaN') "
-            f"FROM reads WHERE {where} ORDER BY epc_pk, seq) TO STDOUT (FORMAT BINARY)"
-        )
-        data = bytearray()
-        with cursor.copy(sql, (readers, *params)) as copy:
-            for block in copy:
-                data += block
+        while True:
+            cursor.execute(sql, (pass_pk, *extra, after[0], after[0], after[1]))
+            rows = cursor.fetchall()
+            if not rows:
+                return
+            after = (rows[-1][0], rows[-1][1])
+            yield _decode(rows)
+            if len(rows) < blocks:
+                return
     finally:
         cursor.close()
-    (extension,) = np.frombuffer(bytes(data[15:19]), dtype=">i4")
-    start = _PG_HEADER_BYTES + int(extension)
-    rows = np.frombuffer(bytes(data[start : len(data) - 2]), dtype=_PG_DTYPE)
-    return {name: rows[name].astype(np.dtype(t).newbyteorder("=")) for name, t in _PG_FIELDS}, readers
 
 
 def _epc_keys(connection: Connection, epcs: Sequence[str]) -> dict[int, str]:
@@ -112,7 +133,8 @@ def _epc_keys(connection: Connection, epcs: Sequence[str]) -> dict[int, str]:
     return found
 
 
-def _epc_names(connection: Connection, pks: list[int]) -> dict[int, str]:
+def epc_names(connection: Connection, pks: list[int]) -> dict[int, str]:
+    """EPC string per ``epcs.id``, in batches below SQLite's bound-parameter limit."""
     names: dict[int, str] = {}
     for start in range(0, len(pks), _BATCH):
         batch = pks[start : start + _BATCH]
@@ -141,29 +163,10 @@ def _load(connection: Connection, pass_pk: int, epcs: Sequence[str] | None) -> R
         names = _epc_keys(connection, epcs)
         if not names:
             return empty_table()
-    if connection.dialect.name == "postgresql":
-        raw, readers = _fetch_pg(connection, pass_pk, None if names is None else sorted(names))
-        if len(raw["t_s"]) == 0:
-            return empty_table()
-        return _table(connection, raw, readers, names)
     rows = _fetch(connection, pass_pk, None if names is None else sorted(names))
     if not rows:
         return empty_table()
-    columns = list(zip(*rows))
-    reader = np.asarray(columns[3], dtype=object)
-    readers = sorted({r for r in reader.tolist() if r is not None})
-    reader_rank = {None: -1, **{r: i for i, r in enumerate(readers)}}
-    raw = {
-        "epc_pk": np.asarray(columns[0], dtype=np.int64),
-        "t_s": np.asarray(columns[1], dtype=np.float64),
-        "antenna_port": np.asarray(columns[2], dtype=np.int64),
-        "reader_code": np.fromiter(
-            (reader_rank[r] for r in reader.tolist()), dtype=np.int64, count=len(rows)
-        ),
-        # numpy turns NULL (None) into NaN
-        **{name: np.asarray(columns[k], dtype=np.float64) for k, name in enumerate(_FLOAT_COLUMNS, start=4)},
-    }
-    raw["channel_index"] = np.nan_to_num(raw["channel_index"], nan=-1.0)
+    raw, readers = _decode(rows)
     return _table(connection, raw, readers, names)
 
 
@@ -189,7 +192,7 @@ def _table(
     epc_pk = raw["epc_pk"].astype(np.int64)
     distinct, inverse = np.unique(epc_pk, return_inverse=True)
     if names is None:
-        names = _epc_names(connection, distinct.tolist())
+        names = epc_names(connection, distinct.tolist())
     # Codes that sort like the EPC strings, so one lexsort orders by EPC.
     by_name = sorted(range(len(distinct)), key=lambda i: names[int(distinct[i])])
     rank = np.empty(len(distinct), dtype=np.int64)
@@ -199,12 +202,12 @@ def _table(
     t_s = raw["t_s"].astype(np.float64)
     port = raw["antenna_port"].astype(np.int64)
     order = np.lexsort((t_s, port, reader_code, epc_code))
-    epc_names = np.asarray([names[int(pk)] for pk in distinct], dtype=object)
+    epc_strings = np.asarray([names[int(pk)] for pk in distinct], dtype=object)
     reader_names = np.asarray([*readers, None], dtype=object)  # code -1 picks the last: None
     table = make_table(
         {
             "t_s": t_s[order],
-            "epc": epc_names[inverse[order]],
+            "epc": epc_strings[inverse[order]],
             "antenna_port": port[order],
             "reader_id": reader_names[reader_code[order]],
             **{

@@ -2,7 +2,7 @@
 
 Raw reads are the bulk of the data (see docs/benchmarks.md, storage), but once a pass is localized
 the estimates are what the inventory and the reports use. Pruning deletes a pass's rows in
-``reads`` and marks the pass ``pruned``; the pass, its jobs, its estimates and everything reported
+``read_blocks`` and marks the pass ``pruned``; the pass, its jobs, its estimates and everything reported
 from them stay. Each pass is pruned in its own transaction, so an interrupted prune leaves every
 pass either whole or pruned, never half of each, and never holds one huge transaction open
 against a serving database.
@@ -18,7 +18,7 @@ from sqlalchemy import Engine, delete, func, select, update
 from shelfscan.db.base import utcnow
 from shelfscan.db.engine import session_scope
 from shelfscan.jobs.models import Job
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.models import Pass, ReadBlock
 
 #: Jobs in these states may still be reading a pass's reads, so that pass waits for the next prune.
 ACTIVE_JOB_STATES = ("queued", "running", "waiting")
@@ -64,10 +64,9 @@ def prune_reads(
             if busy:
                 result.passes_skipped_busy.append(pass_id)
                 continue
-            if dry_run:
-                n = session.scalar(select(func.count()).select_from(Read).where(Read.pass_pk == pass_pk)) or 0
-            else:
-                n = session.execute(delete(Read).where(Read.pass_pk == pass_pk)).rowcount or 0
+            n = session.scalar(select(func.sum(ReadBlock.n_reads)).where(ReadBlock.pass_pk == pass_pk)) or 0
+            if not dry_run:
+                session.execute(delete(ReadBlock).where(ReadBlock.pass_pk == pass_pk))
                 session.execute(
                     update(Pass).where(Pass.id == pass_pk).values(status="pruned", reads_pruned_at=now)
                 )
