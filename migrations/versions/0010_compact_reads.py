@@ -31,8 +31,11 @@ down_revision: str | Sequence[str] | None = "0009_sharded_jobs"
 branch_labels: str | Sequence[str] | None = None
 depends_on: str | Sequence[str] | None = None
 
-#: Rows of ``reads`` per page (about 30 MB of Python tuples).
-PAGE_READS = 50_000
+#: The one revision that is not expand-only (docs/operations.md, upgrades): stop the old version first.
+BREAKS_OLD_VERSION = "a server of 0009 or older writes and reads rows of `reads`, which this revision replaces by `read_blocks`"
+
+#: Rows of ``reads`` per page (about 12 MB of Python tuples).
+PAGE_READS = 20_000
 #: Blocks per page in the downgrade.
 PAGE_BLOCKS = 1_000
 

@@ -12,7 +12,8 @@ from shelfscan.db.engine import create, session_scope
 from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate, TagEstimate
 from shelfscan.inventory.positions import refresh_positions
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.block_store import write_rows
+from shelfscan.passes.models import Pass
 from shelfscan.sites.models import Item, Site, Slot, Tag
 
 T0 = datetime(2026, 12, 13, 2, 0, tzinfo=UTC)
@@ -82,10 +83,11 @@ def seed(db_url: str, prefix: str = "S") -> dict[str, str]:
         epc_x = Epc(epc=f"{prefix}FFFF".upper())
         s.add_all([*read, epc_x])
         s.flush()
-        for seq, epc in enumerate((*read, epc_x)):
-            s.add(
-                Read(
-                    pass_pk=p.id,
+        write_rows(
+            s.connection(),
+            p.id,
+            [
+                dict(
                     epc_pk=epc.id,
                     seq=seq,
                     t_s=T0.timestamp(),
@@ -97,7 +99,9 @@ def seed(db_url: str, prefix: str = "S") -> dict[str, str]:
                     antenna_y_m=-1.0,
                     antenna_z_m=0.5,
                 )
-            )
+                for seq, epc in enumerate((*read, epc_x))
+            ],
+        )
         common = dict(
             pass_pk=p.id, plugin="mrl", plugin_version="1", params_hash="h", quality="good", observed_at=T0
         )

@@ -13,7 +13,8 @@ from shelfscan.epcs.models import Epc
 from shelfscan.estimates.service import replace_results
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import ItemEstimate, Orientation, OrientationCandidate
-from shelfscan.passes.models import Pass, Read
+from shelfscan.passes.block_store import write_rows
+from shelfscan.passes.models import Pass
 from shelfscan.sites.models import Item, Site, Tag
 
 T0 = datetime(2026, 12, 14, 2, 0, tzinfo=UTC)
@@ -66,20 +67,23 @@ def seed(db_url: str, prefix: str = "OR") -> dict[str, str]:
             epc = Epc(epc=f"{prefix}E{k}".upper())
             s.add_all([epc, Tag(epc=epc.epc, item_pk=item.id)])
             s.flush()
-            s.add(
-                Read(
-                    pass_pk=p.id,
-                    epc_pk=epc.id,
-                    seq=seq,
-                    t_s=T0.timestamp(),
-                    antenna_port=1,
-                    phase_rad=1.0,
-                    rssi_dbm=-60,
-                    frequency_hz=921e6,
-                    antenna_x_m=float(seq),
-                    antenna_y_m=-1.0,
-                    antenna_z_m=0.5,
-                )
+            write_rows(
+                s.connection(),
+                p.id,
+                [
+                    dict(
+                        epc_pk=epc.id,
+                        seq=seq,
+                        t_s=T0.timestamp(),
+                        antenna_port=1,
+                        phase_rad=1.0,
+                        rssi_dbm=-60,
+                        frequency_hz=921e6,
+                        antenna_x_m=float(seq),
+                        antenna_y_m=-1.0,
+                        antenna_z_m=0.5,
+                    )
+                ],
             )
         estimates = []
         for k, x_m, best, cands in (

@@ -15,6 +15,7 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from api_server import make_tokens, start_server, stop_server
 from shelfscan.db.engine import create
@@ -84,9 +85,23 @@ def test_disk_filling_during_ingest_is_a_clean_error_and_stores_nothing(backend,
     try:
         shutil.copyfile(_template, disk / "shelfscan.db")
         db_url = f"sqlite:///{disk / 'shelfscan.db'}"
-        from tests.ingest.passes import csv_lines, write_csv
+        from tests.ingest.passes import CSV_HEADER, write_csv
 
-        big = write_csv(tmp_path / "big.csv", csv_lines(20_000))
+        # measured values with noise in every digit: stored reads are compressed blocks, and the
+        # regular values of csv_lines would shrink to a few bytes a read and never fill the disk
+        rng = np.random.default_rng(0)
+        n = 20_000
+        t = 1_765_584_000.0 + np.sort(rng.uniform(0, 100, n))
+        big = write_csv(
+            tmp_path / "big.csv",
+            [CSV_HEADER]
+            + [
+                f"{t[k]:.6f},E2801160600002091234{k % 500:04d},1,{rng.uniform(0, 6.28):.6f},"
+                f"{rng.uniform(-80, -40):.4f},915250000,{rng.uniform(0, 10):.6f},{rng.uniform(0, 1):.6f},"
+                f"{rng.uniform(0, 2):.6f}"
+                for k in range(n)
+            ],
+        )
         env = {**os.environ, "SHELFSCAN_DATABASE_URL": db_url}
         done = subprocess.run(
             [sys.executable, "-m", "shelfscan.cli.main", "ingest", str(big)],

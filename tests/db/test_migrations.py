@@ -24,7 +24,7 @@ def test_fresh_database_is_at_head(engine):
         "tags",
         "reference_tags",
         "passes",
-        "reads",
+        "read_blocks",
         "epcs",
         "jobs",
         "tag_estimates",
@@ -32,9 +32,10 @@ def test_fresh_database_is_at_head(engine):
     } <= tables
 
 
-def test_reads_primary_key_serves_pass_by_epc(engine):
-    pk = inspect(engine).get_pk_constraint("reads")
-    assert pk["constrained_columns"] == ["pass_pk", "epc_pk", "seq"]
+def test_read_blocks_primary_key_serves_pass_by_epc(engine):
+    pk = inspect(engine).get_pk_constraint("read_blocks")
+    assert pk["constrained_columns"] == ["pass_pk", "epc_pk", "first_seq"]
+    assert "reads" not in inspect(engine).get_table_names()
 
 
 def test_head_matches_the_models_exactly(engine):

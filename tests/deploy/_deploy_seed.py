@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from datetime import UTC, datetime, timedelta
 
+from shelfscan.passes.block_store import write_rows
 from sqlalchemy import Engine, MetaData, func, select
 
 T0 = datetime(2026, 10, 1, 2, 0, tzinfo=UTC)
@@ -99,25 +100,26 @@ def seed(engine: Engine, *, passes: dict[str, datetime] | None = None) -> dict[s
                 )
             ).inserted_primary_key[0]
             keys[pass_id] = pass_pk
-            c.execute(
-                m["reads"].insert(),
-                [
-                    {
-                        "pass_pk": pass_pk,
-                        "epc_pk": keys["E200000000000000000000A1" if i % 2 else "E200000000000000000000A2"],
-                        "seq": i,
-                        "t_s": started_at.timestamp() + 0.1 * i,
-                        "antenna_port": 1,
-                        "phase_rad": 0.01 * i,
-                        "rssi_dbm": -60.0,
-                        "frequency_hz": 920_625_000,
-                        "antenna_x_m": 0.05 * i,
-                        "antenna_y_m": 0.0,
-                        "antenna_z_m": 0.8,
-                    }
-                    for i in range(READS_PER_PASS)
-                ],
-            )
+            rows = [
+                {
+                    "pass_pk": pass_pk,
+                    "epc_pk": keys["E200000000000000000000A1" if i % 2 else "E200000000000000000000A2"],
+                    "seq": i,
+                    "t_s": started_at.timestamp() + 0.1 * i,
+                    "antenna_port": 1,
+                    "phase_rad": 0.01 * i,
+                    "rssi_dbm": -60.0,
+                    "frequency_hz": 920_625_000,
+                    "antenna_x_m": 0.05 * i,
+                    "antenna_y_m": 0.0,
+                    "antenna_z_m": 0.8,
+                }
+                for i in range(READS_PER_PASS)
+            ]
+            if "reads" in m:  # a database before 0010: a row per read, as the first release wrote them
+                c.execute(m["reads"].insert(), rows)
+            else:
+                write_rows(c, pass_pk, rows)
             job_pk = c.execute(
                 m["jobs"]
                 .insert()
@@ -161,14 +163,56 @@ def seed(engine: Engine, *, passes: dict[str, datetime] | None = None) -> dict[s
 
 
 def counts(engine: Engine) -> dict[str, int]:
-    """Row count of every table the first release had."""
+    """Row count of every table the first release had (``reads``: the stored reads, in whichever layout)."""
     m = tables(engine).tables
-    names = ["sites", "slots", "items", "tags", "epcs", "passes", "reads", "jobs", "item_estimates"]
+    names = ["sites", "slots", "items", "tags", "epcs", "passes", "jobs", "item_estimates"]
     with engine.connect() as c:
-        return {name: c.scalar(select(func.count()).select_from(m[name])) for name in names}
+        out = {name: c.scalar(select(func.count()).select_from(m[name])) for name in names}
+    out["reads"] = reads_of(engine)
+    return out
 
 
-def reads_of(engine: Engine, pass_pk: int) -> int:
-    reads = tables(engine).tables["reads"]
+def reads_of(engine: Engine, pass_pk: int | None = None) -> int:
+    """Reads stored (of one pass, or all): rows of ``reads`` before 0010, ``n_reads`` of ``read_blocks`` since."""
+    m = tables(engine).tables
+    if "reads" in m:
+        table, total = m["reads"], func.count()
+    else:
+        table = m["read_blocks"]
+        total = func.coalesce(func.sum(table.c.n_reads), 0)
+    query = select(total).select_from(table)
+    if pass_pk is not None:
+        query = query.where(table.c.pass_pk == pass_pk)
     with engine.connect() as c:
-        return c.scalar(select(func.count()).select_from(reads).where(reads.c.pass_pk == pass_pk))
+        return int(c.scalar(query))
+
+
+def rows_of_blocks(connection, pass_pk: int) -> list[dict]:
+    """The reads of a pass at head as the row-per-read layout held them (NULL for unknown)."""
+    from shelfscan.passes.reads import iter_reads
+
+    out = []
+    for raw, readers in iter_reads(connection, pass_pk):
+        for i in range(len(raw["seq"])):
+            row = {
+                "pass_pk": pass_pk,
+                "epc_pk": int(raw["epc_pk"][i]),
+                "seq": int(raw["seq"][i]),
+                "t_s": float(raw["t_s"][i]),
+                "antenna_port": int(raw["antenna_port"][i]),
+                "phase_rad": float(raw["phase_rad"][i]),
+                "rssi_dbm": float(raw["rssi_dbm"][i]),
+                "frequency_hz": int(raw["frequency_hz"][i]),
+                "antenna_x_m": float(raw["antenna_x_m"][i]),
+                "antenna_y_m": float(raw["antenna_y_m"][i]),
+                "antenna_z_m": float(raw["antenna_z_m"][i]),
+            }
+            for name in ("boresight_x", "boresight_y", "boresight_z", "doppler_hz"):
+                v = float(raw[name][i])
+                row[name] = None if v != v else v
+            channel = int(raw["channel_index"][i])
+            row["channel_index"] = None if channel < 0 else channel
+            code = int(raw["reader_code"][i])
+            row["reader_id"] = None if code < 0 else readers[code]
+            out.append(row)
+    return out

@@ -6,7 +6,7 @@ import ast
 from pathlib import Path
 
 import pytest
-from _deploy_seed import T0, counts, reads_of, seed, tables
+from _deploy_seed import T0, counts, reads_of, rows_of_blocks, seed, tables
 from alembic.script import ScriptDirectory
 from shelfscan.db.migrate import alembic_config, current_revision, head_revision, migrations_dir, upgrade
 from sqlalchemy import select
@@ -30,16 +30,19 @@ def test_upgrade_from_first_revision_keeps_data(empty_engine):
     assert counts(empty_engine) == before
     m = tables(empty_engine).tables
     with empty_engine.connect() as c:
-        reads_after = c.execute(select(m["reads"]).order_by(m["reads"].c.seq)).mappings().all()
+        reads_after = sorted(rows_of_blocks(c, keys["P-1"]), key=lambda r: r["seq"])
         items_after = c.execute(select(m["items"]).order_by(m["items"].c.id)).mappings().all()
-    # Every column the first release had still holds what it held.
-    assert [{k: r[k] for k in reads_before[0]} for r in reads_after] == [dict(r) for r in reads_before]
+    # Every column the first release had still holds what it held (the reads now in blocks, 0010).
+    assert reads_after == [dict(r) for r in reads_before]
     assert [{k: r[k] for k in items_before[0]} for r in items_after] == [dict(r) for r in items_before]
     assert reads_of(empty_engine, keys["P-1"]) == len(reads_before)
 
 
 def test_old_release_can_still_write_at_head(engine):
-    """While the new schema is in place the old server keeps inserting rows with only its columns."""
+    """While the new schema is in place the old server keeps inserting rows with only its columns.
+
+    Except reads, since 0010 (its docstring: the one revision that needs the old version stopped):
+    the seed writes them as blocks."""
     keys = seed(engine, passes={"P-OLD-SERVER": T0})
     assert reads_of(engine, keys["P-OLD-SERVER"]) > 0
 
@@ -82,8 +85,29 @@ def _is_false(node: ast.AST | None) -> bool:
     return isinstance(node, ast.Constant) and node.value is False
 
 
+#: Revisions allowed to break the old version, each with why; docs/operations.md, upgrades, says how
+#: to run them (stop the old servers first). Adding one is a decision, so it is listed here by name.
+CONTRACTING = {
+    "0010_compact_reads.py": "reads move from a row per read into compressed blocks; the row table goes",
+}
+
+
+def _declared_breaking(path: Path) -> str | None:
+    """The revision's module-level ``BREAKS_OLD_VERSION`` string, if it declares one."""
+    for node in ast.parse(path.read_text()).body:
+        if isinstance(node, ast.Assign) and any(
+            isinstance(t, ast.Name) and t.id == "BREAKS_OLD_VERSION" for t in node.targets
+        ):
+            return ast.literal_eval(node.value)
+    return None
+
+
 @pytest.mark.parametrize("path", _revision_files(), ids=lambda p: p.name)
 def test_later_revisions_only_expand(path):
+    if path.name in CONTRACTING:
+        assert _declared_breaking(path), f"{path.name} must say why it breaks the old version"
+        return
+    assert _declared_breaking(path) is None, f"{path.name} breaks the old version but is not in CONTRACTING"
     assert _unsafe_calls(path) == []
 
 

@@ -25,11 +25,11 @@ SMALL_CHUNKS = {"SHELFSCAN_INGEST_CHUNK_READS": "100"}
 
 
 def row_counts(engine) -> dict[str, int]:
+    """Rows of ``passes`` and ``epcs``, and the reads stored (``read_blocks`` holds many a row)."""
     with engine.connect() as conn:
-        return {
-            t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one()
-            for t in ("passes", "reads", "epcs")
-        }
+        counts = {t: conn.execute(text(f"SELECT count(*) FROM {t}")).scalar_one() for t in ("passes", "epcs")}
+        counts["reads"] = conn.execute(text("SELECT coalesce(sum(n_reads), 0) FROM read_blocks")).scalar_one()
+        return counts
 
 
 @pytest.fixture

@@ -204,8 +204,8 @@ def test_optional_read_fields_round_trip(engine, tmp_path):
 
 
 def test_deleting_a_pass_deletes_its_reads(engine, tmp_path):
-    # reads has no foreign keys (speed); the migration's trigger keeps the cascade.
-    from shelfscan.passes.models import Pass, Read
+    # read_blocks has no foreign keys (passes/models.py); the migration's trigger keeps the cascade.
+    from shelfscan.passes.models import Pass, ReadBlock
     from sqlalchemy import delete, func, select
 
     kept = ingest_file(engine, write_pass(tmp_path / "a.mcap", n_reads=6))
@@ -213,7 +213,11 @@ def test_deleting_a_pass_deletes_its_reads(engine, tmp_path):
     with engine.begin() as conn:
         conn.execute(delete(Pass).where(Pass.id == gone.pass_pk))
     with engine.connect() as conn:
-        counts = dict(conn.execute(select(Read.pass_pk, func.count()).group_by(Read.pass_pk)).all())
+        counts = dict(
+            conn.execute(
+                select(ReadBlock.pass_pk, func.sum(ReadBlock.n_reads)).group_by(ReadBlock.pass_pk)
+            ).all()
+        )
     assert counts == {kept.pass_pk: 6}
 
 

@@ -148,7 +148,7 @@ def _read_directions(
     item_of_epc = dict(
         session.execute(
             select(Epc.id, Tag.item_pk).join(Tag, Tag.epc == Epc.epc).where(Tag.item_pk.in_(item_pks))
-        )
+        ).all()
     )
     if not item_of_epc:
         return {}

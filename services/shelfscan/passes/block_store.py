@@ -9,7 +9,7 @@ hundred to a few thousand block rows, so the per-row cost of either no longer ma
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 
 import numpy as np
 from sqlalchemy import Connection
@@ -90,3 +90,39 @@ def _reader_codes(reader_ids: np.ndarray, starts: np.ndarray, n: int) -> tuple[n
         codes[a:b] = [-1 if r is None else position[str(r)] for r in values[a:b]]
         lists.append(json.dumps(names))
     return codes, lists
+
+
+_MEASURED = (
+    "phase_rad",
+    "rssi_dbm",
+    "antenna_x_m",
+    "antenna_y_m",
+    "antenna_z_m",
+    "boresight_x",
+    "boresight_y",
+    "boresight_z",
+    "doppler_hz",
+)
+
+
+def write_rows(connection: Connection, pass_pk: int, rows: Sequence[Mapping[str, object]]) -> int:
+    """Store reads given one mapping per read, with the field names of the row-per-read layout
+    (``epc_pk``, ``seq``, ``t_s``, ..., optional ones absent or None); for small hand-made passes."""
+    if not rows:
+        return 0
+    rows = sorted(rows, key=lambda r: (int(r["epc_pk"]), int(r["seq"])))  # type: ignore[arg-type]
+
+    def column(name: str, unknown: float | int, dtype: type) -> np.ndarray:
+        values = [r.get(name) for r in rows]
+        return np.asarray([unknown if v is None else v for v in values], dtype=dtype)
+
+    columns = {
+        "seq": column("seq", 0, np.int64),
+        "t_s": column("t_s", np.nan, np.float64),
+        "antenna_port": column("antenna_port", 0, np.int64),
+        "frequency_hz": np.rint(column("frequency_hz", 0, np.float64)).astype(np.int64),
+        "channel_index": column("channel_index", -1, np.int64),
+        **{name: column(name, np.nan, np.float64) for name in _MEASURED},
+    }
+    readers = np.asarray([r.get("reader_id") for r in rows], dtype=object)
+    return write_blocks(connection, pass_pk, column("epc_pk", 0, np.int64), columns, readers)
