@@ -102,8 +102,11 @@ def upgrade() -> None:
         op.execute("ALTER TABLE read_blocks ALTER COLUMN data SET STORAGE EXTERNAL")
     float_bytes = 4 if postgres else 8
     pass_pks = [pk for (pk,) in bind.execute(sa.text("SELECT DISTINCT pass_pk FROM reads ORDER BY pass_pk"))]
+    # float4 -> float8 in SQL is exact; float4 sent as text is its shortest decimal, which a
+    # client parses to a nearby double, not to the float4's own value
+    selected = [f"CAST({c} AS DOUBLE PRECISION)" if postgres and c in _MEASURED else c for c in _ROW_COLUMNS]
     select_page = sa.text(
-        f"SELECT {', '.join(_ROW_COLUMNS)} FROM reads WHERE pass_pk = :p "
+        f"SELECT {', '.join(selected)} FROM reads WHERE pass_pk = :p "
         "AND (epc_pk > :e OR (epc_pk = :e AND seq > :s)) ORDER BY epc_pk, seq LIMIT :n"
     )
     insert = sa.text(

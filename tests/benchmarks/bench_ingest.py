@@ -6,7 +6,7 @@
 Each ingest runs ``shelfscan.ingest.pipeline.ingest_file`` in a fresh child process on a fresh,
 migrated database; the child reports the time of the ingest call alone and its peak RSS
 (``resource.getrusage`` maxrss, so imports count too). The ceiling is PostgreSQL's own
-``psql \\copy`` of the very rows ingestion stored, exported to CSV, into the same empty table.
+``psql \\copy`` of the very block rows ingestion stored, exported to CSV, into the same empty table.
 Results go to the ``ingest`` block of docs/benchmarks.md (``--no-write`` to skip).
 
 ``--epcs sgtin`` gives the 2,000 tags SGTIN-96 EPCs instead of chip-style ``E280...`` ones, so every
@@ -16,6 +16,7 @@ new EPC is decoded as a GS1 identity at ingest (the costlier case; docs/gs1.md).
 from __future__ import annotations
 
 import argparse
+import csv
 import itertools
 import json
 import math
@@ -239,8 +240,7 @@ def _migrate(url: str) -> None:
 
 
 def _psql_ceiling(url: str, workdir: Path) -> dict:
-    """``psql \\copy`` of the rows ingestion stored, from CSV, into the emptied table."""
-    from shelfscan.ingest.pg_copy import COLUMNS
+    """``psql \\copy`` of the block rows ingestion stored, from CSV, into the emptied table."""
     from sqlalchemy.engine import make_url
 
     u = make_url(url)
@@ -257,15 +257,19 @@ def _psql_ceiling(url: str, workdir: Path) -> dict:
         u.database,
     ]
     rows_csv = workdir / "ceiling_rows.csv"
-    columns = ", ".join(COLUMNS)
-    subprocess.run([*psql, "-c", f"\\copy (SELECT {columns} FROM reads) TO '{rows_csv}' CSV"], check=True)
-    subprocess.run([*psql, "-c", "TRUNCATE reads", "-c", "CHECKPOINT"], check=True)
+    columns = "pass_pk, epc_pk, first_seq, n_reads, readers, data"
+    subprocess.run(
+        [*psql, "-c", f"\\copy (SELECT {columns} FROM read_blocks) TO '{rows_csv}' CSV"], check=True
+    )
+    subprocess.run([*psql, "-c", "TRUNCATE read_blocks", "-c", "CHECKPOINT"], check=True)
     started = time.perf_counter()
-    subprocess.run([*psql, "-c", f"\\copy reads ({columns}) FROM '{rows_csv}' CSV"], check=True)
+    subprocess.run([*psql, "-c", f"\\copy read_blocks ({columns}) FROM '{rows_csv}' CSV"], check=True)
     elapsed = time.perf_counter() - started
-    n = sum(1 for _ in open(rows_csv))
+    with open(rows_csv) as f:
+        blocks = list(csv.reader(f))
     rows_csv.unlink()
-    return {"elapsed_s": elapsed, "rows": n}
+    # "rows" counts reads, so the ceiling compares with ingestion's reads/s
+    return {"elapsed_s": elapsed, "rows": sum(int(b[3]) for b in blocks), "blocks": len(blocks)}
 
 
 def main() -> None:
@@ -373,8 +377,9 @@ def main() -> None:
         }
         lines += [
             "",
-            f"Ceiling: `psql \\copy` of the same {ceiling['rows']:,} rows from CSV into the emptied `reads` "
-            f"took {ceiling['elapsed_s']:.1f} s = {ceiling_rate:,.0f} rows/s; ingestion reaches "
+            f"Ceiling: `psql \\copy` of the same {ceiling['rows']:,} reads ({ceiling['blocks']:,} block rows) from CSV "
+            f"into the emptied `read_blocks` took {ceiling['elapsed_s']:.1f} s = {ceiling_rate:,.0f} reads/s; "
+            "ingestion reaches "
             + ", ".join(f"{fmt} {rate / ceiling_rate:.0%}" for fmt, rate in pg.items())
             + " of it.",
         ]

@@ -93,14 +93,25 @@ def _seed(engine) -> None:  # type: ignore[no-untyped-def]
         )
 
 
+#: REAL columns, read back as their exact double (PostgreSQL sends a float4 as its shortest decimal otherwise).
+REAL_COLUMNS = {
+    "phase_rad",
+    "rssi_dbm",
+    "antenna_x_m",
+    "antenna_y_m",
+    "antenna_z_m",
+    "boresight_x",
+    "boresight_y",
+    "boresight_z",
+    "doppler_hz",
+}
+
+
 def _reads(engine) -> list[dict]:  # type: ignore[no-untyped-def]
+    exact = [f"CAST({c} AS DOUBLE PRECISION) AS {c}" if c in REAL_COLUMNS else c for c in COLUMNS]
     with engine.connect() as c:
-        return [
-            dict(r)
-            for r in c.execute(
-                text(f"SELECT {', '.join(COLUMNS)} FROM reads ORDER BY pass_pk, seq")
-            ).mappings()
-        ]
+        rows = c.execute(text(f"SELECT {', '.join(exact)} FROM reads ORDER BY pass_pk, seq")).mappings()
+        return [dict(r) for r in rows]
 
 
 def test_upgrade_moves_every_read_and_downgrade_restores_the_rows(empty_engine):  # noqa: F811

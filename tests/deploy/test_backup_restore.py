@@ -65,7 +65,7 @@ def test_pg_dump_then_pg_restore_gives_the_same_database(restore_target, engine,
     try:
         assert current_revision(restored) == head_revision()
         assert counts(restored) == before
-        for name in ("passes", "reads", "item_estimates"):
+        for name in ("passes", "read_blocks", "item_estimates"):
             t_src, t_dst = tables(engine).tables[name], tables(restored).tables[name]
             order = list(t_src.primary_key.columns)
             with engine.connect() as a, restored.connect() as b:

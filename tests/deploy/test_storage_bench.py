@@ -1,25 +1,38 @@
-"""Storage per million raw reads on SQLite and PostgreSQL (docs/benchmarks.md, block ``storage``).
+"""Bytes per stored read on SQLite and PostgreSQL, and how fast they load (docs/benchmarks.md, block ``storage``).
 
     .venv/bin/python -m pytest tests/deploy/test_storage_bench.py -m slow -s
 
-Writes a synthetic 10^6-read pass as CSV with the columns the simulator writes (boresight and
-channel index included), ingests it with the real ``shelfscan ingest`` into a fresh database of
-each kind, and measures what the ``reads`` table and its indexes take (PostgreSQL:
-``pg_relation_size`` / ``pg_indexes_size``; SQLite: the ``dbstat`` table), and the whole
-database's growth. Then prunes the pass and measures again.
+Three passes, each ingested with the real ``shelfscan ingest`` into a fresh database of each kind:
+
+- ``synthetic``: a 10^6-read CSV with the columns the simulator writes (boresight and channel
+  index), 2,000 tags read at random all along the pass (the worst case for blocks: every tag in
+  every ingest chunk);
+- ``aisle``: ``shelfscan simulate aisle --seed 1`` (pass.mcap);
+- ``night``: ``shelfscan simulate warehouse --seed 1 --set n_aisles=N`` with ``N`` from
+  ``SHELFSCAN_BENCH_NIGHT_AISLES`` (default 12 of the preset's 123 aisles, about 10^6 reads: a
+  reduced night; each aisle is driven alike, so the bytes per read hold for the whole night).
+
+Measured: what the relations holding reads take, indexes and TOAST included (PostgreSQL:
+``pg_table_size`` + ``pg_indexes_size``; SQLite: the ``dbstat`` pages), the whole database's
+growth, and ``load_reads`` of the whole pass and of every eighth of its EPCs (what a shard loads),
+best of three, wall and CPU. The synthetic pass is then pruned, and vacuumed. The layout is
+detected (``read_blocks``, or the ``reads`` of revisions before 0010), so the same file measures
+an older checkout.
 """
 
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
 import pytest
 from _deploy_pg import drop_pg_database, new_pg_database, pg_url
-from sqlalchemy import create_engine, text
+from sqlalchemy import create_engine, inspect, text
 
 REPO = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(REPO / "tests" / "benchmarks"))
@@ -29,6 +42,8 @@ pytestmark = [pytest.mark.slow, pytest.mark.postgres]
 
 N_READS = 1_000_000
 N_TAGS = 2_000
+NIGHT_AISLES = int(os.environ.get("SHELFSCAN_BENCH_NIGHT_AISLES", "12"))
+PG_PREFIX = os.environ.get("SHELFSCAN_BENCH_PG_PREFIX", "shelfscan_storage")
 COMMAND = ".venv/bin/python -m pytest tests/deploy/test_storage_bench.py -m slow -s"
 
 
@@ -60,8 +75,13 @@ def write_pass_csv(path: Path, n: int, n_tags: int, seed: int = 0) -> None:
             f.write("\n".join(",".join(r) for r in rows[start : start + 100_000]) + "\n")
 
 
+def _relation(eng) -> str:  # type: ignore[no-untyped-def]
+    return "read_blocks" if "read_blocks" in inspect(eng).get_table_names() else "reads"
+
+
 def sqlite_sizes(url: str) -> dict[str, int]:
     eng = create_engine(url)
+    rel = _relation(eng)
     with eng.connect() as c:
         c.execute(text("PRAGMA wal_checkpoint(TRUNCATE)"))
         rows = c.execute(
@@ -74,105 +94,173 @@ def sqlite_sizes(url: str) -> dict[str, int]:
             c.execute(text("PRAGMA page_count")).scalar() * c.execute(text("PRAGMA page_size")).scalar()
         )
     eng.dispose()
-    reads_table = sum(s for tbl, typ, s in rows if tbl == "reads" and typ == "table")
-    reads_index = sum(s for tbl, typ, s in rows if tbl == "reads" and typ == "index")
-    return {"reads_table": reads_table, "reads_indexes": reads_index, "database": page_count}
+    table = sum(s for tbl, typ, s in rows if tbl == rel and typ == "table")
+    index = sum(s for tbl, typ, s in rows if tbl == rel and typ == "index")
+    return {"table": table, "indexes": index, "database": page_count}
 
 
 def pg_sizes(url: str) -> dict[str, int]:
     eng = create_engine(url)
+    rel = _relation(eng)
     with eng.connect() as c:
         c.execute(text("ANALYZE"))
-        table = c.execute(text("SELECT pg_table_size('reads')")).scalar()
-        index = c.execute(text("SELECT pg_indexes_size('reads')")).scalar()
+        table = c.execute(text(f"SELECT pg_table_size('{rel}')")).scalar()  # TOAST included
+        index = c.execute(text(f"SELECT pg_indexes_size('{rel}')")).scalar()
         db = c.execute(text("SELECT pg_database_size(current_database())")).scalar()
     eng.dispose()
-    return {"reads_table": table, "reads_indexes": index, "database": db}
+    return {"table": table, "indexes": index, "database": db}
 
 
 def vacuum(url: str) -> None:
-    """What an operator runs to hand the space back: ``VACUUM`` (SQLite) / ``VACUUM reads`` (PostgreSQL)."""
+    """What an operator runs to hand the space back: ``VACUUM`` (SQLite) / ``VACUUM <table>`` (PostgreSQL)."""
     eng = create_engine(url, isolation_level="AUTOCOMMIT")
+    rel = _relation(eng)
     with eng.connect() as c:
-        c.execute(text("VACUUM" if url.startswith("sqlite") else "VACUUM reads"))
+        c.execute(text("VACUUM" if url.startswith("sqlite") else f"VACUUM {rel}"))
     eng.dispose()
 
 
-def shelfscan(url: str, *args: str) -> dict:
+def shelfscan(url: str | None, *args: str) -> dict:
+    db = ["--db", url] if url else []
     proc = subprocess.run(
-        [sys.executable, "-m", "shelfscan.cli.main", "--db", url, *args],
+        [sys.executable, "-m", "shelfscan.cli.main", *db, *args],
         capture_output=True,
         text=True,
-        timeout=1800,
+        timeout=3600,
         check=False,
     )
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
 
 
-def measure(url: str, sizes, csv_path: Path) -> dict:
-    shelfscan(url, "migrate")
-    before = sizes(url)
-    out = shelfscan(url, "ingest", str(csv_path), "--pass-id", "STORAGE-1")
-    assert out["reads_stored"] == N_READS, out
-    after = sizes(url)
-    shelfscan(url, "prune", "--older-than", "0s")
-    pruned = sizes(url)
-    vacuum(url)
-    vacuumed = sizes(url)
-    per_m = lambda key, a: (a[key] - before[key]) * 1e6 / N_READS / 2**20
+def _timed(fn, repeat: int = 3) -> tuple[float, float, object]:  # type: ignore[no-untyped-def]
+    """Best of ``repeat``: (wall s, CPU s of this process, result)."""
+    best = None
+    for _ in range(repeat):
+        wall, cpu = time.perf_counter(), time.process_time()
+        result = fn()
+        wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+        if best is None or wall < best[0]:
+            best = (wall, cpu, result)
+    return best  # type: ignore[return-value]
+
+
+def load_speed(url: str, pass_id: str) -> dict[str, float]:
+    from shelfscan.passes.reads import load_reads
+
+    eng = create_engine(url)
+    with eng.connect() as c:
+        pass_pk = c.execute(text("SELECT id FROM passes WHERE pass_id = :p"), {"p": pass_id}).scalar()
+    wall, cpu, table = _timed(lambda: load_reads(eng, pass_pk))
+    shard = np.unique(table["epc"])[::8].tolist()  # type: ignore[index]
+    s_wall, s_cpu, sub = _timed(lambda: load_reads(eng, pass_pk, shard))
+    eng.dispose()
     return {
-        "table": per_m("reads_table", after),
-        "indexes": per_m("reads_indexes", after),
-        "database": per_m("database", after),
-        "bytes_per_read": (after["database"] - before["database"]) / N_READS,
-        "after_prune": per_m("database", pruned),
-        "after_vacuum": per_m("database", vacuumed),
+        "load_s": wall,
+        "load_cpu_s": cpu,
+        "shard_s": s_wall,
+        "shard_cpu_s": s_cpu,
+        "shard_reads": int(sub["t_s"].size),  # type: ignore[index]
     }
 
 
-def test_storage_per_million_reads(tmp_path):
+def measure(url: str, sizes, source: Path, *, prune: bool) -> dict:  # type: ignore[no-untyped-def]
+    shelfscan(url, "migrate")
+    before = sizes(url)
+    out = shelfscan(url, "ingest", str(source))
+    n = out["reads_stored"]
+    after = sizes(url)
+    result = {
+        "reads": n,
+        "table_mib": (after["table"] - before["table"]) / 2**20,
+        "indexes_mib": (after["indexes"] - before["indexes"]) / 2**20,
+        "bytes_per_read": (after["table"] + after["indexes"] - before["table"] - before["indexes"]) / n,
+        "database_bytes_per_read": (after["database"] - before["database"]) / n,
+        **load_speed(url, out["pass_id"]),
+    }
+    if prune:
+        shelfscan(url, "prune", "--older-than", "0s")
+        pruned = sizes(url)
+        vacuum(url)
+        vacuumed = sizes(url)
+        per_m = lambda a: (a["database"] - before["database"]) * 1e6 / n / 2**20
+        result.update(
+            database_mib_per_m=per_m(after), after_prune=per_m(pruned), after_vacuum=per_m(vacuumed)
+        )
+    return result
+
+
+def passes(tmp_path: Path) -> dict[str, Path]:
     csv_path = tmp_path / "storage.csv"
     write_pass_csv(csv_path, N_READS, N_TAGS)
-    csv_mib = csv_path.stat().st_size / 2**20
-    results = {"SQLite": measure(f"sqlite:///{tmp_path / 'storage.db'}", sqlite_sizes, csv_path)}
-    name = new_pg_database("shelfscan_storage")
-    try:
-        results["PostgreSQL"] = measure(pg_url(name), pg_sizes, csv_path)
-    finally:
-        drop_pg_database(name)
+    shelfscan(None, "simulate", "aisle", "--seed", "1", "--out", str(tmp_path / "aisle"), "--no-csv")
+    night_args = ["--set", f"n_aisles={NIGHT_AISLES}", "--out", str(tmp_path / "night"), "--no-csv"]
+    shelfscan(None, "simulate", "warehouse", "--seed", "1", *night_args)
+    return {
+        "synthetic": csv_path,
+        "aisle": tmp_path / "aisle" / "pass.mcap",
+        "night": tmp_path / "night" / "pass.mcap",
+    }
 
+
+def test_storage_per_read(tmp_path):
+    sources = passes(tmp_path)
+    results: dict[tuple[str, str], dict] = {}
+    for name, source in sources.items():
+        prune = name == "synthetic"
+        sqlite_url = f"sqlite:///{tmp_path / f'{name}.db'}"
+        results[(name, "SQLite")] = measure(sqlite_url, sqlite_sizes, source, prune=prune)
+        db = new_pg_database(PG_PREFIX)
+        try:
+            results[(name, "PostgreSQL")] = measure(pg_url(db), pg_sizes, source, prune=prune)
+        finally:
+            drop_pg_database(db)
+
+    what = {
+        "synthetic": f"synthetic CSV, {N_TAGS:,} tags read all along the pass",
+        "aisle": "`simulate aisle --seed 1`",
+        "night": f"`simulate warehouse --seed 1 --set n_aisles={NIGHT_AISLES}` (a reduced night)",
+    }
     lines = [
         f"`{COMMAND}`",
         "",
-        (
-            f"One pass of {N_READS:,} reads of {N_TAGS:,} tags through two antennas, with boresight and channel index "
-            f"(the simulator's CSV columns; the CSV itself is {csv_mib:.0f} MiB), ingested with `shelfscan ingest`. "
-            "MiB per million reads:"
-        ),
+        "Each pass ingested with `shelfscan ingest` into a fresh database. *Bytes per read*: the relations "
+        "holding reads (`read_blocks`: table, TOAST and primary key), divided by the reads stored. *Load*: "
+        "`load_reads` of the whole pass, and of every eighth of its EPCs (what a shard loads), best of three, "
+        "wall / CPU seconds.",
         "",
-        (
-            "| database | `reads` table | its indexes | whole database growth | bytes per read "
-            "| growth left after `shelfscan prune` | after prune + `VACUUM` |"
-        ),
-        "|---|---|---|---|---|---|---|",
+        "| pass | reads | database | table MiB | index MiB | bytes per read | database growth per read "
+        "| load whole pass (s) | load 1/8 of the EPCs (s) |",
+        "|---|---:|---|---:|---:|---:|---:|---:|---:|",
     ]
-    for db, r in results.items():
+    for (name, db), r in results.items():
         lines.append(
-            f"| {db} | {r['table']:.1f} | {r['indexes']:.1f} | {r['database']:.1f} | {r['bytes_per_read']:.0f} "
-            f"| {r['after_prune']:.1f} | {r['after_vacuum']:.1f} |"
+            f"| {what[name]} | {r['reads']:,} | {db} | {r['table_mib']:.1f} | {r['indexes_mib']:.2f} "
+            f"| **{r['bytes_per_read']:.1f}** | {r['database_bytes_per_read']:.1f} "
+            f"| {r['load_s']:.2f} / {r['load_cpu_s']:.2f} | {r['shard_s']:.3f} / {r['shard_cpu_s']:.3f} |"
         )
     lines += [
         "",
+        "Retention on the synthetic pass, MiB per million reads of whole-database growth:",
+        "",
+        "| database | after ingest | after `shelfscan prune` | after prune + `VACUUM` |",
+        "|---|---:|---:|---:|",
+    ]
+    for (name, db), r in results.items():
+        if name == "synthetic":
+            lines.append(
+                f"| {db} | {r['database_mib_per_m']:.1f} | {r['after_prune']:.1f} | {r['after_vacuum']:.1f} |"
+            )
+    lines += [
+        "",
         (
-            "SQLite: `dbstat` page sizes after a WAL checkpoint (the `reads` table is `WITHOUT ROWID`, so its "
-            "primary key is the table itself). PostgreSQL 15: `pg_table_size` / `pg_indexes_size` / "
-            "`pg_database_size` after `ANALYZE`. A prune frees the space for new reads without returning it to "
-            "the file system; `VACUUM` (SQLite) or `VACUUM reads` (PostgreSQL: it truncates the emptied table; the index "
-            "pages stay allocated for reuse) hands it back. See docs/operations.md, retention."
+            "SQLite: `dbstat` page sizes after a WAL checkpoint. PostgreSQL 15: `pg_table_size` (TOAST included) + "
+            "`pg_indexes_size`, and `pg_database_size`, after `ANALYZE`. A prune frees the space for new reads "
+            "without returning it to the file system; `VACUUM` (SQLite) or `VACUUM read_blocks` (PostgreSQL) hands it "
+            "back. See docs/operations.md, retention."
         ),
     ]
     replace_block("benchmarks.md", "storage", "\n".join(lines))
     print("\n".join(lines))
     for r in results.values():
-        assert 10 < r["bytes_per_read"] < 500  # a row of 4-byte floats plus keys: anything outside is a bug
+        assert 5 < r["bytes_per_read"] < 500  # a read is a few dozen bytes: anything outside is a bug

@@ -9,7 +9,7 @@ import pytest
 from _deploy_seed import T0, counts, reads_of, rows_of_blocks, seed, tables
 from alembic.script import ScriptDirectory
 from shelfscan.db.migrate import alembic_config, current_revision, head_revision, migrations_dir, upgrade
-from sqlalchemy import select
+from sqlalchemy import Float, cast, select
 
 FIRST = "0001"
 
@@ -21,7 +21,12 @@ def test_upgrade_from_first_revision_keeps_data(empty_engine):
     before = counts(empty_engine)
     m = tables(empty_engine).tables
     with empty_engine.connect() as c:
-        reads_before = c.execute(select(m["reads"]).order_by(m["reads"].c.seq)).mappings().all()
+        # floats read back as their exact double (PostgreSQL sends a float4 as its shortest decimal otherwise)
+        exact = [
+            cast(col, Float(53)).label(col.name) if isinstance(col.type, Float) else col
+            for col in m["reads"].c
+        ]
+        reads_before = c.execute(select(*exact).order_by(m["reads"].c.seq)).mappings().all()
         items_before = c.execute(select(m["items"]).order_by(m["items"].c.id)).mappings().all()
 
     upgrade(empty_engine)

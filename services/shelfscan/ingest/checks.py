@@ -17,7 +17,7 @@ from shelfscan.errors import InputError
 from shelfscan.sites.layout import MAX_EPC_CHARS
 
 TWO_PI = 2.0 * math.pi
-#: Storage limits of the ``reads`` columns (SMALLINT ports and channels, INTEGER hertz, VARCHAR(64) reader).
+#: Storage limits of a stored read (2-byte ports and channels, 4-byte hertz in ``read_blocks``; 64-character reader ids).
 MAX_SMALLINT = 32767
 MAX_FREQUENCY_HZ = 2**31 - 1
 MAX_READER_ID_CHARS = 64

@@ -2,7 +2,7 @@
 
 The steps: hash the file (with the poses file, when given) and answer ``duplicate`` if that content
 was ingested before; read the transforms (MCAP); name the pass; then stream the reads through the
-checks into ``reads``. Any error rolls the whole transaction back, so a bad file stores nothing.
+checks into ``read_blocks``. Any error rolls the whole transaction back, so a bad file stores nothing.
 """
 
 from __future__ import annotations
