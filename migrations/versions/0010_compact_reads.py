@@ -101,13 +101,17 @@ def upgrade() -> None:
         # the blocks are zlib already: pglz would only spend time failing to shrink them
         op.execute("ALTER TABLE read_blocks ALTER COLUMN data SET STORAGE EXTERNAL")
     float_bytes = 4 if postgres else 8
+    if postgres:
+        # fresh statistics, so each page is an index range scan (without them, a freshly loaded
+        # table is planned as a bitmap scan of everything after the key, sorted, page after page)
+        op.execute("ANALYZE reads")
     pass_pks = [pk for (pk,) in bind.execute(sa.text("SELECT DISTINCT pass_pk FROM reads ORDER BY pass_pk"))]
     # float4 -> float8 in SQL is exact; float4 sent as text is its shortest decimal, which a
     # client parses to a nearby double, not to the float4's own value
     selected = [f"CAST({c} AS DOUBLE PRECISION)" if postgres and c in _MEASURED else c for c in _ROW_COLUMNS]
     select_page = sa.text(
         f"SELECT {', '.join(selected)} FROM reads WHERE pass_pk = :p "
-        "AND (epc_pk > :e OR (epc_pk = :e AND seq > :s)) ORDER BY epc_pk, seq LIMIT :n"
+        "AND (epc_pk, seq) > (:e, :s) ORDER BY epc_pk, seq LIMIT :n"  # a row value: one index range
     )
     insert = sa.text(
         "INSERT INTO read_blocks (pass_pk, epc_pk, first_seq, n_reads, readers, data) "
@@ -194,7 +198,7 @@ def downgrade() -> None:
     )
     select_page = sa.text(
         "SELECT pass_pk, epc_pk, first_seq, n_reads, readers, data FROM read_blocks "
-        "WHERE pass_pk > :p OR (pass_pk = :p AND (epc_pk > :e OR (epc_pk = :e AND first_seq > :s))) "
+        "WHERE (pass_pk, epc_pk, first_seq) > (:p, :e, :s) "
         "ORDER BY pass_pk, epc_pk, first_seq LIMIT :n"
     )
     insert = sa.text(

@@ -103,14 +103,14 @@ def _pages(
     sql = (
         _SELECT.format(p=mark)
         + wanted
-        + f" AND (epc_pk > {mark} OR (epc_pk = {mark} AND first_seq > {mark}))"
+        + f" AND (epc_pk, first_seq) > ({mark}, {mark})"  # a row value: one index range
         + f" ORDER BY epc_pk, first_seq LIMIT {int(blocks)}"
     )
     after = (-1, -1)
     cursor = connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
     try:
         while True:
-            cursor.execute(sql, (pass_pk, *extra, after[0], after[0], after[1]))
+            cursor.execute(sql, (pass_pk, *extra, *after))
             rows = cursor.fetchall()
             if not rows:
                 return
