@@ -3,7 +3,7 @@
 Raw reads are the bulk of the data (designed for 10^8 of them). They are stored in ``read_blocks``:
 one row per (pass, EPC, ingest chunk) holding that tag's reads of the chunk as one compressed
 column block (the codec and its byte layout: :mod:`shelfscan.passes.blocks`). A row carries the
-keys once for all its reads, so a read costs about 25 bytes on PostgreSQL where a row per read
+keys once for all its reads, so a read costs about 30 bytes on PostgreSQL where a row per read
 cost 148 (docs/benchmarks.md, storage). EPCs are interned through ``epcs`` (a 4-byte key).
 
 The primary key ``(pass_pk, epc_pk, first_seq)`` serves both questions the loaders ask: "all
