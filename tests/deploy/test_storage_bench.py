@@ -43,6 +43,7 @@ pytestmark = [pytest.mark.slow, pytest.mark.postgres]
 N_READS = 1_000_000
 N_TAGS = 2_000
 NIGHT_AISLES = int(os.environ.get("SHELFSCAN_BENCH_NIGHT_AISLES", "12"))
+WAREHOUSE_AISLES = 123  # the preset's n_aisles (docs/simulator.md)
 PG_PREFIX = os.environ.get("SHELFSCAN_BENCH_PG_PREFIX", "shelfscan_storage")
 COMMAND = ".venv/bin/python -m pytest tests/deploy/test_storage_bench.py -m slow -s"
 
@@ -219,7 +220,8 @@ def test_storage_per_read(tmp_path):
     what = {
         "synthetic": f"synthetic CSV, {N_TAGS:,} tags read all along the pass",
         "aisle": "`simulate aisle --seed 1`",
-        "night": f"`simulate warehouse --seed 1 --set n_aisles={NIGHT_AISLES}` (a reduced night)",
+        "night": f"`simulate warehouse --seed 1 --set n_aisles={NIGHT_AISLES}` "
+        + ("(the whole night)" if NIGHT_AISLES >= WAREHOUSE_AISLES else "(a reduced night)"),
     }
     lines = [
         f"`{COMMAND}`",
