@@ -56,13 +56,15 @@ def test_out_of_range_integers_are_422(server, path):
 
 def test_invented_method_names_do_not_grow_metrics(server):
     host, port = server.base_url.removeprefix("http://").split(":")
-    for k in range(5):
+    # invented tokens (the HTTP parser may refuse them itself) and registered methods the API
+    # does not serve (they reach the app, which counts them as one "other")
+    for method in [f"ZQ{k}X" for k in range(5)] + ["PROPFIND", "PURGE"]:
         with socket.create_connection((host, int(port)), timeout=5) as s:
-            s.sendall(f"ZQ{k}X /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
+            s.sendall(f"{method} /healthz HTTP/1.1\r\nHost: x\r\nConnection: close\r\n\r\n".encode())
             assert s.recv(1024).startswith(b"HTTP/1.1 ")
     with server.client(None) as c:
         metrics = c.get("/metrics").text
-    assert "ZQ0X" not in metrics and "ZQ4X" not in metrics
+    assert not any(name in metrics for name in ("ZQ0X", "ZQ4X", "PROPFIND", "PURGE"))
     assert 'method="other"' in metrics
 
 
