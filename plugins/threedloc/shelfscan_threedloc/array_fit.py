@@ -7,6 +7,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import least_squares
 
+from .small_lsq import bounded_newton
+
 HALF_PI = 0.5 * np.pi
 
 
@@ -111,6 +113,172 @@ def eq8_residuals(params: np.ndarray, z_c_m: float, rel_xyz_m: np.ndarray, *prof
     return profile_residuals(tag_positions(np.array([x_c, y_c, z_c_m]), alpha, rel_xyz_m), *profile_args)
 
 
+def eq8_tag_geometry(
+    params: np.ndarray, z_c_m: float, rel_xyz_m: np.ndarray, start_m: np.ndarray, direction: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each tag's foot point ``s_t`` and distance ``d_t`` (Theorem 1) under S poses (S, 3), with derivatives.
+
+    With ``p_t = c + Rz(alpha) r_t`` (Eq. 5), ``v_t = p_t - start``, ``w_t = v_t - s_t e`` (``e``
+    the sweep direction, ``P = I - e e^T``) and ``n_t = w_t / d_t``:
+
+        ds_t/dtheta_i = e . dv_i,   dd_t/dtheta_i = n_t . dv_i,
+        d2s_t/dtheta_i dtheta_j = e . dv_ij,
+        d2d_t/dtheta_i dtheta_j = ((P dv_i) . (P dv_j) - (n_t . dv_i)(n_t . dv_j)) / d_t + n_t . dv_ij
+
+    with ``dv_x = e_x``, ``dv_y = e_y``, ``dv_alpha = Rz'(alpha) r_t`` and the only second
+    derivative ``dv_alpha,alpha = -Rz(alpha) r_t`` (in x-y).
+
+    Returns ``s_t``, ``d_t`` (S, T), their gradients (S, T, 3) and Hessians (S, T, 3, 3) in
+    ``(x_c, y_c, alpha)``.
+    """
+    theta = np.atleast_2d(np.asarray(params, dtype=float))
+    rel = np.asarray(rel_xyz_m, dtype=float)
+    c, s_alpha = np.cos(theta[:, 2]), np.sin(theta[:, 2])
+    # Eq. 5 for every pose: (S, T) coordinates of Rz(alpha) r_t
+    rx = c[:, None] * rel[None, :, 0] - s_alpha[:, None] * rel[None, :, 1]
+    ry = s_alpha[:, None] * rel[None, :, 0] + c[:, None] * rel[None, :, 1]
+    zero = np.zeros_like(rx)
+    v = np.stack([theta[:, 0:1] + rx, theta[:, 1:2] + ry, z_c_m + rel[None, :, 2] + zero], -1)
+    v -= np.asarray(start_m, dtype=float)
+    e = np.asarray(direction, dtype=float)
+    s_t = v @ e
+    w = v - s_t[..., None] * e
+    d_t = np.linalg.norm(w, axis=-1)
+    n_hat = w / d_t[..., None]
+    # dv/dtheta (S, T, 3 params, 3 coordinates) and the one second derivative dv_alpha,alpha
+    dv = np.zeros((*rx.shape, 3, 3))
+    dv[..., 0, 0] = 1.0
+    dv[..., 1, 1] = 1.0
+    dv[..., 2, :] = np.stack([-ry, rx, zero], -1)
+    dv_aa = np.stack([-rx, -ry, zero], -1)
+    grad_s = dv @ e
+    grad_d = np.einsum("stia,sta->sti", dv, n_hat)
+    perp = dv - (dv @ e)[..., None] * e  # P dv_i
+    hess_d = (np.einsum("stia,stja->stij", perp, perp) - grad_d[..., :, None] * grad_d[..., None, :]) / d_t[
+        ..., None, None
+    ]
+    hess_d[..., 2, 2] += np.einsum("sta,sta->st", n_hat, dv_aa)
+    hess_s = np.zeros_like(hess_d)
+    hess_s[..., 2, 2] = dv_aa @ e
+    return s_t, d_t, grad_s, grad_d, hess_s, hess_d
+
+
+def _point_partials(
+    s_p: np.ndarray, d_p: np.ndarray, x_m: np.ndarray, y: np.ndarray, cos_residuals: bool
+) -> tuple[np.ndarray, ...]:
+    """Each point's unweighted residual and its first and second partials in its tag's ``s_t``, ``d_t``.
+
+    With ``u = s_t - x~`` and ``h = sqrt(u^2 + d_t^2)``, in ``cot``: ``r = u/d - y``, ``r_s = 1/d``,
+    ``r_d = -u/d^2``, ``r_ss = 0``, ``r_sd = -1/d^2``, ``r_dd = 2u/d^3``; in ``cos``: ``r = u/h - y``,
+    ``r_s = d^2/h^3``, ``r_d = -u d/h^3``, ``r_ss = -3 u d^2/h^5``, ``r_sd = d (2u^2 - d^2)/h^5``,
+    ``r_dd = -u (u^2 - 2 d^2)/h^5``. Returns ``(r, r_s, r_d, r_ss, r_sd, r_dd)``.
+    """
+    u = s_p - x_m
+    if cos_residuals:
+        u2, d2 = u * u, d_p * d_p
+        inv_h = 1.0 / np.sqrt(u2 + d2)
+        inv_h3 = inv_h * inv_h * inv_h
+        inv_h5 = inv_h3 * inv_h * inv_h
+        return (
+            u * inv_h - y,
+            d2 * inv_h3,
+            -u * d_p * inv_h3,
+            -3.0 * u * d2 * inv_h5,
+            d_p * (2.0 * u2 - d2) * inv_h5,
+            -u * (u2 - 2.0 * d2) * inv_h5,
+        )
+    inv_d = 1.0 / d_p
+    inv_d2 = inv_d * inv_d
+    return u * inv_d - y, inv_d, -u * inv_d2, np.zeros_like(u), -inv_d2, 2.0 * u * inv_d2 * inv_d
+
+
+def eq8_residuals_and_jacobian(
+    params: np.ndarray,
+    z_c_m: float,
+    rel_xyz_m: np.ndarray,
+    x_m: np.ndarray,
+    y: np.ndarray,
+    tag: np.ndarray,
+    start_m: np.ndarray,
+    direction: np.ndarray,
+    sqrt_weight: np.ndarray | float = 1.0,
+    cos_residuals: bool = False,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eq. 8's residuals (S, m) and their exact Jacobian (S, m, 3) for S parameter vectors (S, 3).
+
+    A residual depends on the pose only through its tag's ``s_t`` and ``d_t``
+    (:func:`eq8_tag_geometry`), so ``dr/dtheta = dr/ds ds_t/dtheta + dr/dd dd_t/dtheta``
+    (:func:`_point_partials`), times the point's ``sqrt_weight``.
+    """
+    s_t, d_t, grad_s, grad_d, _, _ = eq8_tag_geometry(params, z_c_m, rel_xyz_m, start_m, direction)
+    r, dr_ds, dr_dd = _point_partials(s_t[:, tag], d_t[:, tag], x_m, y, cos_residuals)[:3]
+    sw = np.asarray(sqrt_weight, dtype=float)
+    jac = (dr_ds * sw)[..., None] * grad_s[:, tag] + (dr_dd * sw)[..., None] * grad_d[:, tag]
+    return r * sw, jac
+
+
+def eq8_cost_derivatives(
+    params: np.ndarray,
+    z_c_m: float,
+    rel_xyz_m: np.ndarray,
+    x_m: np.ndarray,
+    y: np.ndarray,
+    tag: np.ndarray,
+    start_m: np.ndarray,
+    direction: np.ndarray,
+    weight: np.ndarray | float = 1.0,
+    cos_residuals: bool = False,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Eq. 8's cost ``F = 0.5 sum w r^2`` (S,), gradient (S, 3), exact Hessian and ``J^T J`` (S, 3, 3).
+
+    A point of tag ``t`` depends on the pose only through ``s_t`` and ``d_t``
+    (:func:`eq8_tag_geometry`), so everything is summed per tag first: with
+    ``G_t = [grad s_t; grad d_t]`` (2 x 3), ``M_t = sum_i w_i [r_s r_d]^T [r_s r_d]`` and
+    ``C_t = sum_i w_i r_i [[r_ss, r_sd], [r_sd, r_dd]]`` (:func:`_point_partials`),
+
+        grad F = sum_t G_t^T sum_i w_i r_i [r_s r_d]^T
+        J^T J = sum_t G_t^T M_t G_t
+        hess F = J^T J + sum_t (G_t^T C_t G_t + (sum_i w_i r_i r_s) hess s_t + (sum_i w_i r_i r_d) hess d_t)
+
+    ``tag`` must be sorted (non-decreasing).
+    """
+    present, starts = np.unique(tag, return_index=True)
+    s_t, d_t, gs, gd, hs, hd = eq8_tag_geometry(params, z_c_m, rel_xyz_m, start_m, direction)
+    counts = np.diff(np.r_[starts, tag.shape[0]])
+    s_p = np.repeat(s_t[:, present], counts, axis=1)
+    d_p = np.repeat(d_t[:, present], counts, axis=1)
+    r, r_s, r_d, r_ss, r_sd, r_dd = _point_partials(s_p, d_p, x_m, y, cos_residuals)
+    w = np.broadcast_to(np.asarray(weight, dtype=float), x_m.shape)
+    wr = w * r
+    wrs = w * r_s
+
+    def per_tag(values: np.ndarray) -> np.ndarray:
+        return np.add.reduceat(values, starts, axis=1)
+
+    rr, ss, sd, dd = per_tag(wr * r), per_tag(wrs * r_s), per_tag(wrs * r_d), per_tag(w * r_d * r_d)
+    g_s, g_d = per_tag(wr * r_s), per_tag(wr * r_d)
+    c_ss, c_sd, c_dd = per_tag(wr * r_ss), per_tag(wr * r_sd), per_tag(wr * r_dd)
+    gs, gd, hs, hd = gs[:, present], gd[:, present], hs[:, present], hd[:, present]
+
+    def quad(k: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.einsum("st,stp,stq->spq", k, a, b)
+
+    grad = np.einsum("st,stp->sp", g_s, gs) + np.einsum("st,stp->sp", g_d, gd)
+    cross = quad(sd, gs, gd)
+    jtj = quad(ss, gs, gs) + cross + cross.transpose(0, 2, 1) + quad(dd, gd, gd)
+    curv = quad(c_sd, gs, gd)
+    hess = (
+        jtj
+        + quad(c_ss, gs, gs)
+        + curv
+        + curv.transpose(0, 2, 1)
+        + quad(c_dd, gd, gd)
+        + np.einsum("st,stpq->spq", g_s, hs)
+        + np.einsum("st,stpq->spq", g_d, hd)
+    )
+    return 0.5 * rr.sum(axis=1), grad, hess, jtj
+
+
 def fit_array(
     x_m: np.ndarray,
     y: np.ndarray,
@@ -189,34 +357,55 @@ def fit_array(
     sqrt_w = 1.0 if weight is None else np.sqrt(np.asarray(weight, dtype=float))
     args = (z_c_m, rel_xyz_m, x_m, y, tag, start_m, direction, sqrt_w, cos_residuals)
     starts = [alpha0] + list(np.linspace(lo, hi, n_starts + 2)[1:-1])
-    best = None
-    for a0 in starts:
-        x0 = np.array([center0[0], center0[1], np.clip(a0, lo, hi)])
-        sol = least_squares(
-            eq8_residuals,
-            x0,
-            bounds=(lower, upper),
-            args=args,
-            x_scale=[0.1, 0.1, 0.3],
-            loss=loss,
-            f_scale=f_scale,
+    x0 = np.array([[center0[0], center0[1], np.clip(a0, lo, hi)] for a0 in starts])
+    x_scale = np.array([0.1, 0.1, 0.3])
+    if loss == "linear":
+        # Eq. 8's plain sum of squares: every start at once (small_lsq), exact per-tag normal equations
+        order = np.argsort(tag, kind="stable")
+        w = np.ones(x_m.shape[0]) if weight is None else np.asarray(weight, dtype=float)[order]
+        sorted_args = (
+            z_c_m,
+            rel_xyz_m,
+            x_m[order],
+            y[order],
+            tag[order],
+            start_m,
+            direction,
+            w,
+            cos_residuals,
         )
-        if best is None or sol.cost < best.cost:
-            best = sol
+        sol = bounded_newton(lambda t: eq8_cost_derivatives(t, *sorted_args), x0, lower, upper, x_scale)
+        k = int(np.argmin(sol.cost))
+        x_best, cost, jtj = sol.x[k], float(sol.cost[k]), sol.jtj[k]
+    else:
+        best = None
+        for x_start in x0:
+            sol = least_squares(
+                eq8_residuals,
+                x_start,
+                jac=lambda t, *a: eq8_residuals_and_jacobian(t, *a)[1][0],
+                bounds=(lower, upper),
+                args=args,
+                x_scale=x_scale,
+                loss=loss,
+                f_scale=f_scale,
+            )
+            if best is None or sol.cost < best.cost:
+                best = sol
+        x_best, cost, jtj = best.x, float(best.cost), best.jac.T @ best.jac
     m = x_m.shape[0]
-    jtj = best.jac.T @ best.jac
-    s2 = 2.0 * best.cost / max(m - 3, 1)
+    s2 = 2.0 * cost / max(m - 3, 1)
     try:
         cov = np.linalg.inv(jtj) * s2
         sig = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     except np.linalg.LinAlgError:
         sig = np.full(3, np.nan)
-    x_c, y_c, alpha = best.x
+    x_c, y_c, alpha = x_best
     return ArrayFit(
         center_xyz_m=np.array([x_c, y_c, z_c_m]),
         alpha_rad=float(alpha % (2.0 * np.pi)),
         case=case,
-        cost=float(best.cost),
+        cost=cost,
         sigma_xy_m=sig[:2],
         sigma_alpha_rad=float(sig[2]),
         n_points=int(m),

@@ -90,6 +90,42 @@ class RigidReads:
         """First read of each group."""
         return group_starts(self.group_of)
 
+    @cached_property
+    def group_counts(self) -> np.ndarray:
+        """Reads in each group (groups are contiguous runs)."""
+        return np.diff(np.r_[self.starts, self.n])
+
+    @cached_property
+    def _tag_runs(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The tags read and the first read of each, if the reads come in runs of one tag."""
+        if np.any(np.diff(self.tag_index) < 0):
+            return None
+        return _runs(self.tag_index)
+
+    @cached_property
+    def antenna_rows_m(self) -> np.ndarray:
+        """``antenna_xyz_m`` as (3, n) rows: one contiguous array per coordinate."""
+        return np.ascontiguousarray(self.antenna_xyz_m.T)
+
+    def per_read(self, per_tag: np.ndarray) -> np.ndarray:
+        """Each read's row of a per-tag array (T, 3), as (3, n) rows."""
+        runs = self._tag_runs
+        if runs is None:
+            return np.ascontiguousarray(per_tag[self.tag_index].T)
+        counts = np.diff(np.r_[runs[1], self.n])
+        return np.repeat(per_tag[runs[0]].T, counts, axis=1)
+
+    def sum_per_tag(self, rows: np.ndarray, n_tags: int) -> np.ndarray:
+        """``sum_{n of tag t} rows[:, n]`` for each tag, shape ``(n_tags, 3)`` for ``rows`` (3, n)."""
+        runs = self._tag_runs
+        out = np.zeros((n_tags, rows.shape[0]))
+        if runs is None:
+            for k in range(rows.shape[0]):
+                out[:, k] = np.bincount(self.tag_index, rows[k], minlength=n_tags)
+        else:
+            out[runs[0]] = np.add.reduceat(rows, runs[1], axis=1).T
+        return out
+
     @property
     def n_groups(self) -> int:
         return int(self.group_of[-1]) + 1 if self.n else 0
@@ -107,6 +143,12 @@ class RigidReads:
             None if self.t_s is None else self.t_s[s],
             None if self.series is None else self.series[s],
         )
+
+
+def _runs(sorted_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values of a sorted key array and the first index of each."""
+    first = group_starts(sorted_keys)
+    return sorted_keys[first], first
 
 
 def rigid_reads(
@@ -194,6 +236,40 @@ def pose_tag_xyz_m(theta: np.ndarray, pivot_m: np.ndarray, rel_m: np.ndarray) ->
     """
     translation, rot = pose_parts(theta)
     return pivot_m + translation[:, None, :] + np.einsum("kab,tb->kta", rot, np.asarray(rel_m, dtype=float))
+
+
+def pose_tag_jacobian(theta: np.ndarray, rel_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R2) about the pivot for one pose ``theta`` (P,), P in 3..6, and its exact Jacobian.
+
+    ``p_i = d + Rz(psi) Rx(tau_x) Ry(tau_y) r_i``, so ``dp_i/dd = I`` and each angle's column is
+    the rotation with that factor differentiated (``Rz' Rx Ry r_i`` etc.).
+
+    Returns the tag positions (T, 3) and ``dp_i/dtheta`` (P, T, 3).
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    p = theta.shape[0]
+    full = np.zeros(6)
+    full[:p] = theta
+    cz, sz = np.cos(full[3]), np.sin(full[3])
+    cx, sx = np.cos(full[4]), np.sin(full[4])
+    cy, sy = np.cos(full[5]), np.sin(full[5])
+    rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rel_m = np.asarray(rel_m, dtype=float)
+    tags = full[:3] + rel_m @ (rz @ rx @ ry).T
+    jac = np.zeros((p, rel_m.shape[0], 3))
+    jac[0, :, 0] = jac[1, :, 1] = jac[2, :, 2] = 1.0
+    if p > 3:
+        drz = np.array([[-sz, -cz, 0.0], [cz, -sz, 0.0], [0.0, 0.0, 0.0]])
+        jac[3] = rel_m @ (drz @ rx @ ry).T
+    if p > 4:
+        drx = np.array([[0.0, 0.0, 0.0], [0.0, -sx, -cx], [0.0, cx, -sx]])
+        jac[4] = rel_m @ (rz @ drx @ ry).T
+    if p > 5:
+        dry = np.array([[-sy, 0.0, cy], [0.0, 0.0, 0.0], [-cy, 0.0, -sy]])
+        jac[5] = rel_m @ (rz @ rx @ dry).T
+    return tags, jac
 
 
 def pose_parts(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,40 +380,53 @@ def rigid_likelihood_and_gradient(
 
         dL/dtheta = (1/N) sum_n Re( conj(S_g(n)) / |S_g(n)| * j k_n e_n ) * u_n . dp_t(n)/dtheta   (R3')
 
-    ``u_n`` the unit vector from the antenna to the tag; ``dp_t/dtheta`` of (R2) by central
-    differences on the T tag positions (cheap, and exact to ~1e-10 in a smooth map). One pass
-    over the reads instead of the ``2P + 1`` a numerical gradient needs.
+    ``u_n`` the unit vector from the antenna to the tag; ``dp_t/dtheta`` of (R2) in closed form
+    (:func:`pose_tag_jacobian`). One pass over the reads instead of the ``2P + 1`` a numerical
+    gradient needs; the sums over a tag's reads are taken before the Jacobian (T rows, not N).
     """
     theta = np.asarray(theta, dtype=float).reshape(-1)
     p = theta.shape[0]
     if reads.n == 0:
         return 0.0, np.zeros(p)
     rel_m = np.asarray(rel_m, dtype=float)
-    h = 1e-6
-    pts = np.vstack([theta[None, :], theta + h * np.eye(p), theta - h * np.eye(p)])
-    tags = pose_tag_xyz_m(pts, np.zeros(3), rel_m)  # (2P+1, T, 3) about the pivot
-    jac = (tags[1 : p + 1] - tags[p + 1 :]) / (2.0 * h)  # (P, T, 3)
-    diff = tags[0][reads.tag_index] - (reads.antenna_xyz_m - np.asarray(pivot_m, dtype=float))
-    d = np.sqrt(np.einsum("na,na->n", diff, diff))
-    u = diff / np.maximum(d, 1e-12)[:, None]
+    tags, jac = pose_tag_jacobian(theta, rel_m)  # about the pivot
+    diff = reads.per_read(tags)  # (3, n): tag minus antenna, about the pivot
+    diff -= reads.antenna_rows_m
+    diff += np.asarray(pivot_m, dtype=float)[:, None]
+    d = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
     # the measured phase joins the predicted one in the argument (|z_n| = 1)
-    phase = reads.wavenumber_rad_m * d + reads.minus_phase_rad
+    phase = reads.wavenumber_rad_m * d
+    phase += reads.minus_phase_rad
     if read_phase_rad is not None:
-        phase = phase + np.asarray(read_phase_rad, dtype=float)
-    c, s = np.cos(phase), np.sin(phase)
-    re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
+        phase += np.asarray(read_phase_rad, dtype=float)
+    c, s = unit_phasor(phase)
+    re = np.add.reduceat(c, reads.starts, dtype=np.float64)
+    im = np.add.reduceat(s, reads.starts, dtype=np.float64)
     mag = np.hypot(re, im)
     inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
-    ur, ui = (re * inv)[reads.group_of], (im * inv)[reads.group_of]
-    # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change
-    w = reads.wavenumber_rad_m * (ui * c - ur * s)
-    # sum_n w_n u_n . dp_t(n)/dtheta, accumulated per tag first (T rows instead of N)
-    wu = w[:, None] * u
-    per_tag = np.stack(
-        [np.bincount(reads.tag_index, wu[:, k], minlength=rel_m.shape[0]) for k in range(3)], axis=1
-    )
+    counts = reads.group_counts
+    ur, ui = np.repeat(re * inv, counts), np.repeat(im * inv, counts)
+    # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change, and
+    # with u_n = diff_n / d_n the per-read vector w_n u_n, summed per tag
+    w = ui * c
+    w -= ur * s
+    w *= reads.wavenumber_rad_m
+    w /= np.maximum(d, 1e-12)
+    per_tag = reads.sum_per_tag(diff * w, rel_m.shape[0])
     grad = np.einsum("ta,pta->p", per_tag, jac)
     return float(mag.sum() / reads.n), grad / reads.n
+
+
+def unit_phasor(phase_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``cos`` and ``sin`` of float64 phases, to about 1e-7 (float32 on the phase reduced to ``[-pi, pi]``).
+
+    numpy's float64 ``cos``/``sin`` have no SIMD path and cost ten times the float32 ones; the
+    reduction is exact in float64, so only the float32 rounding of the reduced phase (below
+    ``2e-7`` rad) and of the result remain, far below the phase noise (~0.1 rad).
+    """
+    reduced = phase_rad - (2.0 * np.pi) * np.rint(phase_rad * (0.5 / np.pi))
+    r32 = reduced.astype(np.float32)
+    return np.cos(r32), np.sin(r32)
 
 
 def pose_grid(half_width: np.ndarray, step: np.ndarray) -> np.ndarray:
