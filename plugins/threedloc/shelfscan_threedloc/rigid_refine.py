@@ -399,9 +399,10 @@ def rigid_likelihood_and_gradient(
     phase += reads.minus_phase_rad
     if read_phase_rad is not None:
         phase += np.asarray(read_phase_rad, dtype=float)
-    c, s = unit_phasor(phase)
-    re = np.add.reduceat(c, reads.starts, dtype=np.float64)
-    im = np.add.reduceat(s, reads.starts, dtype=np.float64)
+    # float64 trig (float32 would be ten times cheaper, but its 1e-8 noise in L stalls
+    # L-BFGS-B's line searches at ftol 1e-10 and doubles the evaluations: measured)
+    c, s = np.cos(phase), np.sin(phase)
+    re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
     mag = np.hypot(re, im)
     inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
     counts = reads.group_counts
@@ -417,22 +418,14 @@ def rigid_likelihood_and_gradient(
     return float(mag.sum() / reads.n), grad / reads.n
 
 
-def unit_phasor(phase_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``cos`` and ``sin`` of float64 phases, to about 1e-7 (float32 on the phase reduced to ``[-pi, pi]``).
-
-    numpy's float64 ``cos``/``sin`` have no SIMD path and cost ten times the float32 ones; the
-    reduction is exact in float64, so only the float32 rounding of the reduced phase (below
-    ``2e-7`` rad) and of the result remain, far below the phase noise (~0.1 rad).
-    """
-    reduced = phase_rad - (2.0 * np.pi) * np.rint(phase_rad * (0.5 / np.pi))
-    r32 = reduced.astype(np.float32)
-    return np.cos(r32), np.sin(r32)
-
-
 def pose_grid(half_width: np.ndarray, step: np.ndarray) -> np.ndarray:
     """All grid points ``theta`` within ``+-half_width`` at ``step`` per parameter, shape ``(K, P)``."""
     axes = [np.arange(-h, h + 0.5 * s, s) if h > 0 else np.zeros(1) for h, s in zip(half_width, step)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+
+
+#: float32 elements of one block of :func:`grid_likelihood` (64 k: 256 kB an array, within L2)
+_GRID_BLOCK_ELEMENTS = 65_536
 
 
 def grid_likelihood(
@@ -468,21 +461,31 @@ def grid_likelihood(
     minus_phase = reads.minus_phase_rad.astype(np.float32)[:, None]
     starts = reads.starts
     rel_m = np.asarray(rel_m, dtype=float)
+    # blocks of translations small enough that a block's (n, k) arrays stay in the CPU cache
+    # (whole rows of 225 translations at ~1,000 reads made every pass go out to memory)
+    block = max(8, _GRID_BLOCK_ELEMENTS // max(reads.n, 1))
+    phase = np.empty((reads.n, min(block, t32.shape[1])), dtype=np.float32)
+    cos, sin = np.empty_like(phase), np.empty_like(phase)
     for j, q in enumerate(rotations):
         v = ((rel_m @ q.T)[reads.tag_index] - a).astype(np.float32)  # (n, 3)
-        d = (2.0 * v) @ t32
-        d += t2
-        d += np.einsum("na,na->n", v, v)[:, None]
-        np.maximum(d, 0.0, out=d)
-        np.sqrt(d, out=d)
-        d *= k32
-        d += minus_phase
-        re = np.add.reduceat(np.cos(d), starts, axis=0)
-        im = np.add.reduceat(np.sin(d), starts, axis=0)
-        re *= re
-        im *= im
-        re += im
-        out[:, j] = np.sqrt(re).sum(axis=0)
+        v2 = np.einsum("na,na->n", v, v)[:, None]
+        v *= 2.0
+        for lo in range(0, t32.shape[1], block):
+            hi = min(lo + block, t32.shape[1])
+            d = phase[:, : hi - lo]
+            np.matmul(v, t32[:, lo:hi], out=d)
+            d += t2[:, lo:hi]
+            d += v2
+            np.maximum(d, 0.0, out=d)
+            np.sqrt(d, out=d)
+            d *= k32
+            d += minus_phase
+            re = np.add.reduceat(np.cos(d, out=cos[:, : hi - lo]), starts, axis=0)
+            im = np.add.reduceat(np.sin(d, out=sin[:, : hi - lo]), starts, axis=0)
+            re *= re
+            im *= im
+            re += im
+            out[lo:hi, j] = np.sqrt(re).sum(axis=0)
     return out.reshape(-1) / reads.n
 
 

@@ -76,8 +76,7 @@ def test_calibrated_reads_share_one_phase_across_channels():
     wrong = rigid_reads(*args, offset_rad=np.zeros(n))
     assert rigid_likelihood(at_truth, tag, np.zeros((1, 3)), wrong)[0] < 0.5
     value, grad = rigid_likelihood_and_gradient(np.zeros(3), tag, np.zeros((1, 3)), merged)
-    # the local searches' phasors are good to ~1e-7 (rigid_refine.unit_phasor), not to float64's 1e-16
-    assert value == pytest.approx(1.0, abs=1e-7) and np.all(np.abs(grad) < 1e-6)
+    assert value == pytest.approx(1.0, abs=1e-9) and np.all(np.abs(grad) < 1e-6)
 
 
 def test_a_clear_pass_gives_the_orientation_with_its_posterior():
