@@ -52,6 +52,7 @@ def bounded_newton(
     ftol: float = 1e-10,
     xtol: float = 1e-9,
     max_extrapolations: int = 8,
+    merge_tol: float = 1e-3,
 ) -> BatchSolution:
     """Minimise ``F(x)`` within ``lower <= x <= upper`` from each row of ``x0`` (S, P) by (LM1).
 
@@ -83,7 +84,7 @@ def bounded_newton(
         delta[~running] = 0.0
         descent = np.einsum("sp,sp->s", g, delta) < 0
         x_new = np.clip(x + delta, lower, upper)
-        cost_new, g_new, h_new, jtj_new = fun(x_new)
+        cost_new, g_new, h_new, jtj_new = _on_rows(fun, x_new, running, (cost, g, h, jtj))
         better = running & descent & (cost_new < cost)
         size = xtol * (1.0 + np.max(np.abs(x) / x_scale, axis=1))
         moved = np.max(np.abs(x_new - x) / x_scale, axis=1)
@@ -98,7 +99,7 @@ def bounded_newton(
                 break
             scale *= 2.0
             x_far = np.where(grow[:, None], np.clip(x + scale * delta, lower, upper), x_new)
-            cost_far, g_far, h_far, jtj_far = fun(x_far)
+            cost_far, g_far, h_far, jtj_far = _on_rows(fun, x_far, grow, (cost_new, g_new, h_new, jtj_new))
             grow &= cost_far < cost_new
             x_new = np.where(grow[:, None], x_far, x_new)
             g_new = np.where(grow[:, None], g_far, g_new)
@@ -113,7 +114,23 @@ def bounded_newton(
         lam = np.where(better, np.maximum(lam * 0.3, 1e-9), lam * 4.0)
         stuck = running & ~better & ((lam > 1e12) | (moved <= size))
         running &= ~(converged | stuck)
+        # a start that has come within merge_tol of another's point, at no lower cost, is in the
+        # same basin: only the other is carried on (the batch's best is the same, for less work)
+        for i in np.flatnonzero(running):
+            near = np.max(np.abs(x - x[i]) / x_scale, axis=1) <= merge_tol
+            near[i] = False
+            if np.any(near & (cost <= cost[i])):
+                running[i] = False
     return BatchSolution(x, cost, jtj, n_iterations)
+
+
+def _on_rows(fun: CostDerivatives, x: np.ndarray, rows: np.ndarray, current: tuple) -> tuple:
+    """``fun`` on the rows of ``x`` selected by ``rows`` only; the other rows keep ``current``."""
+    out = tuple(np.array(v, copy=True) for v in current)
+    if rows.any():
+        for o, v in zip(out, fun(x[rows])):
+            o[rows] = v
+    return out
 
 
 def _projected_step(
