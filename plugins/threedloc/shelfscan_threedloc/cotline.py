@@ -191,9 +191,17 @@ def refine_in_cos(
         u = p[0] - x
         return (u / np.hypot(u, p[1]) - c) * sw
 
+    def jacobian(p: np.ndarray) -> np.ndarray:
+        # d(u/h)/dx0 = d0^2/h^3, d(u/h)/dd0 = -u d0/h^3 with u = x0 - x, h = sqrt(u^2 + d0^2)
+        u = p[0] - x
+        h = np.hypot(u, p[1])
+        scale = sw / (h * h * h)
+        return np.column_stack([p[1] * p[1] * scale, -u * p[1] * scale])
+
     sol = least_squares(
         residuals,
         [start.foot_m, start.distance_m],
+        jac=jacobian,
         bounds=([-np.inf, 1e-3], [np.inf, np.inf]),
         x_scale=[0.1, 0.1],
     )

@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import minimize
 from shelfscan.localize.api import PassCalibration
 from shelfscan.localize.phase import (
@@ -101,6 +102,14 @@ class RigidReads:
         if np.any(np.diff(self.tag_index) < 0):
             return None
         return _runs(self.tag_index)
+
+    @cached_property
+    def group_sum_matrix(self) -> sparse.csr_matrix:
+        """``(G, n)`` float32 indicator of each read's group: ``M @ X`` sums ``X``'s rows per group."""
+        return sparse.csr_matrix(
+            (np.ones(self.n, dtype=np.float32), (self.group_of, np.arange(self.n))),
+            shape=(self.n_groups, self.n),
+        )
 
     @cached_property
     def antenna_rows_m(self) -> np.ndarray:
@@ -459,29 +468,39 @@ def grid_likelihood(
     t2 = np.einsum("ak,ak->k", t32, t32)[None, :]
     k32 = reads.wavenumber_rad_m.astype(np.float32)[:, None]
     minus_phase = reads.minus_phase_rad.astype(np.float32)[:, None]
-    starts = reads.starts
+    # each group's sum of its (contiguous) rows as a sparse product: ten times faster than
+    # np.add.reduceat along axis 0 with groups of a few reads (measured), the same sums to float32
+    # rounding
+    group_sum = reads.group_sum_matrix
     rel_m = np.asarray(rel_m, dtype=float)
     # blocks of translations small enough that a block's (n, k) arrays stay in the CPU cache
     # (whole rows of 225 translations at ~1,000 reads made every pass go out to memory)
     block = max(8, _GRID_BLOCK_ELEMENTS // max(reads.n, 1))
     phase = np.empty((reads.n, min(block, t32.shape[1])), dtype=np.float32)
     cos, sin = np.empty_like(phase), np.empty_like(phase)
+    # (R3g) as one product: [2 v_n, 1] . [d, |d|^2] = 2 d . v_n + |d|^2
+    t_aug = np.vstack([t32, t2]).astype(np.float32)  # (4, K)
+    v_aug = np.ones((reads.n, 4), dtype=np.float32)
+    max_shift2 = float(np.max(t2))
     for j, q in enumerate(rotations):
         v = ((rel_m @ q.T)[reads.tag_index] - a).astype(np.float32)  # (n, 3)
         v2 = np.einsum("na,na->n", v, v)[:, None]
-        v *= 2.0
+        np.multiply(v, 2.0, out=v_aug[:, :3])
+        # |d + v_n| >= |v_n| - |d| > 0 when every antenna is farther than twice the largest shift,
+        # as on any pass: then rounding cannot make (R3g) negative and the clamp is skipped
+        clamp = float(np.min(v2)) <= 4.0 * max_shift2
         for lo in range(0, t32.shape[1], block):
             hi = min(lo + block, t32.shape[1])
             d = phase[:, : hi - lo]
-            np.matmul(v, t32[:, lo:hi], out=d)
-            d += t2[:, lo:hi]
+            np.matmul(v_aug, t_aug[:, lo:hi], out=d)
             d += v2
-            np.maximum(d, 0.0, out=d)
+            if clamp:
+                np.maximum(d, 0.0, out=d)
             np.sqrt(d, out=d)
             d *= k32
             d += minus_phase
-            re = np.add.reduceat(np.cos(d, out=cos[:, : hi - lo]), starts, axis=0)
-            im = np.add.reduceat(np.sin(d, out=sin[:, : hi - lo]), starts, axis=0)
+            re = group_sum @ np.cos(d, out=cos[:, : hi - lo])
+            im = group_sum @ np.sin(d, out=sin[:, : hi - lo])
             re *= re
             im *= im
             re += im
