@@ -393,38 +393,57 @@ def rigid_likelihood_and_gradient(
     (:func:`pose_tag_jacobian`). One pass over the reads instead of the ``2P + 1`` a numerical
     gradient needs; the sums over a tag's reads are taken before the Jacobian (T rows, not N).
     """
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    p = theta.shape[0]
-    if reads.n == 0:
-        return 0.0, np.zeros(p)
-    rel_m = np.asarray(rel_m, dtype=float)
-    tags, jac = pose_tag_jacobian(theta, rel_m)  # about the pivot
-    diff = reads.per_read(tags)  # (3, n): tag minus antenna, about the pivot
-    diff -= reads.antenna_rows_m
-    diff += np.asarray(pivot_m, dtype=float)[:, None]
-    d = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
-    # the measured phase joins the predicted one in the argument (|z_n| = 1)
-    phase = reads.wavenumber_rad_m * d
-    phase += reads.minus_phase_rad
-    if read_phase_rad is not None:
-        phase += np.asarray(read_phase_rad, dtype=float)
-    # float64 trig (float32 would be ten times cheaper, but its 1e-8 noise in L stalls
-    # L-BFGS-B's line searches at ftol 1e-10 and doubles the evaluations: measured)
-    c, s = np.cos(phase), np.sin(phase)
-    re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
-    mag = np.hypot(re, im)
-    inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
-    counts = reads.group_counts
-    ur, ui = np.repeat(re * inv, counts), np.repeat(im * inv, counts)
-    # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change, and
-    # with u_n = diff_n / d_n the per-read vector w_n u_n, summed per tag
-    w = ui * c
-    w -= ur * s
-    w *= reads.wavenumber_rad_m
-    w /= np.maximum(d, 1e-12)
-    per_tag = reads.sum_per_tag(diff * w, rel_m.shape[0])
-    grad = np.einsum("ta,pta->p", per_tag, jac)
-    return float(mag.sum() / reads.n), grad / reads.n
+    return RigidGradient(pivot_m, rel_m, reads, read_phase_rad)(theta)
+
+
+class RigidGradient:
+    """:func:`rigid_likelihood_and_gradient` for many poses of one problem: what does not depend on
+    the pose (antennas about the pivot, each read's fixed phase) is computed once."""
+
+    def __init__(
+        self,
+        pivot_m: np.ndarray,
+        rel_m: np.ndarray,
+        reads: RigidReads,
+        read_phase_rad: np.ndarray | None = None,
+    ) -> None:
+        self.rel_m = np.asarray(rel_m, dtype=float)
+        self.reads = reads
+        self.antenna_rows_m = reads.antenna_rows_m - np.asarray(pivot_m, dtype=float)[:, None]
+        # the measured phase joins the predicted one in the argument (|z_n| = 1)
+        self.fixed_phase_rad = reads.minus_phase_rad.copy()
+        if read_phase_rad is not None:
+            self.fixed_phase_rad += np.asarray(read_phase_rad, dtype=float)
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        reads = self.reads
+        if reads.n == 0:
+            return 0.0, np.zeros(theta.shape[0])
+        tags, jac = pose_tag_jacobian(theta, self.rel_m)  # about the pivot
+        diff = reads.per_read(tags)  # (3, n): tag minus antenna, about the pivot
+        diff -= self.antenna_rows_m
+        d = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
+        phase = reads.wavenumber_rad_m * d
+        phase += self.fixed_phase_rad
+        # float64 trig (float32 would be ten times cheaper, but its 1e-8 noise in L stalls
+        # L-BFGS-B's line searches at ftol 1e-10 and doubles the evaluations: measured)
+        c, s = np.cos(phase), np.sin(phase)
+        re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
+        mag = np.hypot(re, im)
+        inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
+        counts = reads.group_counts
+        ur, ui = np.repeat(re * inv, counts), np.repeat(im * inv, counts)
+        # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change, and
+        # with u_n = diff_n / d_n the per-read vector w_n u_n, summed per tag
+        w = ui * c
+        w -= ur * s
+        w *= reads.wavenumber_rad_m
+        w /= np.maximum(d, 1e-12)
+        diff *= w
+        per_tag = reads.sum_per_tag(diff, self.rel_m.shape[0])
+        grad = np.einsum("ta,pta->p", per_tag, jac)
+        return float(mag.sum() / reads.n), grad / reads.n
 
 
 def pose_grid(half_width: np.ndarray, step: np.ndarray) -> np.ndarray:
@@ -727,8 +746,7 @@ def refine_rigid_pose(
     pol = np.zeros(reads.n)
     use_pol = polarization_sign != 0 and dipole_rel is not None and reads.reference_up is not None
 
-    def fine(t: np.ndarray) -> tuple[float, np.ndarray]:
-        return rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)
+    fine = RigidGradient(pivot_m, rel_m, reads, pol)
 
     if starts is None:
         starts, _ = grid_peaks(pivot_m, rel_m, reads, half_width, step, coarse_read_step, n_starts)
@@ -737,16 +755,19 @@ def refine_rigid_pose(
     lower = -upper
     if use_pol:
         pol = polarization_phase_rad(np.zeros(p), pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+        fine = RigidGradient(pivot_m, rel_m, reads, pol)
     start_value = fine(np.zeros(p))[0]
     best_theta, best_value, best_pol = np.zeros(p), start_value, pol
     lobes: list[tuple[np.ndarray, float]] = []
     for t0 in starts:
         if use_pol:
             pol = polarization_phase_rad(t0, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+            fine = RigidGradient(pivot_m, rel_m, reads, pol)
         theta, value = _local_max(fine, t0, lower, upper)
         if use_pol:
             # (R5) at the local optimum, then once more: psi moves little within a lobe.
             pol = polarization_phase_rad(theta, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+            fine = RigidGradient(pivot_m, rel_m, reads, pol)
             theta, value = _local_max(fine, theta, lower, upper, max_iter=15)
         if not any(_same_lobe(theta, other, step) for other, _ in lobes):
             lobes.append((theta, value))
@@ -759,9 +780,8 @@ def refine_rigid_pose(
     # Curvature well inside the main lobe: 4 mm in translation is lambda/80 of range.
     lever_m = max(float(np.max(np.linalg.norm(rel_m, axis=1))), 0.05)
     h_step = np.where(np.arange(p) < 3, 0.004, 0.004 / lever_m)
-    hess = gradient_hessian(
-        lambda t: rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)[1], best_theta, h_step
-    )
+    at_best = RigidGradient(pivot_m, rel_m, reads, pol)
+    hess = gradient_hessian(lambda t: at_best(t)[1], best_theta, h_step)
     cov = np.full((p, p), np.nan)
     info = -hess * reads.n / sigma_phase**2  # (R4)
     rho = residual_correlation(best_theta, pivot_m, rel_m, reads, pol)
