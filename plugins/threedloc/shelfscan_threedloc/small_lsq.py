@@ -114,12 +114,14 @@ def bounded_newton(
         lam = np.where(better, np.maximum(lam * 0.3, 1e-9), lam * 4.0)
         stuck = running & ~better & ((lam > 1e12) | (moved <= size))
         running &= ~(converged | stuck)
-        # a start that has come within merge_tol of another's point, at no lower cost, is in the
-        # same basin: only the other is carried on (the batch's best is the same, for less work)
+        # a start that has come within merge_tol of another running start's point, at no lower
+        # cost (ties: the later start), is in the same basin: only the other is carried on (the
+        # batch's best is the same, for less work)
         for i in np.flatnonzero(running):
-            near = np.max(np.abs(x - x[i]) / x_scale, axis=1) <= merge_tol
+            near = running & (np.max(np.abs(x - x[i]) / x_scale, axis=1) <= merge_tol)
             near[i] = False
-            if np.any(near & (cost <= cost[i])):
+            ahead = (cost < cost[i]) | ((cost == cost[i]) & (np.arange(n_starts) < i))
+            if np.any(near & ahead):
                 running[i] = False
     return BatchSolution(x, cost, jtj, n_iterations)
 

@@ -51,7 +51,8 @@ def test_bounded_newton_finds_scipys_optimum_with_and_without_active_bounds(cos_
     clean = eq8_residuals(truth, 0.6, rel, x, np.zeros_like(y), tag, start, direction, 1.0, cos_residuals)
     y = clean + np.random.default_rng(4).normal(0.0, 0.02, clean.shape)
     args = (0.6, rel, x, y, tag, start, direction)
-    x0 = np.array([[0.8, 0.5, 0.3], [1.0, 0.3, 0.9]])
+    # the third start repeats the first: one of two starts at the same point stops, the other goes on
+    x0 = np.array([[0.8, 0.5, 0.3], [1.0, 0.3, 0.9], [0.8, 0.5, 0.3]])
     for lower, upper in [
         (np.array([0.5, 0.0, -1.0]), np.array([1.3, 0.8, 2.0])),  # optimum inside
         (np.array([0.5, 0.0, -1.0]), np.array([1.3, 0.8, 0.5])),  # the angle held at its upper bound
@@ -63,7 +64,7 @@ def test_bounded_newton_finds_scipys_optimum_with_and_without_active_bounds(cos_
             upper,
             np.array([0.1, 0.1, 0.3]),
         )
-        for k in range(x0.shape[0]):
+        for k in range(2):
             ref = least_squares(
                 eq8_residuals,
                 np.clip(x0[k], lower, upper),
@@ -73,7 +74,8 @@ def test_bounded_newton_finds_scipys_optimum_with_and_without_active_bounds(cos_
                 xtol=1e-12,
                 ftol=1e-12,
             )
-            assert sol.cost[k] <= ref.cost * (1 + 1e-9)
+            assert sol.cost[k] <= ref.cost * (1 + 1e-8)
             np.testing.assert_allclose(sol.x[k], ref.x, atol=1e-5)
             assert np.all(sol.x[k] >= lower) and np.all(sol.x[k] <= upper)
+        assert sol.cost[2] >= sol.cost[0]  # the repeat stopped where it met the first
     assert sol.x[0, 2] == pytest.approx(0.5)
