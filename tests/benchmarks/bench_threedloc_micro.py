@@ -99,8 +99,13 @@ def object_scores(sim, data, result) -> list[dict]:
                 "located": True,
                 "centroid_m": float(np.linalg.norm(it.position_m - np.asarray(truth["position_m"]))),
                 "array_m": float(np.linalg.norm(centre - true_centre)) if centre is not None else np.nan,
-                "up_ok": it.orientation.up_axis == truth["orientation"]["up_axis"],
-                "yaw_rad": abs(wrap(it.orientation.yaw_rad - truth["orientation"]["yaw_rad"])),
+                # None: the posterior left the orientation ambiguous (candidates only, no orientation)
+                "up_ok": None
+                if it.orientation is None
+                else it.orientation.up_axis == truth["orientation"]["up_axis"],
+                "yaw_rad": np.nan
+                if it.orientation is None
+                else abs(wrap(it.orientation.yaw_rad - truth["orientation"]["yaw_rad"])),
             }
         )
     return out
@@ -113,12 +118,13 @@ def summarise(objs: list[dict]) -> str:
         return f"0/{n} | - | - | - | - | -"
     c = np.array([o["centroid_m"] for o in loc]) * 100
     a = np.array([o["array_m"] for o in loc]) * 100
-    up = sum(o["up_ok"] for o in loc)
+    up = sum(o["up_ok"] is True for o in loc)
+    ambiguous = sum(o["up_ok"] is None for o in loc)
     yaw = np.degrees([o["yaw_rad"] for o in loc if o["up_ok"]])
     yaw_s = f"{np.median(yaw):.1f}" if len(yaw) else "-"
     return (
         f"{len(loc)}/{n} | {c.mean():.1f} / {np.median(c):.1f} | {np.nanmean(a):.1f} / {np.nanmedian(a):.1f} | "
-        f"{up}/{n} | {yaw_s}"
+        f"{up}/{n}{f' ({ambiguous} ambiguous)' if ambiguous else ''} | {yaw_s}"
     )
 
 
@@ -187,8 +193,9 @@ def main(argv: list[str] | None = None) -> int:
                 "Per tag: error (cm, mean / median) of each array tag's own AoA line on the horizontal sweep, "
                 'hypot of foot-point and distance errors; "facing" = tags whose face normal is within 60 deg of '
                 "the direction to the track (count in brackets). Objects: located, centroid error and "
-                "target-array-centre error (cm, mean / median), up axis correct, median yaw error (deg, boxes "
-                "with the right up axis)."
+                "target-array-centre error (cm, mean / median), up axis correct (ambiguous boxes, given candidates "
+                "but no orientation, count as not correct and are named), median yaw error (deg, boxes with the "
+                "right up axis)."
             ),
             "",
             "(a) With and without multipath suppression (Algorithm 1; paper Fig. 13)",

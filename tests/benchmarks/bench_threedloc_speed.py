@@ -1,13 +1,14 @@
 """Speed of the ``3dloc`` plugin on a small fixed case: reads per CPU-second, and where the time goes.
 
     .venv/bin/python tests/benchmarks/bench_threedloc_speed.py [--presets 3dloc-multipath,3dloc-metal-wall]
-        [--seeds 1-3] [--repeat 1] [--profile] [--no-write]
+        [--seeds 1-3] [--repeat 1] [--profile] [--sort tottime|cumulative] [--top 10] [--no-write]
 
 Simulates one one-box pass per preset and seed (``shelfscan.sim.simulate``), builds the plugin input as
 the service does (``build_pass_data``) and times ``ThreeDLocLocalizer.localize`` alone. CPU time
 (``time.process_time``) is the measure: on a shared host the wall time says more about the other
-processes than about the plugin. With ``--profile`` the ten functions with the most own time
-(``cProfile``) are listed. The table goes to the ``threedloc-speed`` block of docs/benchmarks.md;
+processes than about the plugin. With ``--profile`` the ``--top`` functions with the most own time
+(``cProfile``; ``--sort cumulative``: with the most time including their callees, which shows the
+stages) are listed. The table goes to the ``threedloc-speed`` block of docs/benchmarks.md;
 progress on stderr. Not collected by pytest.
 """
 
@@ -40,6 +41,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", default="1-3", help="seed range, e.g. 1-3")
     parser.add_argument("--repeat", type=int, default=1, help="runs per pass (the fastest counts)")
     parser.add_argument("--profile", action="store_true", help="list the hot functions (cProfile)")
+    parser.add_argument("--sort", choices=("tottime", "cumulative"), default="tottime", help="profile order")
+    parser.add_argument("--top", type=int, default=10, help="functions listed by --profile")
     parser.add_argument("--no-write", action="store_true")
     args = parser.parse_args(argv)
     seeds = parse_seeds(args.seeds)
@@ -89,10 +92,11 @@ def main(argv: list[str] | None = None) -> int:
     )
     if profiler is not None:
         out = io.StringIO()
-        pstats.Stats(profiler, stream=out).sort_stats("tottime").print_stats(10)
+        # file names without their directories: the docs hold no path of this machine
+        pstats.Stats(profiler, stream=out).strip_dirs().sort_stats(args.sort).print_stats(args.top)
         body = out.getvalue()
         text += (
-            "\n\nHot functions (own time, cProfile):\n\n```\n"
+            f"\n\nHot functions ({'own time' if args.sort == 'tottime' else 'time with callees'}, cProfile):\n\n```\n"
             + body[body.index("ncalls") :].rstrip()
             + "\n```"
         )
