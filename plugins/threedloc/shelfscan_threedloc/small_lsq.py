@@ -58,7 +58,9 @@ def bounded_newton(
 
     A start stops when an accepted step lowers its cost by less than ``ftol`` of it, or moves it by
     less than ``xtol`` (in units of ``x_scale``, the parameters' typical size, relative), or when
-    ``lambda`` has grown so large that no step is left; at most ``max_iter`` steps.
+    ``lambda`` has grown so large that no step is left; at most ``max_iter`` steps. A start that
+    comes within ``merge_tol`` (same units) of another running start at no lower cost stops there:
+    it is in that start's basin, so its row keeps a cost no lower than the batch's best.
     """
     lower = np.asarray(lower, dtype=float)
     upper = np.asarray(upper, dtype=float)
