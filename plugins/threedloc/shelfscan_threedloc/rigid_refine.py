@@ -47,6 +47,7 @@ from dataclasses import dataclass
 from functools import cached_property
 
 import numpy as np
+from scipy import sparse
 from scipy.optimize import minimize
 from shelfscan.localize.api import PassCalibration
 from shelfscan.localize.phase import (
@@ -90,6 +91,50 @@ class RigidReads:
         """First read of each group."""
         return group_starts(self.group_of)
 
+    @cached_property
+    def group_counts(self) -> np.ndarray:
+        """Reads in each group (groups are contiguous runs)."""
+        return np.diff(np.r_[self.starts, self.n])
+
+    @cached_property
+    def _tag_runs(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """The tags read and the first read of each, if the reads come in runs of one tag."""
+        if np.any(np.diff(self.tag_index) < 0):
+            return None
+        return _runs(self.tag_index)
+
+    @cached_property
+    def group_sum_matrix(self) -> sparse.csr_matrix:
+        """``(G, n)`` float32 indicator of each read's group: ``M @ X`` sums ``X``'s rows per group."""
+        return sparse.csr_matrix(
+            (np.ones(self.n, dtype=np.float32), (self.group_of, np.arange(self.n))),
+            shape=(self.n_groups, self.n),
+        )
+
+    @cached_property
+    def antenna_rows_m(self) -> np.ndarray:
+        """``antenna_xyz_m`` as (3, n) rows: one contiguous array per coordinate."""
+        return np.ascontiguousarray(self.antenna_xyz_m.T)
+
+    def per_read(self, per_tag: np.ndarray) -> np.ndarray:
+        """Each read's row of a per-tag array (T, 3), as (3, n) rows."""
+        runs = self._tag_runs
+        if runs is None:
+            return np.ascontiguousarray(per_tag[self.tag_index].T)
+        counts = np.diff(np.r_[runs[1], self.n])
+        return np.repeat(per_tag[runs[0]].T, counts, axis=1)
+
+    def sum_per_tag(self, rows: np.ndarray, n_tags: int) -> np.ndarray:
+        """``sum_{n of tag t} rows[:, n]`` for each tag, shape ``(n_tags, 3)`` for ``rows`` (3, n)."""
+        runs = self._tag_runs
+        out = np.zeros((n_tags, rows.shape[0]))
+        if runs is None:
+            for k in range(rows.shape[0]):
+                out[:, k] = np.bincount(self.tag_index, rows[k], minlength=n_tags)
+        else:
+            out[runs[0]] = np.add.reduceat(rows, runs[1], axis=1).T
+        return out
+
     @property
     def n_groups(self) -> int:
         return int(self.group_of[-1]) + 1 if self.n else 0
@@ -107,6 +152,12 @@ class RigidReads:
             None if self.t_s is None else self.t_s[s],
             None if self.series is None else self.series[s],
         )
+
+
+def _runs(sorted_keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct values of a sorted key array and the first index of each."""
+    first = group_starts(sorted_keys)
+    return sorted_keys[first], first
 
 
 def rigid_reads(
@@ -194,6 +245,40 @@ def pose_tag_xyz_m(theta: np.ndarray, pivot_m: np.ndarray, rel_m: np.ndarray) ->
     """
     translation, rot = pose_parts(theta)
     return pivot_m + translation[:, None, :] + np.einsum("kab,tb->kta", rot, np.asarray(rel_m, dtype=float))
+
+
+def pose_tag_jacobian(theta: np.ndarray, rel_m: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(R2) about the pivot for one pose ``theta`` (P,), P in 3..6, and its exact Jacobian.
+
+    ``p_i = d + Rz(psi) Rx(tau_x) Ry(tau_y) r_i``, so ``dp_i/dd = I`` and each angle's column is
+    the rotation with that factor differentiated (``Rz' Rx Ry r_i`` etc.).
+
+    Returns the tag positions (T, 3) and ``dp_i/dtheta`` (P, T, 3).
+    """
+    theta = np.asarray(theta, dtype=float).reshape(-1)
+    p = theta.shape[0]
+    full = np.zeros(6)
+    full[:p] = theta
+    cz, sz = np.cos(full[3]), np.sin(full[3])
+    cx, sx = np.cos(full[4]), np.sin(full[4])
+    cy, sy = np.cos(full[5]), np.sin(full[5])
+    rz = np.array([[cz, -sz, 0.0], [sz, cz, 0.0], [0.0, 0.0, 1.0]])
+    rx = np.array([[1.0, 0.0, 0.0], [0.0, cx, -sx], [0.0, sx, cx]])
+    ry = np.array([[cy, 0.0, sy], [0.0, 1.0, 0.0], [-sy, 0.0, cy]])
+    rel_m = np.asarray(rel_m, dtype=float)
+    tags = full[:3] + rel_m @ (rz @ rx @ ry).T
+    jac = np.zeros((p, rel_m.shape[0], 3))
+    jac[0, :, 0] = jac[1, :, 1] = jac[2, :, 2] = 1.0
+    if p > 3:
+        drz = np.array([[-sz, -cz, 0.0], [cz, -sz, 0.0], [0.0, 0.0, 0.0]])
+        jac[3] = rel_m @ (drz @ rx @ ry).T
+    if p > 4:
+        drx = np.array([[0.0, 0.0, 0.0], [0.0, -sx, -cx], [0.0, cx, -sx]])
+        jac[4] = rel_m @ (rz @ drx @ ry).T
+    if p > 5:
+        dry = np.array([[-sy, 0.0, cy], [0.0, 0.0, 0.0], [-cy, 0.0, -sy]])
+        jac[5] = rel_m @ (rz @ rx @ dry).T
+    return tags, jac
 
 
 def pose_parts(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -304,46 +389,71 @@ def rigid_likelihood_and_gradient(
 
         dL/dtheta = (1/N) sum_n Re( conj(S_g(n)) / |S_g(n)| * j k_n e_n ) * u_n . dp_t(n)/dtheta   (R3')
 
-    ``u_n`` the unit vector from the antenna to the tag; ``dp_t/dtheta`` of (R2) by central
-    differences on the T tag positions (cheap, and exact to ~1e-10 in a smooth map). One pass
-    over the reads instead of the ``2P + 1`` a numerical gradient needs.
+    ``u_n`` the unit vector from the antenna to the tag; ``dp_t/dtheta`` of (R2) in closed form
+    (:func:`pose_tag_jacobian`). One pass over the reads instead of the ``2P + 1`` a numerical
+    gradient needs; the sums over a tag's reads are taken before the Jacobian (T rows, not N).
     """
-    theta = np.asarray(theta, dtype=float).reshape(-1)
-    p = theta.shape[0]
-    if reads.n == 0:
-        return 0.0, np.zeros(p)
-    rel_m = np.asarray(rel_m, dtype=float)
-    h = 1e-6
-    pts = np.vstack([theta[None, :], theta + h * np.eye(p), theta - h * np.eye(p)])
-    tags = pose_tag_xyz_m(pts, np.zeros(3), rel_m)  # (2P+1, T, 3) about the pivot
-    jac = (tags[1 : p + 1] - tags[p + 1 :]) / (2.0 * h)  # (P, T, 3)
-    diff = tags[0][reads.tag_index] - (reads.antenna_xyz_m - np.asarray(pivot_m, dtype=float))
-    d = np.sqrt(np.einsum("na,na->n", diff, diff))
-    u = diff / np.maximum(d, 1e-12)[:, None]
-    # the measured phase joins the predicted one in the argument (|z_n| = 1)
-    phase = reads.wavenumber_rad_m * d + reads.minus_phase_rad
-    if read_phase_rad is not None:
-        phase = phase + np.asarray(read_phase_rad, dtype=float)
-    c, s = np.cos(phase), np.sin(phase)
-    re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
-    mag = np.hypot(re, im)
-    inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
-    ur, ui = (re * inv)[reads.group_of], (im * inv)[reads.group_of]
-    # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change
-    w = reads.wavenumber_rad_m * (ui * c - ur * s)
-    # sum_n w_n u_n . dp_t(n)/dtheta, accumulated per tag first (T rows instead of N)
-    wu = w[:, None] * u
-    per_tag = np.stack(
-        [np.bincount(reads.tag_index, wu[:, k], minlength=rel_m.shape[0]) for k in range(3)], axis=1
-    )
-    grad = np.einsum("ta,pta->p", per_tag, jac)
-    return float(mag.sum() / reads.n), grad / reads.n
+    return RigidGradient(pivot_m, rel_m, reads, read_phase_rad)(theta)
+
+
+class RigidGradient:
+    """:func:`rigid_likelihood_and_gradient` for many poses of one problem: what does not depend on
+    the pose (antennas about the pivot, each read's fixed phase) is computed once."""
+
+    def __init__(
+        self,
+        pivot_m: np.ndarray,
+        rel_m: np.ndarray,
+        reads: RigidReads,
+        read_phase_rad: np.ndarray | None = None,
+    ) -> None:
+        self.rel_m = np.asarray(rel_m, dtype=float)
+        self.reads = reads
+        self.antenna_rows_m = reads.antenna_rows_m - np.asarray(pivot_m, dtype=float)[:, None]
+        # the measured phase joins the predicted one in the argument (|z_n| = 1)
+        self.fixed_phase_rad = reads.minus_phase_rad.copy()
+        if read_phase_rad is not None:
+            self.fixed_phase_rad += np.asarray(read_phase_rad, dtype=float)
+
+    def __call__(self, theta: np.ndarray) -> tuple[float, np.ndarray]:
+        theta = np.asarray(theta, dtype=float).reshape(-1)
+        reads = self.reads
+        if reads.n == 0:
+            return 0.0, np.zeros(theta.shape[0])
+        tags, jac = pose_tag_jacobian(theta, self.rel_m)  # about the pivot
+        diff = reads.per_read(tags)  # (3, n): tag minus antenna, about the pivot
+        diff -= self.antenna_rows_m
+        d = np.sqrt(diff[0] * diff[0] + diff[1] * diff[1] + diff[2] * diff[2])
+        phase = reads.wavenumber_rad_m * d
+        phase += self.fixed_phase_rad
+        # float64 trig (float32 would be ten times cheaper, but its 1e-8 noise in L stalls
+        # L-BFGS-B's line searches at ftol 1e-10 and doubles the evaluations: measured)
+        c, s = np.cos(phase), np.sin(phase)
+        re, im = np.add.reduceat(c, reads.starts), np.add.reduceat(s, reads.starts)
+        mag = np.hypot(re, im)
+        inv = np.where(mag > 0, 1.0 / np.maximum(mag, 1e-300), 0.0)
+        counts = reads.group_counts
+        ur, ui = np.repeat(re * inv, counts), np.repeat(im * inv, counts)
+        # Re(conj(S)/|S| * j k e) = k (ui c - ur s): the weight of each read's distance change, and
+        # with u_n = diff_n / d_n the per-read vector w_n u_n, summed per tag
+        w = ui * c
+        w -= ur * s
+        w *= reads.wavenumber_rad_m
+        w /= np.maximum(d, 1e-12)
+        diff *= w
+        per_tag = reads.sum_per_tag(diff, self.rel_m.shape[0])
+        grad = np.einsum("ta,pta->p", per_tag, jac)
+        return float(mag.sum() / reads.n), grad / reads.n
 
 
 def pose_grid(half_width: np.ndarray, step: np.ndarray) -> np.ndarray:
     """All grid points ``theta`` within ``+-half_width`` at ``step`` per parameter, shape ``(K, P)``."""
     axes = [np.arange(-h, h + 0.5 * s, s) if h > 0 else np.zeros(1) for h, s in zip(half_width, step)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), -1).reshape(-1, len(axes))
+
+
+#: float32 elements of one block of :func:`grid_likelihood` (64 k: 256 kB an array, within L2)
+_GRID_BLOCK_ELEMENTS = 65_536
 
 
 def grid_likelihood(
@@ -377,23 +487,43 @@ def grid_likelihood(
     t2 = np.einsum("ak,ak->k", t32, t32)[None, :]
     k32 = reads.wavenumber_rad_m.astype(np.float32)[:, None]
     minus_phase = reads.minus_phase_rad.astype(np.float32)[:, None]
-    starts = reads.starts
+    # each group's sum of its (contiguous) rows as a sparse product: ten times faster than
+    # np.add.reduceat along axis 0 with groups of a few reads (measured), the same sums to float32
+    # rounding
+    group_sum = reads.group_sum_matrix
     rel_m = np.asarray(rel_m, dtype=float)
+    # blocks of translations small enough that a block's (n, k) arrays stay in the CPU cache
+    # (whole rows of 225 translations at ~1,000 reads made every pass go out to memory)
+    block = max(8, _GRID_BLOCK_ELEMENTS // max(reads.n, 1))
+    phase = np.empty((reads.n, min(block, t32.shape[1])), dtype=np.float32)
+    cos, sin = np.empty_like(phase), np.empty_like(phase)
+    # (R3g) as one product: [2 v_n, 1] . [d, |d|^2] = 2 d . v_n + |d|^2
+    t_aug = np.vstack([t32, t2]).astype(np.float32)  # (4, K)
+    v_aug = np.ones((reads.n, 4), dtype=np.float32)
+    max_shift2 = float(np.max(t2))
     for j, q in enumerate(rotations):
         v = ((rel_m @ q.T)[reads.tag_index] - a).astype(np.float32)  # (n, 3)
-        d = (2.0 * v) @ t32
-        d += t2
-        d += np.einsum("na,na->n", v, v)[:, None]
-        np.maximum(d, 0.0, out=d)
-        np.sqrt(d, out=d)
-        d *= k32
-        d += minus_phase
-        re = np.add.reduceat(np.cos(d), starts, axis=0)
-        im = np.add.reduceat(np.sin(d), starts, axis=0)
-        re *= re
-        im *= im
-        re += im
-        out[:, j] = np.sqrt(re).sum(axis=0)
+        v2 = np.einsum("na,na->n", v, v)[:, None]
+        np.multiply(v, 2.0, out=v_aug[:, :3])
+        # |d + v_n| >= |v_n| - |d| > 0 when every antenna is farther than twice the largest shift,
+        # as on any pass: then rounding cannot make (R3g) negative and the clamp is skipped
+        clamp = float(np.min(v2)) <= 4.0 * max_shift2
+        for lo in range(0, t32.shape[1], block):
+            hi = min(lo + block, t32.shape[1])
+            d = phase[:, : hi - lo]
+            np.matmul(v_aug, t_aug[:, lo:hi], out=d)
+            d += v2
+            if clamp:
+                np.maximum(d, 0.0, out=d)
+            np.sqrt(d, out=d)
+            d *= k32
+            d += minus_phase
+            re = group_sum @ np.cos(d, out=cos[:, : hi - lo])
+            im = group_sum @ np.sin(d, out=sin[:, : hi - lo])
+            re *= re
+            im *= im
+            re += im
+            out[lo:hi, j] = np.sqrt(re).sum(axis=0)
     return out.reshape(-1) / reads.n
 
 
@@ -616,8 +746,7 @@ def refine_rigid_pose(
     pol = np.zeros(reads.n)
     use_pol = polarization_sign != 0 and dipole_rel is not None and reads.reference_up is not None
 
-    def fine(t: np.ndarray) -> tuple[float, np.ndarray]:
-        return rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)
+    fine = RigidGradient(pivot_m, rel_m, reads, pol)
 
     if starts is None:
         starts, _ = grid_peaks(pivot_m, rel_m, reads, half_width, step, coarse_read_step, n_starts)
@@ -626,16 +755,19 @@ def refine_rigid_pose(
     lower = -upper
     if use_pol:
         pol = polarization_phase_rad(np.zeros(p), pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+        fine = RigidGradient(pivot_m, rel_m, reads, pol)
     start_value = fine(np.zeros(p))[0]
     best_theta, best_value, best_pol = np.zeros(p), start_value, pol
     lobes: list[tuple[np.ndarray, float]] = []
     for t0 in starts:
         if use_pol:
             pol = polarization_phase_rad(t0, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+            fine = RigidGradient(pivot_m, rel_m, reads, pol)
         theta, value = _local_max(fine, t0, lower, upper)
         if use_pol:
             # (R5) at the local optimum, then once more: psi moves little within a lobe.
             pol = polarization_phase_rad(theta, pivot_m, rel_m, dipole_rel, reads, polarization_sign)
+            fine = RigidGradient(pivot_m, rel_m, reads, pol)
             theta, value = _local_max(fine, theta, lower, upper, max_iter=15)
         if not any(_same_lobe(theta, other, step) for other, _ in lobes):
             lobes.append((theta, value))
@@ -648,9 +780,8 @@ def refine_rigid_pose(
     # Curvature well inside the main lobe: 4 mm in translation is lambda/80 of range.
     lever_m = max(float(np.max(np.linalg.norm(rel_m, axis=1))), 0.05)
     h_step = np.where(np.arange(p) < 3, 0.004, 0.004 / lever_m)
-    hess = gradient_hessian(
-        lambda t: rigid_likelihood_and_gradient(t, pivot_m, rel_m, reads, pol)[1], best_theta, h_step
-    )
+    at_best = RigidGradient(pivot_m, rel_m, reads, pol)
+    hess = gradient_hessian(lambda t: at_best(t)[1], best_theta, h_step)
     cov = np.full((p, p), np.nan)
     info = -hess * reads.n / sigma_phase**2  # (R4)
     rho = residual_correlation(best_theta, pivot_m, rel_m, reads, pol)
