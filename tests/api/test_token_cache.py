@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import asyncio
+from concurrent.futures import ThreadPoolExecutor
 from types import SimpleNamespace
 
 import pytest
@@ -35,6 +36,12 @@ def test_admin_scope_admits_everything_and_others_only_themselves():
     assert robot.allows("read", "ingest") and not robot.allows("read")
 
 
+def _run(coroutine):  # type: ignore[no-untyped-def]
+    """``asyncio.run`` on a thread of its own: this thread may already run a loop another test left."""
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coroutine).result()
+
+
 def test_a_revoked_token_fails_once_the_cache_bound_has_passed(engine, monkeypatch):
     """Revocation takes effect within ``token_cache_s``: served from the cache until then, refused after."""
     now = [1000.0]
@@ -44,11 +51,11 @@ def test_a_revoked_token_fails_once_the_cache_bound_has_passed(engine, monkeypat
     state = SimpleNamespace(sessions=session_factory(engine), token_cache=deps.TokenCache(10.0))
     request = SimpleNamespace(app=SimpleNamespace(state=state))
 
-    assert asyncio.run(deps.authenticate(request, clear)).name == "picker"
+    assert _run(deps.authenticate(request, clear)).name == "picker"
     with session_scope(engine) as session:
         revoke(session, record.id)
     now[0] += 9.9  # within the bound: the cached verdict still stands
-    assert asyncio.run(deps.authenticate(request, clear)).name == "picker"
+    assert _run(deps.authenticate(request, clear)).name == "picker"
     now[0] += 0.2  # past it: the database is asked again and says revoked
     with pytest.raises(AuthError, match="revoked"):
-        asyncio.run(deps.authenticate(request, clear))
+        _run(deps.authenticate(request, clear))
