@@ -14,7 +14,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 from sqlalchemy import Connection
 
-from shelfscan.passes.blocks import encode_blocks
+from shelfscan.passes.blocks import FLOAT_FIELDS, encode_blocks
 
 _COLUMNS = ("pass_pk", "epc_pk", "first_seq", "n_reads", "readers", "data")
 _COPY_SQL = f"COPY read_blocks ({', '.join(_COLUMNS)}) FROM STDIN (FORMAT BINARY)"
@@ -92,19 +92,6 @@ def _reader_codes(reader_ids: np.ndarray, starts: np.ndarray, n: int) -> tuple[n
     return codes, lists
 
 
-_MEASURED = (
-    "phase_rad",
-    "rssi_dbm",
-    "antenna_x_m",
-    "antenna_y_m",
-    "antenna_z_m",
-    "boresight_x",
-    "boresight_y",
-    "boresight_z",
-    "doppler_hz",
-)
-
-
 def write_rows(connection: Connection, pass_pk: int, rows: Sequence[Mapping[str, object]]) -> int:
     """Store reads given one mapping per read, with the field names of the row-per-read layout
     (``epc_pk``, ``seq``, ``t_s``, ..., optional ones absent or None); for small hand-made passes."""
@@ -122,7 +109,7 @@ def write_rows(connection: Connection, pass_pk: int, rows: Sequence[Mapping[str,
         "antenna_port": column("antenna_port", 0, np.int64),
         "frequency_hz": np.rint(column("frequency_hz", 0, np.float64)).astype(np.int64),
         "channel_index": column("channel_index", -1, np.int64),
-        **{name: column(name, np.nan, np.float64) for name in _MEASURED},
+        **{name: column(name, np.nan, np.float64) for name in FLOAT_FIELDS},
     }
     readers = np.asarray([r.get("reader_id") for r in rows], dtype=object)
     return write_blocks(connection, pass_pk, column("epc_pk", 0, np.int64), columns, readers)
