@@ -10,7 +10,6 @@ pass of the same rig model the same reader.
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any, Literal
@@ -19,7 +18,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from shelfscan.errors import InputError
 from shelfscan.sim.config import SimConfig
-from shelfscan.sites.layout import first_error
+from shelfscan.sites.layout import first_error, json_object
 
 _SIM = SimConfig()
 FrequencyPlanName = Literal["fixed", "fcc", "etsi", "china", "china-8"]
@@ -136,23 +135,7 @@ def parse_rig(source: Path | dict[str, Any], *, source_name: str = "rig.json") -
 
     Raises InputError ``<source_name>: <json path>: <problem>`` for the first problem found.
     """
-    if isinstance(source, Path):
-        try:
-            raw = source.read_bytes()
-        except OSError as exc:
-            raise InputError(f"{source_name}: cannot read: {exc.strerror or exc}") from exc
-        try:
-            data = json.loads(raw)
-        except UnicodeDecodeError as exc:
-            raise InputError(f"{source_name}: not UTF-8 text at byte {exc.start}") from exc
-        except json.JSONDecodeError as exc:
-            raise InputError(
-                f"{source_name} line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"
-            ) from exc
-    else:
-        data = source
-    if not isinstance(data, dict):
-        raise InputError(f"{source_name}: (top level): expected a JSON object, got {type(data).__name__}")
+    data = json_object(source, source_name)
     try:
         rig = RigSpec.model_validate(data)
     except ValidationError as exc:

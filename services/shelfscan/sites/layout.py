@@ -222,6 +222,34 @@ def first_error(exc: ValidationError) -> tuple[str, str]:
     return json_path(loc), message
 
 
+def json_object(source: Path | dict[str, Any], source_name: str) -> dict[str, Any]:
+    """The JSON object in file ``source`` (or ``source`` itself, already decoded).
+
+    Raises InputError naming ``source_name`` (and the line and column of a syntax error) for a file
+    that cannot be read, is empty, is not UTF-8 or not JSON, or holds anything but an object.
+    """
+    if isinstance(source, Path):
+        try:
+            raw = source.read_bytes()
+        except OSError as exc:
+            raise InputError(f"{source_name}: cannot read: {exc.strerror or exc}") from exc
+        if not raw.strip():
+            raise InputError(f"{source_name}: file is empty")
+        try:
+            data = json.loads(raw)
+        except UnicodeDecodeError as exc:
+            raise InputError(f"{source_name}: not UTF-8 text at byte {exc.start}") from exc
+        except json.JSONDecodeError as exc:
+            raise InputError(
+                f"{source_name} line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"
+            ) from exc
+    else:
+        data = source
+    if not isinstance(data, dict):
+        raise InputError(f"{source_name}: (top level): expected a JSON object, got {type(data).__name__}")
+    return data
+
+
 def _cross_check(layout: LayoutSpec) -> list[tuple[str, str]]:
     """Uniqueness and references across the file: what one field cannot know alone."""
     problems: list[tuple[str, str]] = []
@@ -269,25 +297,7 @@ def parse_layout(source: Path | dict[str, Any], *, source_name: str = "layout.js
 
     Raises InputError ``<source_name>: <json path>: <problem>`` for the first problem found.
     """
-    if isinstance(source, Path):
-        try:
-            raw = source.read_bytes()
-        except OSError as exc:
-            raise InputError(f"{source_name}: cannot read: {exc.strerror or exc}") from exc
-        if not raw.strip():
-            raise InputError(f"{source_name}: file is empty")
-        try:
-            data = json.loads(raw)
-        except UnicodeDecodeError as exc:
-            raise InputError(f"{source_name}: not UTF-8 text at byte {exc.start}") from exc
-        except json.JSONDecodeError as exc:
-            raise InputError(
-                f"{source_name} line {exc.lineno} column {exc.colno}: invalid JSON: {exc.msg}"
-            ) from exc
-    else:
-        data = source
-    if not isinstance(data, dict):
-        raise InputError(f"{source_name}: (top level): expected a JSON object, got {type(data).__name__}")
+    data = json_object(source, source_name)
     try:
         layout = LayoutSpec.model_validate(data)
     except ValidationError as exc:
