@@ -147,6 +147,15 @@ def run_sim(presets: list[str], seeds: dict[str, list[int]], rows: Rows) -> None
                     for variant, params in (
                         ("reference_tags", CalibrationParams()),
                         (
+                            "reference_tags, direct path only (no planes, no drift)",
+                            CalibrationParams(model_surfaces=(), solve_drift=False),
+                        ),
+                        ("reference_tags, shelf back but no drift", CalibrationParams(solve_drift=False)),
+                        (
+                            "reference_tags, floor and opposite rack modelled too",
+                            CalibrationParams(model_surfaces=("shelf_back", "floor", "other")),
+                        ),
+                        (
                             "reference_tags, smoothed over frequency",
                             CalibrationParams(smooth_over_frequency=True),
                         ),

@@ -32,9 +32,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.optimize import least_squares
+from shelfscan.localize.image_paths import multipath_phase_rad
 from shelfscan.localize.phase import wrap_rad
 
-from .paths import multipath_phase_rad
 from .reads import TagReads
 
 

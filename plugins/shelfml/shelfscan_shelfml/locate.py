@@ -24,12 +24,12 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import logsumexp
 from shelfscan.localize.api import ItemLayout, NotLocated, SlotBox
+from shelfscan.localize.image_paths import front_side, mirrored
 from shelfscan.localize.search_region import antenna_aperture, search_region
 
 from .coarse import antenna_tables, separated_peaks, table_score
 from .fit import Fit, SurfaceModel, fit_hypothesis
 from .params import ShelfmlParams
-from .paths import front_side, mirrored
 from .reads import TagReads, time_clusters
 from .slots import candidate_slots, slot_hypothesis
 

@@ -15,12 +15,12 @@ from shelfscan.localize.api import (
     Progress,
     TagEstimate,
 )
+from shelfscan.localize.image_paths import surface_arrays
 from shelfscan.localize.items import item_from_tags
 
 from . import __version__
 from .locate import NONE_KEY, Located, locate_tag, peak_coherence, track_sigma
 from .params import ShelfmlParams
-from .paths import surface_arrays
 from .reads import carrier_key, pi_jump_fraction, tag_reads
 
 #: a tag whose reads span fewer carriers than this is left to the single-channel methods in ``auto``

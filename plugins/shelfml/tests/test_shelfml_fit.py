@@ -3,8 +3,8 @@
 import numpy as np
 import shelfscan_shelfml.fit as fit_module
 from shelfml_synth import hopping_pass
+from shelfscan.localize.image_paths import mirrored
 from shelfscan_shelfml.fit import PositionPrior, SurfaceModel, fit_hypothesis
-from shelfscan_shelfml.paths import mirrored
 from shelfscan_shelfml.reads import tag_reads
 
 

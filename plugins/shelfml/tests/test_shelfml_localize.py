@@ -60,8 +60,8 @@ def test_shifting_everything_shifts_the_estimate_and_read_order_does_not_matter(
 
 
 def _tag_probabilities(data):
+    from shelfscan.localize.image_paths import surface_arrays
     from shelfscan_shelfml.locate import NONE_KEY, locate_tag
-    from shelfscan_shelfml.paths import surface_arrays
     from shelfscan_shelfml.reads import tag_reads
 
     params = ShelfmlParams(pi_ambiguity="off")

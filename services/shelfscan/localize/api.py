@@ -231,6 +231,8 @@ class PassCalibration:
     warnings: tuple[str, ...] = ()
     #: the pass these offsets were estimated on, where known (a prior loaded from storage)
     pass_id: str | None = None
+    #: largest drift of the reported track from the true one that the reference-tag fit solved (m)
+    track_drift_m: float | None = None
 
     def offsets_for(self, group: ReadGroup) -> tuple[np.ndarray, np.ndarray]:
         """``(offset_rad, sigma_rad)`` per read of ``group``; NaN where this calibration has no row."""

@@ -38,8 +38,17 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from shelfscan.localize.api import PassCalibration, PassData, ReadGroup
+from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Surface
 from shelfscan.localize.phase import round_trip_k_rad_m, wrap_rad
+from shelfscan.localize.reference_paths import (
+    DriftBasis,
+    drift_basis,
+    fit_drift,
+    fit_reflections,
+    image_gains,
+    multipath_rad,
+    surveyed_planes,
+)
 from shelfscan.localize.search_region import search_region
 
 TWO_PI = 2.0 * np.pi
@@ -108,6 +117,22 @@ class CalibrationParams(BaseModel):
         0.5, gt=0, description="median gauge-free change of an antenna's offsets that is a jump"
     )
     jump_sigmas: float = Field(4.0, gt=0, description="... and how many combined sigmas it must exceed")
+    model_surfaces: tuple[str, ...] = Field(
+        ("shelf_back",),
+        description="kinds of the layout's surveyed planes whose image paths the reference-tag fit "
+        "models (R1); the shelf back behind the tags bends their phase most, and modelling the floor "
+        "and the opposite rack as well was worse on the development passes (docs/accuracy.md)",
+    )
+    reflection_prior_sigma: float = Field(
+        0.3, gt=0, description="prior sigma of each tag's fitted reflection around the surveyed one"
+    )
+    solve_drift: bool = Field(True, description="solve the track's drift u(t) with the offsets (R1)")
+    drift_knot_s: float = Field(3.0, gt=0, description="spacing of the drift's knots in time")
+    drift_size_sigma_m: float = Field(0.1, gt=0, description="prior sigma of the drift at a knot")
+    drift_bend_sigma_m: float = Field(
+        0.02, gt=0, description="prior sigma of the drift's second difference between knots"
+    )
+    path_rounds: int = Field(6, ge=1, le=50, description="rounds of offsets / reflections / drift")
 
 
 # ---------------------------------------------------------------------------------------------
@@ -466,9 +491,9 @@ def _shrink_to_line(
 
 
 def _fit_references(
-    reads: FlatReads, positions: np.ndarray, keep: np.ndarray, multiplier: int, params: CalibrationParams
+    reads: FlatReads, path_rad: np.ndarray, keep: np.ndarray, multiplier: int, params: CalibrationParams
 ) -> CellFit:
-    z = path_corrected_rad(reads, positions, multiplier)
+    z = multiplier * (reads.phase_rad - path_rad)
     return solve_cell_offsets(
         z[keep],
         reads.w[keep],
@@ -482,7 +507,7 @@ def _fit_references(
 
 def leave_one_out(
     reads: FlatReads,
-    positions: np.ndarray,
+    path_rad: np.ndarray,
     multiplier: int,
     params: CalibrationParams,
     keep: np.ndarray | None = None,
@@ -496,7 +521,7 @@ def leave_one_out(
     groups (round robin in EPC order) instead of one at a time, so the cost stays bounded.
     """
     keep = np.ones(reads.n, bool) if keep is None else keep
-    z = path_corrected_rad(reads, positions, multiplier)
+    z = multiplier * (reads.phase_rad - path_rad)
     rms: dict[str, float] = {}
     fits: list[CellFit] = []
     epcs = sorted(set(reads.epc[keep].tolist()))
@@ -504,7 +529,7 @@ def leave_one_out(
     for k in range(n_groups):
         group = epcs[k::n_groups]
         out = np.isin(reads.epc, group)
-        fit = _fit_references(reads, positions, keep & ~out, multiplier, params)
+        fit = _fit_references(reads, path_rad, keep & ~out, multiplier, params)
         fits.append(fit)
         psi = fit.psi_rad
         for epc in group:
@@ -584,7 +609,7 @@ def fit_coherence(fit: CellFit, z_rad: np.ndarray, reads: FlatReads, keep: np.nd
 
 
 def _reference_multiplier(
-    reads: FlatReads, positions: np.ndarray, params: CalibrationParams, keep: np.ndarray
+    reads: FlatReads, path_rad: np.ndarray, params: CalibrationParams, keep: np.ndarray
 ) -> int:
     """2 when the fit of (2) to the reference tags' reads where ``keep`` shows pi flips (:func:`flips_evident`).
 
@@ -593,8 +618,8 @@ def _reference_multiplier(
     """
     coherence = {}
     for m in (1, 2):
-        fit = _fit_references(reads, positions, keep, m, params)
-        coherence[m] = fit_coherence(fit, path_corrected_rad(reads, positions, m), reads, keep)
+        fit = _fit_references(reads, path_rad, keep, m, params)
+        coherence[m] = fit_coherence(fit, m * (reads.phase_rad - path_rad), reads, keep)
     if not np.all(np.isfinite(list(coherence.values()))):
         return 1
     return 2 if flips_evident(coherence[1], coherence[2]) else 1
@@ -612,11 +637,97 @@ def flips_evident(r1: float, r2: float) -> bool:
     return bool(r2 > max(r1, 0.0) ** 2 + 1e-9)
 
 
+@dataclass(frozen=True)
+class ReferencePaths:
+    """The fitted path model (R1) of the reference tags' reads (:mod:`shelfscan.localize.reference_paths`).
+
+    ``path_rad`` per read (single-phase units), ``reflections`` per reference tag (one complex
+    coefficient per plane of ``planes``), ``drift_m`` the knots of ``u(t)`` (map x, y; zeros when
+    the drift is not solved).
+    """
+
+    path_rad: np.ndarray
+    planes: tuple[str, ...]
+    reflections: dict[str, np.ndarray]
+    drift_m: np.ndarray
+
+
+def fit_reference_paths(
+    reads: FlatReads,
+    positions: np.ndarray,
+    surfaces: tuple[Surface, ...],
+    multiplier: int,
+    params: CalibrationParams,
+    keep: np.ndarray,
+) -> ReferencePaths:
+    """Fit (R1) by block coordinate ascent: offsets (3)/(4), then each tag's reflections, then the drift.
+
+    Only the reads where ``keep`` inform the fit; ``path_rad`` covers every read.
+    """
+    d_m = np.linalg.norm(positions - reads.xyz_m, axis=1)
+    planes = surveyed_planes(surfaces, params.model_surfaces)
+    gains = image_gains(reads.xyz_m, positions, reads.k_rad_m, planes)
+    prior = np.array([s.reflection for s in planes], dtype=complex)
+    epcs = sorted(set(reads.epc.tolist()))
+    tag_of = np.searchsorted(np.array(epcs, dtype=object), reads.epc)
+    coefficients = np.tile(prior, (len(epcs), 1))
+    basis = drift_basis(reads.t_s, params.drift_knot_s)
+    knots = np.zeros((basis.n_knots, 2))
+    toward_tag = (positions - reads.xyz_m) / np.maximum(d_m, 1e-9)[:, None]
+    slope = multiplier * reads.k_rad_m[:, None] * toward_tag[:, :2]
+
+    def path(coefficients: np.ndarray, knots: np.ndarray) -> np.ndarray:
+        # (R1) with (R2): the drift moves the antenna toward the tag by h . u
+        drift = np.einsum("ij,ij->i", toward_tag[:, :2], basis.at(knots))
+        return reads.k_rad_m * (d_m - drift) + multipath_rad(coefficients[tag_of], gains)
+
+    solve_drift = params.solve_drift and keep.sum() > 2 * basis.n_knots
+    if planes or solve_drift:
+        for _ in range(params.path_rounds):
+            current = path(coefficients, knots)
+            fit = _fit_references(reads, current, keep, multiplier, params)
+            offsets = fit.psi_rad[reads.cell] + fit.beta_rad[reads.source]
+            bare = multiplier * (reads.phase_rad - (current - multipath_rad(coefficients[tag_of], gains)))
+            for t in range(len(epcs)) if planes else ():
+                rows = np.flatnonzero(keep & (tag_of == t) & np.isfinite(offsets))
+                coefficients[t] = fit_reflections(
+                    wrap_rad(bare[rows] - offsets[rows]),
+                    reads.w[rows],
+                    gains[:, rows],
+                    multiplier,
+                    prior,
+                    params.reflection_prior_sigma,
+                    coefficients[t],
+                )
+            if solve_drift:
+                current = path(coefficients, knots)
+                ok = keep & np.isfinite(offsets)
+                r = wrap_rad(multiplier * (reads.phase_rad - current) - offsets)
+                sub = DriftBasis(basis.j[ok], basis.f[ok], basis.n_knots)
+                knots = fit_drift(
+                    r[ok],
+                    reads.w[ok],
+                    slope[ok],
+                    sub,
+                    knots,
+                    params.drift_size_sigma_m,
+                    params.drift_bend_sigma_m,
+                )
+    return ReferencePaths(
+        path(coefficients, knots),
+        tuple(s.surface_id for s in planes),
+        {e: coefficients[t] for t, e in enumerate(epcs)},
+        knots,
+    )
+
+
 def reference_calibration(data: PassData, params: CalibrationParams | None = None) -> PassCalibration:
     """Offsets from the reference tags of the layout at their surveyed positions (2)-(4).
 
-    Moved reference tags are flagged (:func:`flag_outliers`) and left out; antennas with fewer than
-    ``min_reference_reads`` inlier reads are not calibrated. ``source`` is ``"none"`` when nothing is.
+    The reads' path phase is modelled with the layout's surveyed planes and the track's drift
+    (:func:`fit_reference_paths`, (R1)). Moved reference tags are flagged (:func:`flag_outliers`)
+    and left out; antennas with fewer than ``min_reference_reads`` inlier reads are not calibrated.
+    ``source`` is ``"none"`` when nothing is.
     """
     params = params or CalibrationParams()
     where = {r.epc: r.position_m for r in data.reference_tags}
@@ -625,21 +736,27 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     if reads.n == 0:
         return _empty()
     positions = np.vstack([where[e] for e in reads.epc])
+    direct = reads.k_rad_m * np.linalg.norm(reads.xyz_m - positions, axis=1)
+    everything = np.ones(reads.n, bool)
     multiplier = choose_multiplier(reads, params)
     decide = params.pi_ambiguity == "auto" and multiplier == 1  # the jumps did not settle it
     if decide:
-        multiplier = _reference_multiplier(reads, positions, params, np.ones(reads.n, bool))
-    rms, left_out = leave_one_out(reads, positions, multiplier, params)
+        multiplier = _reference_multiplier(reads, direct, params, everything)
+    model = fit_reference_paths(reads, positions, data.surfaces, multiplier, params, everything)
+    rms, left_out = leave_one_out(reads, model.path_rad, multiplier, params)
     outliers = flag_outliers(rms, params)
     keep = ~np.isin(reads.epc, list(outliers))
-    if outliers:  # decide again and jackknife over the inliers only
+    if outliers:  # decide again, refit and jackknife over the inliers only
         if decide:
-            multiplier = _reference_multiplier(reads, positions, params, keep)
-        left_out = leave_one_out(reads, positions, multiplier, params, keep)[1]
-    fit = _with_jackknife(_fit_references(reads, positions, keep, multiplier, params), left_out, reads)
+            multiplier = _reference_multiplier(reads, direct, params, keep)
+        model = fit_reference_paths(reads, positions, data.surfaces, multiplier, params, keep)
+        left_out = leave_one_out(reads, model.path_rad, multiplier, params, keep)[1]
+    fit = _with_jackknife(_fit_references(reads, model.path_rad, keep, multiplier, params), left_out, reads)
     per_antenna = np.bincount(reads.antenna[keep], minlength=len(reads.antennas))
     usable = per_antenna[reads.cells[:, 0]] >= params.min_reference_reads
     cal = _as_calibration(reads, fit, multiplier, "reference_tags", usable, outliers)
+    if params.solve_drift:
+        cal = replace(cal, track_drift_m=float(np.max(np.linalg.norm(model.drift_m, axis=1))))
     return smooth_over_frequency(cal, params) if params.smooth_over_frequency else cal
 
 
@@ -1078,5 +1195,6 @@ def summary(cal: PassCalibration) -> dict[str, object]:
         "median_residual_rad": round(float(np.median(finite)), 4) if finite.size else None,
         "median_sigma_rad": round(float(np.median(cal.sigma_rad)), 4) if cal.sigma_rad.size else None,
         "outlier_reference_epcs": list(cal.outlier_reference_epcs),
+        "track_drift_m": None if cal.track_drift_m is None else round(float(cal.track_drift_m), 4),
         "warnings": list(cal.warnings),
     }

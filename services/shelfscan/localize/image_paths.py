@@ -23,6 +23,7 @@ A plane counts only where the antenna and the tag are both on its front side (as
 from __future__ import annotations
 
 import numpy as np
+
 from shelfscan.localize.api import Surface
 
 

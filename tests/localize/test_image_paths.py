@@ -1,8 +1,8 @@
 """The image-path model (P1)-(P3) against a direct complex sum of the paths."""
 
 import numpy as np
+from shelfscan.localize.image_paths import front_side, mirrored, multipath_phase_rad, path_gains
 from shelfscan.localize.phase import SPEED_OF_LIGHT_M_S, wrap_rad
-from shelfscan_shelfml.paths import front_side, mirrored, multipath_phase_rad, path_gains
 
 
 def test_image_path_phase_matches_the_direct_complex_sum():

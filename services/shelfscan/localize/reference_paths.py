@@ -1,0 +1,156 @@
+"""The path phase of reference-tag reads: direct path, the surveyed planes' image paths, the track's drift.
+
+The calibration (:mod:`shelfscan.localize.calibration`, Eq. 2) removes each read's path phase
+``k d`` before solving for the reader's offsets. A reference tag on the front of a rack with a
+metal back half a metre behind it does not see the direct path alone: the image path through
+the back arrives at about a third of its amplitude, and its phase turns with the antenna's
+position and the carrier, so it bends ``z_i`` by up to a radian on doubled phases. The robot's
+reported track also drifts from the true one by centimetres over a pass (odometry), which bends
+``k d`` as much. Here both are modelled, with :mod:`shelfscan.localize.image_paths`'s (P1)-(P3):
+
+    path_i = k_i |p_s - a_i - u(t_i)| - 2 arg M_i,   M_i = 1 + sum_l c_{s,l} g_{l,i}                (R1)
+
+with ``c_{s,l}`` the complex reflection that tag ``s`` sees through plane ``l`` (its prior mean the
+surveyed coefficient: polarisation and patterns change it per tag) and ``u(t)`` the displacement
+of the true antenna from the reported one, linear between knots ``U_j`` every ``knot_s`` seconds
+and common to every antenna of the robot (a translation of its base: the heading error of a
+pass's length is milliradians). To first order in ``u``,
+
+    |p - a - u| = |p - a| - h . u,   h = (p - a) / |p - a|                                         (R2)
+
+so given the offsets the drift is a linear least-squares problem in ``U`` (:func:`fit_drift`),
+regularised by a prior on its size and on its second differences (a smooth drift); each tag's
+reflections are a small robust fit of its own (:func:`fit_reflections`). Both are ours.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from shelfscan.localize.api import Surface
+from shelfscan.localize.image_paths import front_side, mirrored, surface_arrays
+from shelfscan.localize.phase import wrap_rad
+
+
+@dataclass(frozen=True)
+class DriftBasis:
+    """Hat functions of ``u(t)``: read ``i`` lies between knot ``j_i`` and ``j_i + 1`` at fraction ``f_i``."""
+
+    j: np.ndarray
+    f: np.ndarray
+    n_knots: int
+
+    def at(self, knots_m: np.ndarray) -> np.ndarray:
+        """``u(t_i)`` (n, D) from the knot values (n_knots, D)."""
+        return (1.0 - self.f)[:, None] * knots_m[self.j] + self.f[:, None] * knots_m[self.j + 1]
+
+
+def drift_basis(t_s: np.ndarray, knot_s: float) -> DriftBasis:
+    """Knots every ``knot_s`` from the first read to past the last (at least two)."""
+    t = np.asarray(t_s, dtype=np.float64)
+    rel = t - (t.min() if t.size else 0.0)
+    n_knots = max(2, int(np.floor(rel.max() / knot_s)) + 2) if t.size else 2
+    j = np.minimum(np.floor(rel / knot_s).astype(np.int64), n_knots - 2)
+    return DriftBasis(j, rel / knot_s - j, n_knots)
+
+
+def surveyed_planes(surfaces: tuple[Surface, ...], kinds: tuple[str, ...]) -> tuple[Surface, ...]:
+    """The surfaces of ``kinds`` with a surveyed reflection (an unknown one gives the fit no start)."""
+    return tuple(s for s in surfaces if s.kind in kinds and np.isfinite(s.reflection))
+
+
+def image_gains(
+    antenna_xyz_m: np.ndarray, tag_xyz_m: np.ndarray, k_rad_m: np.ndarray, surfaces: tuple[Surface, ...]
+) -> np.ndarray:
+    """``g_l`` of (P2) per plane and read (L, n), 0 where antenna or tag is behind the plane.
+
+    ``k_rad_m`` is the round-trip wavenumber ``4 pi f / c`` (the one-way one is half of it).
+    """
+    a = np.asarray(antenna_xyz_m, dtype=np.float64)
+    p = np.asarray(tag_xyz_m, dtype=np.float64)
+    if not surfaces:
+        return np.zeros((0, a.shape[0]), complex)
+    q, n, _ = surface_arrays(surfaces)
+    images = mirrored(a, q, n)  # (L, n, 3)
+    d0 = np.linalg.norm(p - a, axis=1)
+    ds = np.linalg.norm(p[None] - images, axis=2)
+    both = front_side(a, q, n) & (((p[None] - q[:, None, :]) * n[:, None, :]).sum(axis=-1) > 0)
+    g = (d0 / ds) * np.exp(-0.5j * np.asarray(k_rad_m)[None] * (ds - d0))
+    return np.where(both, g, 0.0)
+
+
+def multipath_rad(coefficients: np.ndarray, gains: np.ndarray) -> np.ndarray:
+    """``-2 arg M_i`` of (R1) per read, for per-read coefficients (n, L) and gains (L, n)."""
+    if gains.shape[0] == 0:
+        return np.zeros(gains.shape[1])
+    return -2.0 * np.angle(1.0 + np.einsum("il,li->i", coefficients, gains))
+
+
+def fit_reflections(
+    z_rad: np.ndarray,
+    w: np.ndarray,
+    gains: np.ndarray,
+    multiplier: int,
+    prior: np.ndarray,
+    prior_sigma: float,
+    start: np.ndarray,
+) -> np.ndarray:
+    """One tag's reflections ``c_l`` (L,) given its reads' residual phases without multipath.
+
+    ``z_rad`` is ``m phi - m k d - psi - beta`` per read (the fitted offsets removed), so the model
+    is ``z = -m 2 arg M(c)`` (R1); minimised with soft-L1 (scale 1 rad) on the wrapped residual and
+    a Gaussian prior of ``prior_sigma`` around ``prior`` on each real and imaginary part.
+    """
+    n_l = gains.shape[0]
+    if n_l == 0 or z_rad.size == 0:
+        return np.asarray(start, complex)
+    sw = np.sqrt(w)
+    mean = np.concatenate([prior.real, prior.imag])
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        c = x[:n_l] + 1j * x[n_l:]
+        m_model = 1.0 + c @ gains
+        e = wrap_rad(z_rad + 2.0 * multiplier * np.angle(m_model))
+        return np.concatenate([sw * e, (x - mean) / prior_sigma])
+
+    x0 = np.concatenate([np.real(start), np.imag(start)])
+    sol = least_squares(residual, x0, loss="soft_l1", f_scale=1.0, max_nfev=40)
+    return sol.x[:n_l] + 1j * sol.x[n_l:]
+
+
+def fit_drift(
+    residual_rad: np.ndarray,
+    w: np.ndarray,
+    slope_rad_m: np.ndarray,
+    basis: DriftBasis,
+    knots_m: np.ndarray,
+    size_sigma_m: float,
+    bend_sigma_m: float,
+) -> np.ndarray:
+    """One Gauss-Newton step of the drift knots (n_knots, D) given the reads' wrapped residuals.
+
+    ``residual_rad`` is the model's residual at the current knots and ``slope_rad_m`` (n, D) its
+    derivative along each drift component, ``m k h`` by (R2); the step minimises
+    ``sum w (r + slope . du)^2 / rho`` (a Cauchy-like reweighting ``rho = sqrt(1 + r^2)`` of large
+    residuals) ``+ |U|^2 / size^2 + |D2 U|^2 / bend^2``, ``D2`` the second differences.
+    """
+    n, dim = slope_rad_m.shape
+    n_par = basis.n_knots * dim
+    design = np.zeros((n, n_par))
+    rows = np.arange(n)
+    for d in range(dim):
+        design[rows, basis.j * dim + d] = (1.0 - basis.f) * slope_rad_m[:, d]
+        design[rows, (basis.j + 1) * dim + d] = basis.f * slope_rad_m[:, d]
+    sw = np.sqrt(w / np.sqrt(1.0 + residual_rad**2))
+    x = knots_m.reshape(-1)
+    second = np.zeros((max(basis.n_knots - 2, 0) * dim, n_par))
+    for q in range(basis.n_knots - 2):
+        for d in range(dim):
+            second[q * dim + d, [q * dim + d, (q + 1) * dim + d, (q + 2) * dim + d]] = (1.0, -2.0, 1.0)
+    a = np.vstack([design * sw[:, None], np.eye(n_par) / size_sigma_m, second / bend_sigma_m])
+    b = np.concatenate([-residual_rad * sw, -x / size_sigma_m, -(second @ x) / bend_sigma_m])
+    step = np.linalg.lstsq(a, b, rcond=None)[0]
+    return (x + step).reshape(basis.n_knots, dim)
