@@ -2,7 +2,7 @@
 
     .venv/bin/python tests/benchmarks/bench_accuracy.py [--plugins mrl,hologram,3dloc]
         [--presets mrl-2d,...] [--seeds N] [--boxes N] [--first-seed N] [--quick] [--no-write] [--blocks objects,...]
-        [--set KEY=VALUE ...] [--adarf-dir DIR] [--save-errors FILE] [--plots [DIR]]
+        [--set KEY=VALUE ...] [--adarf-dir DIR] [--save-errors FILE] [--plots [DIR]] [--calibrate]
 
 For each preset and seed it simulates a pass, builds the plugin input exactly as the service does
 (``shelfscan.localize.prepare.build_pass_data``), runs each plugin through the service's runner
@@ -13,6 +13,10 @@ presets. Tables go to the ``per-tag``, ``adarf`` and ``objects`` blocks of docs/
 ``localize-speed`` block of docs/benchmarks.md, each under the command that made it.
 Progress goes to stderr, the tables also to stdout. Not collected by pytest.
 
+``--calibrate`` gives each pass the core's pass calibration first (reference tags, else
+self-calibration, no prior), as a localize job does before any plugin runs; without it plugins get
+no calibration (the tables made before it existed).
+
 ``--save-errors FILE`` also stores every located tag's signed error per preset and plugin as JSON
 (under ``build/``, not committed), from which ``accuracy_plots.py`` draws the error CDFs without
 running this again; ``--plots`` draws them at the end of the run (into docs/img/accuracy/).
@@ -21,6 +25,7 @@ running this again; ``--plots`` draws them at the end of the run (into docs/img/
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import shlex
 import sys
@@ -49,6 +54,7 @@ from accuracy_scoring import (
 )
 from shelfscan.errors import InputError
 from shelfscan.localize.api import PassData
+from shelfscan.localize.calibration import calibrate
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry, installed
 from shelfscan.localize.runner import localize_pass_data
@@ -118,6 +124,15 @@ class Score:
         return np.concatenate(self.crlb_cal_m) if self.crlb_cal_m else np.zeros((0, len(self.axes)))
 
 
+#: set by ``--calibrate``: give each pass the core's pass calibration, as a localize job does
+CALIBRATE = {"on": False}
+
+
+def with_calibration(data: PassData) -> PassData:
+    """``data`` with the core's calibration (no prior) where ``--calibrate`` asks for it, as the service gives it."""
+    return dataclasses.replace(data, calibration=calibrate(data)) if CALIBRATE["on"] else data
+
+
 def select_plugins(registry: PluginRegistry, wanted: Sequence[str] | None) -> list[str]:
     names = registry.names()
     if wanted is None:
@@ -161,7 +176,7 @@ def bench_preset(
     scores = {p: Score(axes) for p in plugins}
     for seed in seeds:
         sim = simulate(preset, seed, **overrides)
-        data = build_pass_data(sim.pass_id, sim.reads, sim.layout)
+        data = with_calibration(build_pass_data(sim.pass_id, sim.reads, sim.layout))
         frame = frame_of(data) if planar else None
         truth_tags = {k.upper(): v for k, v in sim.truth["tags"].items()}
         read = [e for e in data.epcs() if e in truth_tags]
@@ -224,7 +239,7 @@ def bench_adarf(
         passes = passes[:limit]
     scores = {p: Score(("along", "depth")) for p in plugins}
     for rp in passes:
-        data = build_pass_data(rp.truth.get("pass_id", rp.name), rp.reads, rp.layout)
+        data = with_calibration(build_pass_data(rp.truth.get("pass_id", rp.name), rp.reads, rp.layout))
         truth_tags = {k.upper(): v for k, v in rp.truth["tags"].items()}
         frame = frame_of(data) if rp.truth.get("plane_2d") else None
         read = [e for e in data.epcs() if e in truth_tags]
@@ -518,7 +533,14 @@ def main(argv: Sequence[str] | None = None) -> int:
         metavar="DIR",
         help=f"draw the per-preset error CDFs as PNG (default folder {DEFAULT_OUT.relative_to(DEFAULT_OUT.parents[2])})",
     )
+    parser.add_argument(
+        "--calibrate",
+        action="store_true",
+        help="give every pass the core's pass calibration first, as a localize job of the service does "
+        "(the tables in docs/ say whether they were made with it)",
+    )
     args = parser.parse_args(argv)
+    CALIBRATE["on"] = args.calibrate
     try:
         overrides = dict(parse_override(text) for text in args.overrides)
         for preset in (p for p in args.presets.split(",") if p):

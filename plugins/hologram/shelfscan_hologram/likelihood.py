@@ -35,6 +35,7 @@ def aggregate_reads(
     antenna_xyz_m: np.ndarray,
     frequency_hz: np.ndarray,
     phase_rad: np.ndarray,
+    multiplier: int = 1,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Merge reads with identical (group, antenna position, carrier) into one phasor each.
 
@@ -49,6 +50,10 @@ def aggregate_reads(
     antenna_xyz_m : (n, 3) float
     frequency_hz : (n,) float
     phase_rad : (n,) float
+    multiplier : int
+        ``m`` in {1, 2}: with 2 the phasors are ``exp(j*2*phi_i)`` and the wavenumbers doubled, so a
+        reader's pi ambiguity (``phi`` or ``phi + pi``, formats.md section 1) cancels from (H2) at twice
+        the phase noise: ``2 (phi + pi) = 2 phi mod 2 pi``.
 
     Returns
     -------
@@ -70,10 +75,11 @@ def aggregate_reads(
     unique_rows, inverse = np.unique(rows, axis=0, return_inverse=True)
     inverse = inverse.reshape(-1)
     phasor = np.zeros(unique_rows.shape[0], dtype=np.complex128)
-    np.add.at(phasor, inverse, np.exp(1j * np.asarray(phase_rad, dtype=np.float64)))
+    np.add.at(phasor, inverse, np.exp(1j * multiplier * np.asarray(phase_rad, dtype=np.float64)))
     count = np.bincount(inverse, minlength=unique_rows.shape[0])
     group_starts = np.flatnonzero(np.r_[True, np.diff(unique_rows[:, 0]) != 0])
-    return group_starts, unique_rows[:, 1:4], round_trip_k_rad_m(unique_rows[:, 4]), phasor, count
+    k = multiplier * round_trip_k_rad_m(unique_rows[:, 4])
+    return group_starts, unique_rows[:, 1:4], k, phasor, count
 
 
 def hologram_likelihood(

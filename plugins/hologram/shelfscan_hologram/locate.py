@@ -36,6 +36,8 @@ class TagReads:
     #: (antenna_port, reader_id) of each source group
     antenna_key: tuple[tuple[int, str | None], ...]
     boresight: np.ndarray | None
+    #: 2: (H2) sums doubled phases (the reader's pi ambiguity, ``likelihood.aggregate_reads``)
+    multiplier: int = 1
 
     def take(self, keep: np.ndarray) -> TagReads:
         return TagReads(
@@ -47,6 +49,7 @@ class TagReads:
             self.t_s[keep],
             self.antenna_key,
             self.boresight,
+            self.multiplier,
         )
 
     @property
@@ -54,10 +57,11 @@ class TagReads:
         return int(self.phase_rad.shape[0])
 
 
-def gather_reads(groups: Sequence[ReadGroup]) -> TagReads:
+def gather_reads(groups: Sequence[ReadGroup], multiplier: int = 1) -> TagReads:
     """Stack the groups' reads, one hologram group per (reader antenna, channel).
 
     Ingest guarantees finite phases, positions and positive carriers (``PassData``): no filter here.
+    ``multiplier`` 2 makes (H2) sum doubled phases (``likelihood.aggregate_reads``).
     """
     if not groups:
         empty = np.zeros(0)
@@ -77,7 +81,7 @@ def gather_reads(groups: Sequence[ReadGroup]) -> TagReads:
         norm = np.linalg.norm(mean)
         boresight = mean / norm if norm > 1e-6 else None
     antenna_key = tuple((g.antenna_port, g.reader_id) for g in groups)
-    return TagReads(xyz, f, phase, key, source, t_s, antenna_key, boresight)
+    return TagReads(xyz, f, phase, key, source, t_s, antenna_key, boresight, multiplier)
 
 
 def drop_single_read_groups(reads: TagReads) -> TagReads:
@@ -99,7 +103,7 @@ def _coarse_likelihood(
 ) -> Callable[[np.ndarray], np.ndarray]:
     """(H3) from at most ``max_rows`` merged rows of ``reads``, in single precision: for coarse levels."""
     starts, xyz, k, phasor, count = aggregate_reads(
-        reads.group_key, reads.antenna_xyz_m, reads.frequency_hz, reads.phase_rad
+        reads.group_key, reads.antenna_xyz_m, reads.frequency_hz, reads.phase_rad, reads.multiplier
     )
     row_group = np.repeat(np.arange(starts.shape[0]), np.diff(np.r_[starts, xyz.shape[0]]))
     sub = even_subset(xyz.shape[0], max_rows)
@@ -116,14 +120,16 @@ def locate_tag(
     params: HologramParams,
     sweeps: Sequence[Sweep] = (),
     clock: Callable[[], float] = time.monotonic,
+    multiplier: int = 1,
 ) -> TagEstimate | NotLocated:
     """Locate one tag by a coarse-to-fine search of the hologram likelihood (``likelihood`` H3).
 
     ``sweeps`` (the pass's straight runs, from the core) speed up the coarse level of a 3D search
     (``segments``); without them each antenna's reads count as one run if they lie on a line.
+    ``multiplier`` 2 sums doubled phases, for a reader with the pi ambiguity (``plugin``).
     """
     started = clock()
-    reads = gather_reads(groups)
+    reads = gather_reads(groups, multiplier)
     if reads.n < params.min_reads:
         return NotLocated(epc, f"only {reads.n} reads; the hologram needs at least {params.min_reads}")
     usable = drop_single_read_groups(reads)
@@ -160,7 +166,7 @@ def locate_tag(
     grid_step_m = np.full(dims, coarse_step_m * params.cross_step_factor)
     grid_step_m[0] = coarse_step_m
     starts, xyz, k, phasor, count = aggregate_reads(
-        usable.group_key, usable.antenna_xyz_m, usable.frequency_hz, usable.phase_rad
+        usable.group_key, usable.antenna_xyz_m, usable.frequency_hz, usable.phase_rad, usable.multiplier
     )
     n_reads = int(count.sum())
     n_groups = int(starts.shape[0])

@@ -67,6 +67,12 @@ class HologramParams(BaseModel):
         description="3D without the core's sweeps: when every antenna keeps within this of a straight line, the "
         "coarse level tabulates one 2D hologram per antenna instead of evaluating every read at every 3D grid point",
     )
+    pi_ambiguity: Literal["auto", "on", "off"] = Field(
+        "auto",
+        description="sum doubled phases, so that a reader reporting phi or phi + pi (Impinj) does not break "
+        "a channel's coherence: on, off, or auto: when the core's pass calibration found the pass "
+        "has the ambiguity (its offsets are mod pi); doubling doubles the phase noise, so off otherwise",
+    )
     min_reads: int = Field(8, ge=3, description="tags with fewer usable reads are not located")
     coarse_max_reads: int = Field(
         512, ge=16, description="the coarse level uses at most this many (merged) reads, evenly spread"

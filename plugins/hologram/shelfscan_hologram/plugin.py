@@ -4,11 +4,25 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import numpy as np
 from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress
 
 from . import __version__
 from .locate import locate_tag
 from .params import HologramParams
+
+
+def phase_multiplier(data: PassData, params: HologramParams) -> int:
+    """2 (doubled phases) where the pass has the reader's pi ambiguity, else 1 (``pi_ambiguity``).
+
+    ``auto`` follows the core's pass calibration, which decides it for the whole pass from the
+    reads' pi jumps and the reference tags' coherence (``shelfscan.localize.calibration``): its
+    offsets are then known mod pi. One tag's reads are too few to decide it.
+    """
+    if params.pi_ambiguity != "auto":
+        return 2 if params.pi_ambiguity == "on" else 1
+    cal = data.calibration
+    return 2 if cal is not None and cal.modulus_rad < 1.5 * np.pi else 1
 
 
 class HologramLocalizer:
@@ -43,8 +57,9 @@ class HologramLocalizer:
         for group in data.groups:
             if group.epc in by_epc:
                 by_epc[group.epc].append(group)
+        multiplier = phase_multiplier(data, params)
         for done, epc in enumerate(epcs, start=1):
-            outcome = locate_tag(epc, by_epc[epc], params, data.sweeps)
+            outcome = locate_tag(epc, by_epc[epc], params, data.sweeps, multiplier=multiplier)
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:

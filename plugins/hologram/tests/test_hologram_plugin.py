@@ -1,15 +1,17 @@
 """The hologram plugin end to end on small free-space passes from our own generator."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from pydantic import ValidationError
-from shelfscan.localize.api import NotLocated, TagEstimate
+from shelfscan.localize.api import NotLocated, PassCalibration, TagEstimate
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import localize_pass_data
 from shelfscan.testing.groups import pass_of, read_group, straight_track
 from shelfscan_hologram.locate import locate_tag
 from shelfscan_hologram.params import HologramParams
-from shelfscan_hologram.plugin import HologramLocalizer
+from shelfscan_hologram.plugin import HologramLocalizer, phase_multiplier
 
 # a small search box keeps the suite fast; tag_time_budget_s is generous so no result depends on timing
 FAST = {"max_range_m": 1.5, "along_margin_m": 0.3, "cross_margin_m": 0.3, "tag_time_budget_s": 1e6}
@@ -164,3 +166,43 @@ def test_params_are_validated():
     with pytest.raises(ValidationError):
         HologramParams(grid_step=0.1)
     assert HologramLocalizer.Params.model_json_schema()["properties"]["tag_time_budget_s"]["type"] == "number"
+
+
+def _with_pi_flips(group, seed=5):
+    flips = np.random.default_rng(seed).integers(0, 2, group.n) * np.pi
+    return dataclasses.replace(group, phase_rad=np.mod(group.phase_rad + flips, 2 * np.pi))
+
+
+def test_doubled_phases_see_through_the_readers_pi_ambiguity():
+    tag = np.array([0.61, 0.7, 0.75])
+    rng = np.random.default_rng(3)
+    groups = [
+        _with_pi_flips(read_group("P", tag, _track(0.5), port=1, rng=rng, phase_noise_rad=0.05)),
+        _with_pi_flips(read_group("P", tag, _track(1.2), port=2, rng=rng, phase_noise_rad=0.05), 6),
+    ]
+    single = locate_tag("P", groups, HologramParams(**FAST))
+    doubled = locate_tag("P", groups, HologramParams(**FAST), multiplier=2)
+    assert isinstance(doubled, TagEstimate)
+    assert np.linalg.norm(doubled.position_m - tag) < 0.01
+    assert isinstance(single, NotLocated) or np.linalg.norm(single.position_m - tag) > 0.05
+
+
+def test_auto_doubles_the_phases_where_the_pass_calibration_is_mod_pi():
+    data = pass_of([read_group("Q", np.array([0.5, 0.8, 0.9]), _track())])
+    mod_pi = PassCalibration(
+        np.array([""], dtype=object),
+        np.array([1]),
+        np.array([902.75e6]),
+        np.zeros(1),
+        np.zeros(1),
+        source="reference_tags",
+        modulus_rad=np.pi,
+    )
+    mod_two_pi = dataclasses.replace(mod_pi, modulus_rad=2 * np.pi)
+    auto = HologramParams()
+    assert phase_multiplier(data, auto) == 1  # no calibration: nothing says the reader has it
+    assert phase_multiplier(dataclasses.replace(data, calibration=mod_pi), auto) == 2
+    assert phase_multiplier(dataclasses.replace(data, calibration=mod_two_pi), auto) == 1
+    off = HologramParams(pi_ambiguity="off")
+    assert phase_multiplier(dataclasses.replace(data, calibration=mod_pi), off) == 1
+    assert phase_multiplier(data, HologramParams(pi_ambiguity="on")) == 2
