@@ -44,7 +44,10 @@ def test_a_tag_reflection_is_recovered_from_its_phases():
     g = image_gains(antennas, tag, k, (BACK,))
     true_c = np.array([-0.7 + 0.2j])
     z = -2.0 * 2 * np.angle(1.0 + true_c @ g)  # doubled phases (m = 2), offsets already removed
-    c = fit_reflections(z, np.ones(z.size), g, 2, np.array([-0.9 + 0j]), 0.3, np.array([-0.9 + 0j]))
+    tag_of = np.zeros(z.size, dtype=np.int64)
+    c = fit_reflections(
+        z, np.ones(z.size), g, tag_of, 2, np.array([-0.9 + 0j]), 0.3, np.array([[-0.9 + 0j]])
+    )[0]
     assert abs(c[0] - true_c[0]) < 0.02
 
 

@@ -688,16 +688,17 @@ def fit_reference_paths(
             fit = _fit_references(reads, current, keep, multiplier, params)
             offsets = fit.psi_rad[reads.cell] + fit.beta_rad[reads.source]
             bare = multiplier * (reads.phase_rad - (current - multipath_rad(coefficients[tag_of], gains)))
-            for t in range(len(epcs)) if planes else ():
-                rows = np.flatnonzero(keep & (tag_of == t) & np.isfinite(offsets))
-                coefficients[t] = fit_reflections(
+            if planes:
+                rows = np.flatnonzero(keep & np.isfinite(offsets))
+                coefficients = fit_reflections(
                     wrap_rad(bare[rows] - offsets[rows]),
                     reads.w[rows],
                     gains[:, rows],
+                    tag_of[rows],
                     multiplier,
                     prior,
                     params.reflection_prior_sigma,
-                    coefficients[t],
+                    coefficients,
                 )
             if solve_drift:
                 current = path(coefficients, knots)

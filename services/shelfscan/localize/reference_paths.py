@@ -28,7 +28,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from shelfscan.localize.api import Surface
 from shelfscan.localize.image_paths import front_side, mirrored, surface_arrays
@@ -93,32 +92,47 @@ def fit_reflections(
     z_rad: np.ndarray,
     w: np.ndarray,
     gains: np.ndarray,
+    tag_of: np.ndarray,
     multiplier: int,
     prior: np.ndarray,
     prior_sigma: float,
     start: np.ndarray,
+    iterations: int = 8,
 ) -> np.ndarray:
-    """One tag's reflections ``c_l`` (L,) given its reads' residual phases without multipath.
+    """Every tag's reflections ``c_{s,l}`` (T, L) given its reads' residual phases without multipath.
 
     ``z_rad`` is ``m phi - m k d - psi - beta`` per read (the fitted offsets removed), so the model
-    is ``z = -m 2 arg M(c)`` (R1); minimised with soft-L1 (scale 1 rad) on the wrapped residual and
-    a Gaussian prior of ``prior_sigma`` around ``prior`` on each real and imaginary part.
+    is ``z = -2 m arg M(c)`` (R1) and the residual ``e = wrap(z + 2 m arg M)``. With
+    ``d arg M / d Re c_l = Im(g_l / M)`` and ``d arg M / d Im c_l = Re(g_l / M)``, damped
+    Gauss-Newton steps on ``sum rho(e^2) + |c - prior|^2 / sigma^2`` (soft-L1 ``rho`` with scale
+    1 rad, by reweighting ``1 / sqrt(1 + e^2)``) run for all tags at once: each tag's normal
+    equations are its own ``2L x 2L`` block.
     """
     n_l = gains.shape[0]
+    c = np.array(start, dtype=complex, copy=True)
     if n_l == 0 or z_rad.size == 0:
-        return np.asarray(start, complex)
-    sw = np.sqrt(w)
+        return c
+    n_t = c.shape[0]
     mean = np.concatenate([prior.real, prior.imag])
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        c = x[:n_l] + 1j * x[n_l:]
-        m_model = 1.0 + c @ gains
+    eye = np.eye(2 * n_l) / prior_sigma**2
+    for _ in range(iterations):
+        m_model = 1.0 + np.einsum("il,li->i", c[tag_of], gains)
         e = wrap_rad(z_rad + 2.0 * multiplier * np.angle(m_model))
-        return np.concatenate([sw * e, (x - mean) / prior_sigma])
-
-    x0 = np.concatenate([np.real(start), np.imag(start)])
-    sol = least_squares(residual, x0, loss="soft_l1", f_scale=1.0, max_nfev=40)
-    return sol.x[:n_l] + 1j * sol.x[n_l:]
+        q = gains / m_model[None, :]
+        jac = 2.0 * multiplier * np.concatenate([q.imag, q.real]).T  # (n, 2L)
+        rw = w / np.sqrt(1.0 + e**2)
+        x = np.concatenate([c.real, c.imag], axis=1)  # (T, 2L)
+        normal = np.zeros((n_t, 2 * n_l, 2 * n_l))
+        np.add.at(normal, tag_of, rw[:, None, None] * jac[:, :, None] * jac[:, None, :])
+        grad = np.zeros((n_t, 2 * n_l))
+        np.add.at(grad, tag_of, (rw * e)[:, None] * jac)
+        damping = 0.1 * np.einsum("tii->ti", normal)[:, :, None] * np.eye(2 * n_l)
+        step = np.linalg.solve(normal + damping + eye, -(grad + (x - mean) / prior_sigma**2)[..., None])[
+            ..., 0
+        ]
+        x = x + step
+        c = x[:, :n_l] + 1j * x[:, n_l:]
+    return c
 
 
 def fit_drift(
@@ -135,22 +149,32 @@ def fit_drift(
     ``residual_rad`` is the model's residual at the current knots and ``slope_rad_m`` (n, D) its
     derivative along each drift component, ``m k h`` by (R2); the step minimises
     ``sum w (r + slope . du)^2 / rho`` (a Cauchy-like reweighting ``rho = sqrt(1 + r^2)`` of large
-    residuals) ``+ |U|^2 / size^2 + |D2 U|^2 / bend^2``, ``D2`` the second differences.
+    residuals) ``+ |U|^2 / size^2 + |D2 U|^2 / bend^2``, ``D2`` the second differences. Each read
+    touches two knots, so the normal equations are accumulated read by read (memory grows with
+    the knots, not with the reads).
     """
     n, dim = slope_rad_m.shape
     n_par = basis.n_knots * dim
-    design = np.zeros((n, n_par))
-    rows = np.arange(n)
-    for d in range(dim):
-        design[rows, basis.j * dim + d] = (1.0 - basis.f) * slope_rad_m[:, d]
-        design[rows, (basis.j + 1) * dim + d] = basis.f * slope_rad_m[:, d]
-    sw = np.sqrt(w / np.sqrt(1.0 + residual_rad**2))
     x = knots_m.reshape(-1)
+    rw = w / np.sqrt(1.0 + residual_rad**2)
+    # each read's row of the design: (1 - f) slope at knot j, f slope at knot j + 1
+    cols = np.concatenate(
+        [basis.j[:, None] * dim + np.arange(dim), (basis.j + 1)[:, None] * dim + np.arange(dim)], axis=1
+    )
+    vals = np.concatenate([(1.0 - basis.f)[:, None] * slope_rad_m, basis.f[:, None] * slope_rad_m], axis=1)
+    normal = np.zeros((n_par, n_par))
+    np.add.at(
+        normal, (cols[:, :, None], cols[:, None, :]), rw[:, None, None] * vals[:, :, None] * vals[:, None, :]
+    )
+    rhs = np.zeros(n_par)
+    np.add.at(rhs, cols, -(rw * residual_rad)[:, None] * vals)
     second = np.zeros((max(basis.n_knots - 2, 0) * dim, n_par))
-    for q in range(basis.n_knots - 2):
-        for d in range(dim):
-            second[q * dim + d, [q * dim + d, (q + 1) * dim + d, (q + 2) * dim + d]] = (1.0, -2.0, 1.0)
-    a = np.vstack([design * sw[:, None], np.eye(n_par) / size_sigma_m, second / bend_sigma_m])
-    b = np.concatenate([-residual_rad * sw, -x / size_sigma_m, -(second @ x) / bend_sigma_m])
-    step = np.linalg.lstsq(a, b, rcond=None)[0]
+    for d in range(dim):
+        q = np.arange(basis.n_knots - 2)
+        second[q * dim + d, q * dim + d] = 1.0
+        second[q * dim + d, (q + 1) * dim + d] = -2.0
+        second[q * dim + d, (q + 2) * dim + d] = 1.0
+    normal += np.eye(n_par) / size_sigma_m**2 + second.T @ second / bend_sigma_m**2
+    rhs -= x / size_sigma_m**2 + second.T @ (second @ x) / bend_sigma_m**2
+    step = np.linalg.solve(normal, rhs)
     return (x + step).reshape(basis.n_knots, dim)
