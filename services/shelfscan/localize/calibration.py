@@ -22,6 +22,11 @@ weighted circular means (block coordinate ascent; ours)::
     psi_c    <- arg sum_{i in c} w_i exp(j (z_i - beta_{s_i}))                                      (3)
     beta_s   <- arg sum_{i in s} w_i exp(j (z_i - psi_{c_i}))                                       (4)
 
+For reference tags the path phase ``m k_i |p_s - a_i|`` of (2) is the model (R1) of
+:mod:`shelfscan.localize.reference_paths`: the direct path plus the image paths through the
+layout's surveyed shelf backs, and the track's drift, fitted with the offsets
+(:func:`fit_reference_paths`).
+
 Sources of (2): the layout's reference tags at their surveyed positions (``reference_tags``), a
 reference tag that moved since the survey being found by its leave-one-out residual and left out;
 else the pass's own well-read tags at estimated positions (``self``: a bundle adjustment that
