@@ -7,7 +7,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from shelfscan.localize.api import NotLocated, Quality, ReadGroup, Sweep, TagEstimate
+from shelfscan.localize.api import NotLocated, PassCalibration, Quality, ReadGroup, Sweep, TagEstimate
 from shelfscan.localize.phase import channel_keys, coherence_groups, group_starts
 from shelfscan.localize.search_region import SearchRegion, antenna_aperture, search_region
 from shelfscan.localize.uncertainty import sigma_of
@@ -57,11 +57,21 @@ class TagReads:
         return int(self.phase_rad.shape[0])
 
 
-def gather_reads(groups: Sequence[ReadGroup], multiplier: int = 1) -> TagReads:
+def gather_reads(
+    groups: Sequence[ReadGroup],
+    multiplier: int = 1,
+    calibration: PassCalibration | None = None,
+    block_s: float = 2.0,
+) -> TagReads:
     """Stack the groups' reads, one hologram group per (reader antenna, channel).
 
     Ingest guarantees finite phases, positions and positive carriers (``PassData``): no filter here.
-    ``multiplier`` 2 makes (H2) sum doubled phases (``likelihood.aggregate_reads``).
+    ``multiplier`` 2 makes (H2) sum doubled phases (``likelihood.aggregate_reads``). With a
+    ``calibration`` (the core's pass calibration, known mod ``2 pi / multiplier`` or finer) a read
+    whose cell it calibrated has the reader's offset removed, and the calibrated reads of one
+    antenna form one group per ``block_s`` of time across every channel (the offset left is the
+    tag's own, one per antenna: ``PassCalibration``); reads of cells it did not calibrate keep
+    their channel's group.
     """
     if not groups:
         empty = np.zeros(0)
@@ -73,7 +83,15 @@ def gather_reads(groups: Sequence[ReadGroup], multiplier: int = 1) -> TagReads:
     source = np.concatenate([np.full(g.n, i) for i, g in enumerate(groups)])
     t_s = np.concatenate([g.t_s for g in groups])
     bore = np.concatenate([g.boresight_xyz for g in groups]).reshape(-1, 3)
-    key, _ = coherence_groups(source, channel_keys(f))
+    channel = channel_keys(f)
+    if calibration is not None:
+        offset = np.concatenate([calibration.offsets_for(g)[0] for g in groups])
+        known = np.isfinite(offset)
+        phase = np.where(known, phase - np.nan_to_num(offset), phase)
+        block = np.floor((t_s - t_s.min()) / block_s).astype(np.int64)
+        key, _ = coherence_groups(source, np.where(known, -1, channel), np.where(known, block, -1))
+    else:
+        key, _ = coherence_groups(source, channel)
     bore_ok = bore[np.isfinite(bore).all(axis=1)]  # boresights may be unknown (NaN)
     boresight = None
     if bore_ok.shape[0]:
@@ -121,15 +139,17 @@ def locate_tag(
     sweeps: Sequence[Sweep] = (),
     clock: Callable[[], float] = time.monotonic,
     multiplier: int = 1,
+    calibration: PassCalibration | None = None,
 ) -> TagEstimate | NotLocated:
     """Locate one tag by a coarse-to-fine search of the hologram likelihood (``likelihood`` H3).
 
     ``sweeps`` (the pass's straight runs, from the core) speed up the coarse level of a 3D search
     (``segments``); without them each antenna's reads count as one run if they lie on a line.
-    ``multiplier`` 2 sums doubled phases, for a reader with the pi ambiguity (``plugin``).
+    ``multiplier`` 2 sums doubled phases, for a reader with the pi ambiguity (``plugin``);
+    ``calibration`` makes the calibrated reads coherent across channels (``gather_reads``).
     """
     started = clock()
-    reads = gather_reads(groups, multiplier)
+    reads = gather_reads(groups, multiplier, calibration, params.calibrated_block_s)
     if reads.n < params.min_reads:
         return NotLocated(epc, f"only {reads.n} reads; the hologram needs at least {params.min_reads}")
     usable = drop_single_read_groups(reads)

@@ -73,6 +73,18 @@ class HologramParams(BaseModel):
         "a channel's coherence: on, off, or auto: when the core's pass calibration found the pass "
         "has the ambiguity (its offsets are mod pi); doubling doubles the phase noise, so off otherwise",
     )
+    use_calibration: bool = Field(
+        True,
+        description="remove the core's pass calibration from the reads it calibrated and sum them coherently "
+        "across channels (one group per antenna and calibrated_block_s); off: one group per channel, the "
+        "Tagoram baseline (with pi_ambiguity off as well)",
+    )
+    calibrated_block_s: float = Field(
+        2.0,
+        gt=0,
+        description="calibrated reads add coherently within this stretch of time per antenna (semi-coherent): "
+        "the multipath and the track's drift turn their phase slowly along the track",
+    )
     min_reads: int = Field(8, ge=3, description="tags with fewer usable reads are not located")
     coarse_max_reads: int = Field(
         512, ge=16, description="the coarse level uses at most this many (merged) reads, evenly spread"

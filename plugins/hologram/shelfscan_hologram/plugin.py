@@ -5,7 +5,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import numpy as np
-from shelfscan.localize.api import LocalizationResult, NotLocated, PassData, Progress
+from shelfscan.localize.api import LocalizationResult, NotLocated, PassCalibration, PassData, Progress
 
 from . import __version__
 from .locate import locate_tag
@@ -25,8 +25,23 @@ def phase_multiplier(data: PassData, params: HologramParams) -> int:
     return 2 if cal is not None and cal.modulus_rad < 1.5 * np.pi else 1
 
 
+def usable_calibration(data: PassData, params: HologramParams, multiplier: int) -> PassCalibration | None:
+    """The pass calibration where ``use_calibration`` and the phases used know its modulus.
+
+    Offsets known mod pi serve doubled phases only (``2 (theta + pi) = 2 theta mod 2 pi``).
+    """
+    cal = data.calibration
+    if not params.use_calibration or cal is None or cal.source == "none" or cal.offset_rad.size == 0:
+        return None
+    return cal if multiplier * cal.modulus_rad > 1.5 * np.pi else None
+
+
 class HologramLocalizer:
     """Per tag, the maximum of the coherent per-(antenna, channel) hologram over a search box.
+
+    Where the core calibrated the pass, the reads of the cells it calibrated are summed coherently
+    across channels instead (``use_calibration``; ``gather_reads``), on doubled phases where the
+    reader has the pi ambiguity (``pi_ambiguity``). Both off: the plain Tagoram-style baseline.
 
     Tags are located independently (reference tags are not located); the core places items from
     their tags, without orientation. See ``likelihood`` for the model and ``shelfscan.localize.search_region`` for what
@@ -58,8 +73,11 @@ class HologramLocalizer:
             if group.epc in by_epc:
                 by_epc[group.epc].append(group)
         multiplier = phase_multiplier(data, params)
+        calibration = usable_calibration(data, params, multiplier)
         for done, epc in enumerate(epcs, start=1):
-            outcome = locate_tag(epc, by_epc[epc], params, data.sweeps, multiplier=multiplier)
+            outcome = locate_tag(
+                epc, by_epc[epc], params, data.sweeps, multiplier=multiplier, calibration=calibration
+            )
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)
             else:

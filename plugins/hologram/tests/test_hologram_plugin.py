@@ -5,13 +5,15 @@ import dataclasses
 import numpy as np
 import pytest
 from pydantic import ValidationError
-from shelfscan.localize.api import NotLocated, PassCalibration, TagEstimate
+from shelfscan.localize.api import NotLocated, PassCalibration, ReadGroup, TagEstimate
+from shelfscan.localize.calibration import known_offsets
+from shelfscan.localize.phase import round_trip_k_rad_m
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import localize_pass_data
 from shelfscan.testing.groups import pass_of, read_group, straight_track
 from shelfscan_hologram.locate import locate_tag
 from shelfscan_hologram.params import HologramParams
-from shelfscan_hologram.plugin import HologramLocalizer, phase_multiplier
+from shelfscan_hologram.plugin import HologramLocalizer, phase_multiplier, usable_calibration
 
 # a small search box keeps the suite fast; tag_time_budget_s is generous so no result depends on timing
 FAST = {"max_range_m": 1.5, "along_margin_m": 0.3, "cross_margin_m": 0.3, "tag_time_budget_s": 1e6}
@@ -206,3 +208,64 @@ def test_auto_doubles_the_phases_where_the_pass_calibration_is_mod_pi():
     off = HologramParams(pi_ambiguity="off")
     assert phase_multiplier(dataclasses.replace(data, calibration=mod_pi), off) == 1
     assert phase_multiplier(data, HologramParams(pi_ambiguity="on")) == 2
+
+
+def _hopping_group(tag, track, port, offsets_rad, channels_hz, dwell, rng):
+    """Reads that dwell ``dwell`` reads on each channel in turn, one visit per channel."""
+    n = track.shape[0]
+    channel = (np.arange(n) // dwell) % channels_hz.size
+    d_m = np.linalg.norm(track - tag, axis=1)
+    phase = np.mod(
+        round_trip_k_rad_m(channels_hz[channel]) * d_m + offsets_rad[channel] + rng.normal(0, 0.05, n),
+        2 * np.pi,
+    )
+    return ReadGroup(
+        epc="H",
+        antenna_port=port,
+        reader_id=None,
+        t_s=np.arange(n) * 0.01,
+        antenna_xyz_m=track,
+        boresight_xyz=np.tile([0.0, 1.0, 0.0], (n, 1)),
+        phase_rad=phase,
+        rssi_dbm=np.full(n, -55.0),
+        frequency_hz=channels_hz[channel],
+        channel_index=channel + 1,
+        doppler_hz=np.full(n, np.nan),
+    )
+
+
+def test_a_calibrated_hopping_pass_is_summed_across_channels():
+    """One short dwell per channel: per-channel groups see 5 reads over 2.5 cm, the calibrated sum the track."""
+    rng = np.random.default_rng(8)
+    channels_hz = 902.75e6 + 0.5e6 * np.arange(48)
+    offsets = {p: rng.uniform(0, 2 * np.pi, channels_hz.size) for p in (1, 2)}
+    tag = np.array([0.63, 0.72, 0.8])
+    groups = [
+        _hopping_group(tag, _track(0.5), 1, offsets[1], channels_hz, 5, rng),
+        _hopping_group(tag, _track(1.2), 2, offsets[2], channels_hz, 5, rng),
+    ]
+    cal = known_offsets(channels_hz, offsets)
+    plain = locate_tag("H", groups, HologramParams(**FAST))
+    calibrated = locate_tag("H", groups, HologramParams(**FAST), calibration=cal)
+    assert isinstance(calibrated, TagEstimate)
+    err_cal = np.linalg.norm(calibrated.position_m - tag)
+    assert err_cal < 0.02
+    assert isinstance(plain, NotLocated) or np.linalg.norm(plain.position_m - tag) > 3 * err_cal
+
+
+def test_the_calibration_is_used_only_where_the_phases_know_its_modulus():
+    data = pass_of([read_group("Q", np.array([0.5, 0.8, 0.9]), _track())])
+    mod_pi = PassCalibration(
+        np.array([""], dtype=object),
+        np.array([1]),
+        np.array([902.75e6]),
+        np.zeros(1),
+        np.zeros(1),
+        source="reference_tags",
+        modulus_rad=np.pi,
+    )
+    with_cal = dataclasses.replace(data, calibration=mod_pi)
+    assert usable_calibration(with_cal, HologramParams(), 2) is mod_pi
+    assert usable_calibration(with_cal, HologramParams(), 1) is None  # offsets mod pi, single phases
+    assert usable_calibration(with_cal, HologramParams(use_calibration=False), 2) is None
+    assert usable_calibration(data, HologramParams(), 2) is None
