@@ -114,6 +114,64 @@ def sweep_up(direction: np.ndarray, boresight: np.ndarray) -> np.ndarray:
     return up / np.linalg.norm(up)
 
 
+def straight_runs(
+    t_kept_s: np.ndarray, xyz_kept_m: np.ndarray, tolerance_m: float
+) -> list[tuple[float, float]]:
+    """Steps 2-3 on the thinned points (in time order): the ``(t0, t1)`` of each straight, monotonic run."""
+    runs: list[tuple[float, float]] = []
+    for i, j in split_straight(xyz_kept_m, tolerance_m):
+        _, direction, _ = fit_line(xyz_kept_m[i : j + 1])
+        along = xyz_kept_m[i : j + 1] @ direction
+        for a, b in split_reversals(along, tolerance_m):
+            if b <= a:  # thinned points are distinct reads in time order: an empty run
+                continue
+            runs.append((float(t_kept_s[i + a]), float(t_kept_s[i + b])))
+    return runs
+
+
+def sweep_of_run(
+    t0: float,
+    t1: float,
+    points_m: np.ndarray,
+    boresights: np.ndarray,
+    *,
+    antenna_port: int,
+    reader_id: str | None,
+    sweep_id: int,
+    min_length_m: float,
+) -> Sweep | None:
+    """Step 4 for one run: the sweep fitted to every raw read in ``[t0, t1]`` (``points_m`` and
+    ``boresights`` in time order), or None when it is shorter than ``min_length_m``."""
+    centroid, d, rms = fit_line(points_m)
+    if (points_m[-1] - points_m[0]) @ d < 0:
+        d = -d
+    s = (points_m - centroid) @ d
+    length = float(s.max() - s.min())
+    if length < min_length_m:
+        return None
+    start = centroid + s.min() * d
+    finite = np.all(np.isfinite(boresights), axis=1)
+    if finite.any():
+        mean_b = boresights[finite].mean(axis=0)
+        mean_b = mean_b / max(np.linalg.norm(mean_b), 1e-12)
+    else:
+        mean_b = np.full(3, np.nan)
+    return Sweep(
+        sweep_id=sweep_id,
+        antenna_port=antenna_port,
+        reader_id=reader_id,
+        t_start_s=float(t0),
+        t_end_s=float(t1),
+        start_m=start,
+        direction=d,
+        length_m=length,
+        up=sweep_up(d, mean_b),
+        boresight=mean_b,
+        kind=sweep_kind(d),
+        rms_offset_m=float(rms),
+    )
+
+
 def find_sweeps(
     t_s: np.ndarray,
     antenna_xyz_m: np.ndarray,
@@ -126,7 +184,10 @@ def find_sweeps(
     tolerance_m: float = 0.03,
     min_length_m: float = 0.10,
 ) -> list[Sweep]:
-    """The straight sweeps of one antenna, from its reads' times and positions (any order)."""
+    """The straight sweeps of one antenna, from its reads' times and positions (any order).
+
+    :mod:`shelfscan.localize.sweep_stream` computes the same from a pass streamed in time order.
+    """
     order = np.argsort(t_s, kind="stable")
     t_s, xyz_m, bore = t_s[order], antenna_xyz_m[order], boresight_xyz[order]
     if t_s.shape[0] < 2:
@@ -135,46 +196,19 @@ def find_sweeps(
     if kept.shape[0] < 2:
         return []
     sweeps: list[Sweep] = []
-    for i, j in split_straight(xyz_m[kept], tolerance_m):
-        _, direction, _ = fit_line(xyz_m[kept[i : j + 1]])
-        along = xyz_m[kept[i : j + 1]] @ direction
-        for a, b in split_reversals(along, tolerance_m):
-            lo, hi = kept[i + a], kept[i + b]
-            if hi <= lo:
-                continue
-            # widen to the raw reads up to the neighbouring thinned points, so no read is lost
-            t0, t1 = t_s[lo], t_s[hi]
-            in_run = (t_s >= t0) & (t_s <= t1)
-            points = xyz_m[in_run]
-            centroid, d, rms = fit_line(points)
-            if (points[-1] - points[0]) @ d < 0:
-                d = -d
-            s = (points - centroid) @ d
-            length = float(s.max() - s.min())
-            if length < min_length_m:
-                continue
-            start = centroid + s.min() * d
-            b_run = bore[in_run]
-            finite = np.all(np.isfinite(b_run), axis=1)
-            if finite.any():
-                mean_b = b_run[finite].mean(axis=0)
-                mean_b = mean_b / max(np.linalg.norm(mean_b), 1e-12)
-            else:
-                mean_b = np.full(3, np.nan)
-            sweeps.append(
-                Sweep(
-                    sweep_id=first_id + len(sweeps),
-                    antenna_port=antenna_port,
-                    reader_id=reader_id,
-                    t_start_s=float(t0),
-                    t_end_s=float(t1),
-                    start_m=start,
-                    direction=d,
-                    length_m=length,
-                    up=sweep_up(d, mean_b),
-                    boresight=mean_b,
-                    kind=sweep_kind(d),
-                    rms_offset_m=float(rms),
-                )
-            )
+    for t0, t1 in straight_runs(t_s[kept], xyz_m[kept], tolerance_m):
+        # widen to the raw reads up to the neighbouring thinned points, so no read is lost
+        in_run = (t_s >= t0) & (t_s <= t1)
+        sweep = sweep_of_run(
+            t0,
+            t1,
+            xyz_m[in_run],
+            bore[in_run],
+            antenna_port=antenna_port,
+            reader_id=reader_id,
+            sweep_id=first_id + len(sweeps),
+            min_length_m=min_length_m,
+        )
+        if sweep is not None:
+            sweeps.append(sweep)
     return sweeps
