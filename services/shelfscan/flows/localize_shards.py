@@ -3,11 +3,13 @@
 A localization is one parent job (kind ``localize``) and one child job per shard (kind
 ``localize_shard``):
 
-1. **plan** (the parent, once): load the pass, calibrate it (stored, as for an unsharded run), find
-   the sweeps of the whole trajectory, and split its tags into shards - one per aisle of the
+1. **plan** (the parent, once): calibrate the pass (stored, as for an unsharded run), find the
+   sweeps of the whole trajectory, and split its tags into shards - one per aisle of the
    layout, and the tags outside any aisle in shards of at most ``localize_shard_tags`` tags (an
    item's tags never split). The calibration and the sweeps go into the parent's ``context``,
-   and the children are queued in the transaction that parks the parent as ``waiting``.
+   and the children are queued in the transaction that parks the parent as ``waiting``. It never
+   holds the pass's reads (:func:`plan_data`): the EPCs come from the blocks' keys, the
+   calibration loads only the tags it uses, the sweeps are streamed.
 2. **shard** (a child, on any worker): load only its tags' reads (and the reference tags'),
    localize them with the shared calibration and sweeps and the pass's slots, and write its
    estimates in the transaction that marks it succeeded: exactly once, whoever ran it before.
@@ -46,14 +48,16 @@ from shelfscan.jobs.models import Job
 from shelfscan.jobs.runs import progress_of
 from shelfscan.jobs.worker import Worker
 from shelfscan.localize.api import PassData
-from shelfscan.localize.calibration import summary
-from shelfscan.localize.prepare import build_pass_data, layout_slots
+from shelfscan.localize.calibration import CalibrationParams, summary
+from shelfscan.localize.pass_scan import pass_index, pass_sweeps, scan_pass, self_calibration_tags
+from shelfscan.localize.prepare import build_pass_data, layout_pass_data, layout_slots
 from shelfscan.localize.registry import PluginRegistry, installed, validate_params
 from shelfscan.localize.runner import AUTO, localize_pass_data, split_params
 from shelfscan.localize.shared_context import decode_context, encode_context
 from shelfscan.observability.progress import board
 from shelfscan.passes.models import Pass
 from shelfscan.passes.reads import load_reads
+from shelfscan.passes.table import empty_table
 from shelfscan.sites.export import layout_dict
 from shelfscan.sites.models import Slot
 
@@ -72,13 +76,14 @@ class Shard:
 
 
 def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int) -> list[Shard]:
-    """Split the pass's tags (reference tags aside) into shards: one per aisle of the layout, in
-    aisle order, then the rest (tags of items without an aisle, tags not in the layout) in shards
-    of at most ``max_tags`` tags, never splitting an item's tags, in EPC order."""
+    """Split the pass's tags (those of ``reads_per_epc``, reference tags aside) into shards: one per
+    aisle of the layout, in aisle order, then the rest (tags of items without an aisle, tags not in
+    the layout) in shards of at most ``max_tags`` tags, never splitting an item's tags, in EPC order."""
     aisle_of_slot = {s.slot_id: s.aisle_id for s in data.slots}
     by_aisle: dict[str, list[str]] = {}
     units: dict[str, list[str]] = {}  # item id (or bare EPC) -> EPCs, for the tags outside any aisle
-    for epc in data.epcs():
+    references = {r.epc for r in data.reference_tags}
+    for epc in sorted(e for e, n in reads_per_epc.items() if n > 0 and e not in references):
         item_id = data.tag_items.get(epc)
         item = data.items.get(item_id) if item_id is not None else None
         aisle = aisle_of_slot.get(item.slot_id) if item is not None and item.slot_id is not None else None
@@ -131,6 +136,36 @@ def _pass_of(session: Session, pass_pk: int | None, job_id: int) -> Pass:
     return stored
 
 
+def plan_data(
+    engine: Engine, pass_pk: int, pass_id: str, robot_id: str | None
+) -> tuple[PassData, dict[str, int]]:
+    """What the plan needs of the whole pass, without ever holding its reads: its layout, sweeps
+    and calibration (calibrated and stored, as an unsharded run does) in a :class:`PassData`
+    without groups, and the reads of each EPC.
+
+    The calibration gets the reads it uses from the whole pass and no other: the reference tags'
+    and the tags self-calibration would pick (:func:`self_calibration_tags`, from one scan that
+    counts each tag's cells); the sweeps are streamed (:func:`pass_sweeps`). Both equal the
+    unsharded run's bit for bit."""
+    with engine.connect() as connection:
+        index = pass_index(connection, pass_pk)
+    with Session(engine) as session:
+        layout = layout_dict(session, epcs=set(index.epc))
+    bare = layout_pass_data(pass_id, layout, index.epc, robot_id=robot_id)
+    references = {r.epc for r in bare.reference_tags}
+    params = CalibrationParams()
+    with engine.connect() as connection:
+        scan = scan_pass(connection, pass_pk, index, references)
+        sweeps = pass_sweeps(connection, pass_pk, index, scan)
+    calibrating = [e for e in index.epc if e in references]
+    calibrating += self_calibration_tags(scan.cells_per_epc, scan.cells, references, params)
+    reads = load_reads(engine, pass_pk, calibrating) if calibrating else empty_table()
+    calibrated = calibrate_stored_pass(
+        engine, pass_pk, build_pass_data(pass_id, reads, layout, sweeps=(), robot_id=robot_id), params
+    )
+    return replace(bare, sweeps=sweeps, calibration=calibrated.calibration), index.reads_per_epc()
+
+
 def plan(
     engine: Engine, parent: queue.ClaimedJob, settings: Settings
 ) -> tuple[list[int] | None, dict[str, Any]]:
@@ -142,15 +177,8 @@ def plan(
     with Session(engine) as session:
         stored = _pass_of(session, parent.pass_pk, parent.id)
         pass_pk, pass_id, robot_id = stored.id, stored.pass_id, stored.robot_id
-    reads = load_reads(engine, pass_pk)
-    with Session(engine) as session:
-        layout = layout_dict(session, epcs=set(reads["epc"].tolist()))
-    data = calibrate_stored_pass(engine, pass_pk, build_pass_data(pass_id, reads, layout, robot_id=robot_id))
-    epcs, counts = np.unique(reads["epc"], return_counts=True)
-    shards = plan_shards(
-        data, dict(zip(epcs.tolist(), counts.tolist(), strict=True)), settings.localize_shard_tags or 1
-    )
-    del reads
+    data, reads_per_epc = plan_data(engine, pass_pk, pass_id, robot_id)
+    shards = plan_shards(data, reads_per_epc, settings.localize_shard_tags or 1)
     context = {
         **encode_context(data.calibration, data.sweeps),
         "slot_aisles": sorted({s.aisle_id for s in data.slots if s.aisle_id is not None}),

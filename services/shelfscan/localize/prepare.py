@@ -7,6 +7,7 @@ whether a pass came from the database, the simulator or a CSV.
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -175,6 +176,38 @@ def _slots_near(slots: tuple[SlotBox, ...], items: Mapping[str, ItemLayout]) -> 
     return tuple(s for s in slots if s.slot_id in own or (s.aisle_id is not None and s.aisle_id in aisles))
 
 
+def layout_pass_data(
+    pass_id: str,
+    layout: Mapping[str, Any] | None,
+    epcs: Iterable[str],
+    *,
+    sweeps: tuple[Sweep, ...] = (),
+    robot_id: str | None = None,
+    calibration: PassCalibration | None = None,
+) -> PassData:
+    """The pass's data without its reads (no ``groups``): the layout of the items that own any of
+    ``epcs`` and the site geometry near them, as :func:`build_pass_data` gives them when ``epcs``
+    are the EPCs it has reads of."""
+    layout = layout or {}
+    references = tuple(
+        ReferenceTag(epc=str(r["epc"]).upper(), position_m=np.asarray(r["position_m"], dtype=float))
+        for r in layout.get("reference_tags", [])
+    )
+    items, tag_items = layout_items(layout, epcs)
+    return PassData(
+        pass_id=pass_id,
+        groups=(),
+        sweeps=sweeps,
+        items=items,
+        tag_items=tag_items,
+        reference_tags=references,
+        slots=_slots_near(layout_slots(layout), items),
+        surfaces=layout_surfaces(layout),
+        calibration=calibration,
+        robot_id=robot_id,
+    )
+
+
 def build_pass_data(
     pass_id: str,
     reads: ReadTable,
@@ -194,26 +227,14 @@ def build_pass_data(
     the layout's reflecting planes.
     """
     layout = layout or {}
-    references = tuple(
-        ReferenceTag(epc=str(r["epc"]).upper(), position_m=np.asarray(r["position_m"], dtype=float))
-        for r in layout.get("reference_tags", [])
-    )
     if sweeps is None:
         sweeps = antenna_sweeps(reads)
     groups = group_reads(reads)
     if epcs is not None:
-        keep = {e.upper() for e in epcs} | {r.epc for r in references}
+        references = {str(r["epc"]).upper() for r in layout.get("reference_tags", [])}
+        keep = {e.upper() for e in epcs} | references
         groups = tuple(g for g in groups if g.epc in keep)
-    items, tag_items = layout_items(layout, {g.epc for g in groups})
-    return PassData(
-        pass_id=pass_id,
-        groups=groups,
-        sweeps=sweeps,
-        items=items,
-        tag_items=tag_items,
-        reference_tags=references,
-        slots=_slots_near(layout_slots(layout), items),
-        surfaces=layout_surfaces(layout),
-        calibration=calibration,
-        robot_id=robot_id,
+    data = layout_pass_data(
+        pass_id, layout, {g.epc for g in groups}, sweeps=sweeps, robot_id=robot_id, calibration=calibration
     )
+    return replace(data, groups=groups)

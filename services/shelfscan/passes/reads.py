@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 from sqlalchemy import Connection, Engine, select
@@ -55,12 +56,14 @@ def _fetch(connection: Connection, pass_pk: int, epc_pks: list[int] | None) -> l
 
 
 def _decode(rows: list[tuple]) -> tuple[dict[str, np.ndarray], list[str]]:
-    """Columns of the fetched block rows (plus ``epc_pk``); ``reader_code`` indexes the returned
-    pass-wide sorted reader list (-1 = unknown)."""
+    """Columns of the fetched block rows (plus ``epc_pk`` and each read's block's
+    ``block_first_seq``); ``reader_code`` indexes the returned sorted reader list of these rows
+    (-1 = unknown)."""
     epc_pk, first_seq, n_reads, reader_lists, data = zip(*rows)
     raw = decode_blocks(data, n_reads, first_seq)
     counts = np.asarray(n_reads, dtype=np.int64)
     raw["epc_pk"] = np.repeat(np.asarray(epc_pk, dtype=np.int64), counts)
+    raw["block_first_seq"] = np.repeat(np.asarray(first_seq, dtype=np.int64), counts)
     named = [(k, json.loads(r)) for k, r in enumerate(reader_lists) if r is not None]
     readers = sorted({name for _, names in named for name in names})
     if named:
@@ -118,6 +121,95 @@ def _pages(
             yield _decode(rows)
             if len(rows) < blocks:
                 return
+    finally:
+        cursor.close()
+
+
+@dataclass(frozen=True)
+class BlockIndex:
+    """A pass's blocks without their data, in primary-key order ``(epc_pk, first_seq)``."""
+
+    epc_pk: np.ndarray
+    first_seq: np.ndarray
+    n_reads: np.ndarray
+
+    def reads_per_epc_pk(self) -> tuple[np.ndarray, np.ndarray]:
+        """The distinct ``epc_pk`` (ascending) and each one's number of reads."""
+        if self.epc_pk.size == 0:
+            return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        starts = np.flatnonzero(np.r_[True, self.epc_pk[1:] != self.epc_pk[:-1]])
+        return self.epc_pk[starts], np.add.reduceat(self.n_reads, starts)
+
+    def windows(self, reads: int) -> list[tuple[int, int | None]]:
+        """``first_seq`` ranges ``[lo, hi)`` (``hi`` None: no bound) of about ``reads`` reads
+        each, in ``first_seq`` order: the pass in about file order, a window at a time."""
+        if self.first_seq.size == 0:
+            return []
+        order = np.argsort(self.first_seq, kind="stable")
+        seqs, before = self.first_seq[order], np.cumsum(self.n_reads[order]) - self.n_reads[order]
+        starts = np.flatnonzero(np.r_[True, np.diff(before // max(1, reads)) > 0])
+        lows = seqs[starts].tolist()
+        return [(lo, hi) for lo, hi in zip(lows, [*lows[1:], None], strict=True)]
+
+    def window_of(self, first_seq: np.ndarray, windows: list[tuple[int, int | None]]) -> np.ndarray:
+        """The window (index into ``windows``) that holds the blocks starting at ``first_seq``."""
+        lows = np.asarray([lo for lo, _ in windows], dtype=np.int64)
+        return np.searchsorted(lows, first_seq, side="right") - 1
+
+
+def block_index(connection: Connection, pass_pk: int, fetch: int = 50_000) -> BlockIndex:
+    """The keys and read counts of pass ``pass_pk``'s blocks, without decoding any (an index range)."""
+    cursor = connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
+    mark = "%s" if connection.dialect.name == "postgresql" else "?"
+    parts: list[np.ndarray] = []
+    try:
+        cursor.execute(
+            f"SELECT epc_pk, first_seq, n_reads FROM read_blocks WHERE pass_pk = {mark} ORDER BY epc_pk, first_seq",
+            (pass_pk,),
+        )
+        while rows := cursor.fetchmany(fetch):
+            parts.append(np.asarray(rows, dtype=np.int64).reshape(-1, 3))
+    finally:
+        cursor.close()
+    keys = np.vstack(parts) if parts else np.zeros((0, 3), dtype=np.int64)
+    return BlockIndex(keys[:, 0].copy(), keys[:, 1].copy(), keys[:, 2].copy())
+
+
+def iter_windows(
+    connection: Connection, pass_pk: int, index: BlockIndex, windows: list[tuple[int, int | None]]
+) -> Iterator[tuple[dict[str, np.ndarray], list[str]]]:
+    """The pass's decoded reads one ``first_seq`` window (:meth:`BlockIndex.windows`) at a time,
+    as :func:`_decode` gives them: each window's blocks fetched by their EPC keys and seq range
+    (index ranges of the primary key), so a window costs its own blocks, not a scan of the pass."""
+    postgres = connection.dialect.name == "postgresql"
+    mark = "%s" if postgres else "?"
+    window = index.window_of(index.first_seq, windows)
+    order = np.argsort(window, kind="stable")
+    bounds = np.searchsorted(window[order], np.arange(len(windows) + 1))
+    cursor = connection.connection.dbapi_connection.cursor()  # type: ignore[union-attr]
+    try:
+        for w, (lo, hi) in enumerate(windows):
+            keys = np.unique(index.epc_pk[order[bounds[w] : bounds[w + 1]]]).tolist()
+            seq = f" AND first_seq >= {mark}" + ("" if hi is None else f" AND first_seq < {mark}")
+            seq_args = (lo,) if hi is None else (lo, hi)
+            rows: list[tuple] = []
+            for start in range(0, len(keys), _BATCH):
+                batch = keys[start : start + _BATCH]
+                if postgres:
+                    cursor.execute(
+                        _SELECT.format(p=mark) + " AND epc_pk = ANY(%s)" + seq, (pass_pk, batch, *seq_args)
+                    )
+                else:
+                    listed = ", ".join([mark] * len(batch))
+                    cursor.execute(
+                        _SELECT.format(p=mark) + f" AND epc_pk IN ({listed})" + seq,
+                        (pass_pk, *batch, *seq_args),
+                    )
+                rows.extend(cursor.fetchall())
+            if rows:
+                yield _decode(rows)
+            else:
+                yield {}, []
     finally:
         cursor.close()
 
