@@ -131,3 +131,21 @@ def test_suspicious_only_when_covered_and_everything_around_was_silent():
         False,
         False,
     ]
+
+
+@settings(max_examples=20, deadline=None)
+@given(seed=st.integers(0, 2**16), parts=st.integers(1, 9))
+def test_the_pose_keys_of_parts_merged_are_the_thinned_poses_of_the_whole(seed, parts):
+    rng = np.random.default_rng(seed)
+    xyz = rng.integers(0, 3, (400, 3)) * g.POSE_GRID_M + 1e-3  # many reads on shared grid points
+    bore = rng.normal(size=(4, 3))[rng.integers(0, 4, 400)]
+    bore[rng.random(400) < 0.2] = np.nan
+    whole = g.thin_poses(xyz, bore)
+    keys = (np.zeros(0, np.int64), np.zeros(0, np.int64))
+    for rows in np.array_split(rng.permutation(400), parts):
+        part = g.pose_keys(xyz[rows], bore[rows])
+        keys = g.merge_keys(np.concatenate([keys[0], part[0]]), np.concatenate([keys[1], part[1]]))
+    merged = g.poses_of_keys(*keys)
+    assert len(whole[0]) < 400
+    np.testing.assert_array_equal(merged[0], whole[0])
+    np.testing.assert_array_equal(merged[1], whole[1])

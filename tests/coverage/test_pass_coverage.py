@@ -13,15 +13,19 @@ from shelfscan.coverage import geometry
 from shelfscan.coverage.service import (
     SiteGeometry,
     decide,
+    decide_from,
     item_states,
+    load_site_geometry,
     pass_coverage,
     store_pass_coverage,
+    streamed_inputs,
 )
 from shelfscan.db.engine import session_scope
 from shelfscan.flows.localize_pass import run_localization
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.inventory.queries import missing_items
 from shelfscan.passes.models import Pass
+from shelfscan.passes.reads import load_reads
 from shelfscan.passes.table import make_table
 from shelfscan.sim import simulate, write_pass
 from shelfscan.sites.service import import_layout
@@ -208,3 +212,20 @@ def test_a_covered_slot_whose_neighbours_and_reference_tags_were_all_unread_is_s
     # a tag of FAR read from afar leaves FAR not covered, with a note
     far = {r["slot_pk"]: r for r in decide(site, _reads(["F1"] * 50, x), Settings())}
     assert not far[3]["covered"] and far[3]["tags_read"] == 1 and "not covered" in far[3]["note"]
+
+
+def test_coverage_from_the_pass_streamed_a_few_blocks_at_a_time_is_that_of_all_its_reads(engine, tmp_path):
+    sim = simulate("aisle", 4, n_bays=3)
+    write_pass(sim, tmp_path)
+    import_layout(engine, tmp_path / "layout.json")
+    ingested = ingest_file(engine, tmp_path / "pass.mcap")
+    settings = Settings()
+    with session_scope(engine) as session:
+        pk = _pk(session, ingested.pass_id)
+        site = load_site_geometry(session)
+        whole = decide(site, load_reads(session, pk), settings)
+        poses, boresights, reads_of = streamed_inputs(session, pk, blocks=7)  # many chunks
+        streamed = decide_from(site, poses, boresights, reads_of, settings)
+        assert sum(reads_of.values()) == ingested.reads_stored
+    assert sum(r["covered"] for r in whole) > 0
+    assert streamed == whole

@@ -30,6 +30,7 @@ from scipy.spatial import cKDTree
 POSE_GRID_M = 0.02
 #: Boresight components are merged onto this step (about 0.6 degrees).
 BORESIGHT_STEP = 0.01
+_HALF = np.int64(1 << 20)  # grid keys are offset by it, so they are never negative
 #: Pairs tested against the opaque planes at once, and targets whose pairs are found at once
 #: (both bound the memory of one step).
 _PAIR_CHUNK = 200_000
@@ -71,7 +72,15 @@ def thin_poses(xyz_m: np.ndarray, boresight: np.ndarray) -> tuple[np.ndarray, np
     """The distinct poses of ``xyz_m`` (n, 3) and ``boresight`` (n, 3, NaN = unknown), merged onto
     a ``POSE_GRID_M`` grid and a ``BORESIGHT_STEP`` step: a pass's 10^5..10^7 reads become the
     places its antennas actually were. Returns the merged grid values, unit boresights (NaN rows
-    where unknown).
+    where unknown), in the order of their keys (:func:`pose_keys`).
+    """
+    return poses_of_keys(*pose_keys(xyz_m, boresight))
+
+
+def pose_keys(xyz_m: np.ndarray, boresight: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct merged poses of :func:`thin_poses` as two integer keys each, sorted by
+    ``(key_xyz, key_bore)``: the union of the keys of parts of a pass's reads (merged with
+    :func:`merge_keys`) is the key set of the whole, so a pass can be thinned a chunk at a time.
 
     Each pose is packed into two integer keys, 21 bits per grid axis (+-21 km) and 8 bits per
     boresight component, and one lexsort finds the distinct ones: two int64 columns per read
@@ -80,26 +89,38 @@ def thin_poses(xyz_m: np.ndarray, boresight: np.ndarray) -> tuple[np.ndarray, np
     xyz = np.asarray(xyz_m, dtype=float).reshape(-1, 3)
     bore = np.asarray(boresight, dtype=float).reshape(-1, 3)
     if xyz.shape[0] == 0:
-        return np.zeros((0, 3)), np.zeros((0, 3))
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
     norm = np.linalg.norm(np.nan_to_num(bore), axis=1)
     known = np.all(np.isfinite(bore), axis=1) & (norm > 1e-9)
     grid = np.round(xyz / POSE_GRID_M).astype(np.int64)
-    half = np.int64(1 << 20)
-    if np.abs(grid).max() >= half:
-        raise ValueError(f"antenna positions beyond +-{half * POSE_GRID_M / 1000:.0f} km of the map origin")
-    shifted = grid + half
+    if np.abs(grid).max() >= _HALF:
+        raise ValueError(f"antenna positions beyond +-{_HALF * POSE_GRID_M / 1000:.0f} km of the map origin")
+    shifted = grid + _HALF
     key_xyz = (shifted[:, 0] << 42) | (shifted[:, 1] << 21) | shifted[:, 2]
     step = np.zeros((xyz.shape[0], 3), dtype=np.int64)
     step[known] = np.round(bore[known] / norm[known, None] / BORESIGHT_STEP).astype(np.int64) + 128
-    # known components lie in 28..228, so an unknown boresight (all 0) is its own key
+    # known components lie in 28..228, so an unknown boresight (all 0) is its own key, 0
     key_bore = (step[:, 0] << 16) | (step[:, 1] << 8) | step[:, 2]
+    return merge_keys(key_xyz, key_bore)
+
+
+def merge_keys(key_xyz: np.ndarray, key_bore: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The distinct ``(key_xyz, key_bore)`` pairs, sorted by ``key_xyz`` then ``key_bore``."""
     order = np.lexsort((key_bore, key_xyz))
     a, b = key_xyz[order], key_bore[order]
-    first = order[np.r_[True, (a[1:] != a[:-1]) | (b[1:] != b[:-1])]]
-    out_xyz = grid[first] * POSE_GRID_M
-    out_bore = np.full((first.size, 3), np.nan)
-    has = known[first]
-    direction = (step[first][has] - 128).astype(float)
+    first = np.r_[True, (a[1:] != a[:-1]) | (b[1:] != b[:-1])] if a.size else np.zeros(0, bool)
+    return a[first], b[first]
+
+
+def poses_of_keys(key_xyz: np.ndarray, key_bore: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The merged positions and unit boresights (NaN rows where unknown) of :func:`pose_keys`' keys."""
+    mask = np.int64((1 << 21) - 1)
+    grid = np.column_stack([(key_xyz >> 42) & mask, (key_xyz >> 21) & mask, key_xyz & mask]) - _HALF
+    out_xyz = grid.reshape(-1, 3) * POSE_GRID_M
+    step = np.column_stack([(key_bore >> 16) & 255, (key_bore >> 8) & 255, key_bore & 255]).reshape(-1, 3)
+    out_bore = np.full((key_bore.size, 3), np.nan)
+    has = key_bore != 0
+    direction = (step[has] - 128).astype(float)
     out_bore[has] = direction / np.linalg.norm(direction, axis=1, keepdims=True)
     return out_xyz, out_bore
 

@@ -23,7 +23,7 @@ from shelfscan.coverage import geometry
 from shelfscan.coverage.models import SlotCoverage
 from shelfscan.errors import InputError, NotFoundError
 from shelfscan.passes.models import Pass
-from shelfscan.passes.reads import load_reads
+from shelfscan.passes.reads import STREAM_BLOCKS, block_index, epc_names, iter_reads
 from shelfscan.passes.table import ReadTable
 from shelfscan.sites.models import Item, ReferenceTag, Site, Slot, Surface, Tag
 
@@ -123,13 +123,49 @@ def load_site_geometry(session: Session, site_pks: list[int] | None = None) -> S
 
 
 def decide(site: SiteGeometry, reads: ReadTable, settings: Settings) -> list[dict[str, Any]]:
-    """One coverage record per slot of ``site`` from a pass's ``reads``: the geometric decision
-    (:func:`geometry.slot_geometry` on the merged antenna poses), the reads of the slot's tags,
-    and the cross-check by its neighbour slots' and reference tags' reads."""
-    n = len(site.slot_id)
+    """One coverage record per slot of ``site`` from a pass's ``reads`` (:func:`decide_from` of
+    their merged antenna poses and their reads per EPC)."""
     xyz = np.column_stack([reads["antenna_x_m"], reads["antenna_y_m"], reads["antenna_z_m"]])
     bore = np.column_stack([reads["boresight_x"], reads["boresight_y"], reads["boresight_z"]])
     poses, boresights = geometry.thin_poses(xyz, bore)
+    # a Counter over the EPC objects: no fixed-width string copy of 10^7 EPCs
+    reads_of = Counter(np.asarray(reads["epc"], dtype=object).tolist())
+    return decide_from(site, poses, boresights, reads_of, settings)
+
+
+def streamed_inputs(
+    session: Session, pass_pk: int, blocks: int = STREAM_BLOCKS
+) -> tuple[np.ndarray, np.ndarray, dict[str, int]]:
+    """What :func:`decide_from` needs of a stored pass, a chunk of its reads at a time: the merged
+    antenna poses (each chunk's keys merged into the pass's) and the reads per EPC (from the
+    blocks' keys). Holds a chunk of reads and the pass's distinct poses, never all its reads."""
+    connection = session.connection()
+    key_xyz, key_bore = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    for raw, _ in iter_reads(connection, pass_pk, blocks=blocks):
+        xyz = np.column_stack([raw["antenna_x_m"], raw["antenna_y_m"], raw["antenna_z_m"]])
+        bore = np.column_stack([raw["boresight_x"], raw["boresight_y"], raw["boresight_z"]])
+        part_xyz, part_bore = geometry.pose_keys(xyz, bore)
+        key_xyz, key_bore = geometry.merge_keys(
+            np.concatenate([key_xyz, part_xyz]), np.concatenate([key_bore, part_bore])
+        )
+    pks, counts = block_index(connection, pass_pk).reads_per_epc_pk()
+    names = epc_names(connection, pks.tolist())
+    poses, boresights = geometry.poses_of_keys(key_xyz, key_bore)
+    return poses, boresights, {names[int(pk)]: int(n) for pk, n in zip(pks, counts, strict=True)}
+
+
+def decide_from(
+    site: SiteGeometry,
+    poses: np.ndarray,
+    boresights: np.ndarray,
+    reads_of: Mapping[str, int],
+    settings: Settings,
+) -> list[dict[str, Any]]:
+    """One coverage record per slot of ``site`` from a pass's merged antenna poses
+    (:func:`geometry.thin_poses`) and its reads per EPC: the geometric decision
+    (:func:`geometry.slot_geometry`), the reads of the slot's tags, and the cross-check by its
+    neighbour slots' and reference tags' reads."""
+    n = len(site.slot_id)
     centre = 0.5 * (site.min_m + site.max_m)
     seen = geometry.slot_geometry(
         poses,
@@ -139,8 +175,6 @@ def decide(site: SiteGeometry, reads: ReadTable, settings: Settings) -> list[dic
         np.radians(settings.coverage_beam_half_width_deg),
         site.occluders,
     )
-    # a Counter over the EPC objects: no fixed-width string copy of 10^7 EPCs
-    reads_of = Counter(np.asarray(reads["epc"], dtype=object).tolist())
     own_tags = np.array([len(e) for e in site.own_epcs], dtype=np.int64)
     own_read = np.array(
         [sum(1 for e in tags if reads_of.get(e, 0)) for tags in site.own_epcs], dtype=np.int64
@@ -202,7 +236,8 @@ def store_pass_coverage(
     session: Session, pass_pk: int, settings: Settings, reads: ReadTable | None = None
 ) -> dict[str, Any]:
     """Decide and store (replacing any before) the coverage of pass ``pass_pk``; ``reads`` are its
-    reads when the caller holds them already. Returns the pass's summary."""
+    reads when the caller holds them already, else they are streamed (:func:`streamed_inputs`).
+    Returns the pass's summary."""
     stored = session.get(Pass, pass_pk)
     if stored is None:
         raise NotFoundError(f"pass with key {pass_pk} does not exist")
@@ -212,9 +247,11 @@ def store_pass_coverage(
                 f"pass {stored.pass_id!r}: its raw reads were pruned on {stored.reads_pruned_at:%Y-%m-%d}; "
                 "its coverage cannot be decided any more"
             )
-        reads = load_reads(session, pass_pk)
     site = load_site_geometry(session, _site_pks(session, stored))
-    rows = decide(site, reads, settings)
+    if reads is None:
+        rows = decide_from(site, *streamed_inputs(session, pass_pk), settings)
+    else:
+        rows = decide(site, reads, settings)
     session.execute(delete(SlotCoverage).where(SlotCoverage.pass_pk == pass_pk))
     if rows:
         session.execute(insert(SlotCoverage), [{"pass_pk": pass_pk, **r} for r in rows])
