@@ -13,7 +13,8 @@ a fresh database, then runs each step in a fresh interpreter under ``/usr/bin/ti
 - **whole pass**: load every read, build the plugin input (``build_pass_data``), as the unsharded
   run does;
 - **plan**: what the ``localize`` parent job does before queueing its shards (``plan_data``:
-  the pass's EPCs from the blocks' keys, the calibration fed only its tags, the sweeps streamed;
+  the pass's EPCs from the blocks' keys, the layout's summary for them, the calibration fed only
+  its tags, the sweeps streamed;
   the shard list; the shared context as JSON);
 - **one shard**: the largest shard's input (its tags and its aisle's reference tags), no plugin;
 - **finish**: the parent's last step (error models, positions, the coverage streamed) on
@@ -58,7 +59,9 @@ import shelfscan.models  # every table, for the ORM's foreign keys
 from shelfscan.db.engine import open_engine
 from shelfscan.passes.models import Pass
 engine = open_engine(sys.argv[1])
-step, arg = sys.argv[2], json.loads(sys.argv[3])
+step = sys.argv[2]
+with open(sys.argv[3]) as f:
+    arg = json.load(f)
 with Session(engine) as s:
     pk, pid = s.execute(select(Pass.id, Pass.pass_id)).one()
 out = {"reads": 0}
@@ -74,9 +77,21 @@ if step == "whole":
 elif step == "plan":
     from shelfscan.flows.localize_shards import plan_data, plan_shards, reference_aisles
     from shelfscan.localize.shared_context import encode_context
-    data, reads_per_epc = plan_data(engine, pk, pid, None)
-    shards = plan_shards(data, reads_per_epc, 2000)
-    context = {**encode_context(data.calibration, data.sweeps), "reference_aisles": reference_aisles(data)}
+    import time
+    from shelfscan.flows import calibrate_pass
+    spent = {"calibrate_s": 0.0}
+    real_calibrate = calibrate_pass.calibrate
+    def timed(*a, **k):
+        started = time.process_time()
+        try:
+            return real_calibrate(*a, **k)
+        finally:
+            spent["calibrate_s"] += time.process_time() - started
+    calibrate_pass.calibrate = timed
+    data = plan_data(engine, pk, pid, None)
+    reads_per_epc = data.reads_per_epc
+    shards = plan_shards(data.site, reads_per_epc, 2000)
+    context = {**encode_context(data.calibration, data.sweeps), "reference_aisles": reference_aisles(data.site)}
     largest = max(shards, key=lambda sh: sh.reads)
     refs = [e for e, a in context["reference_aisles"].items() if a == largest.aisle]
     out = {
@@ -85,6 +100,7 @@ elif step == "plan":
         "sweeps": len(data.sweeps),
         "context_kb": len(json.dumps(context)) / 1024,
         "calibration": data.calibration.source,
+        "calibrate_s": spent["calibrate_s"],
         "largest": {"name": largest.name, "epcs": list(largest.epcs), "refs": refs},
         "shard_epcs": [list(sh.epcs) for sh in shards],
     }
@@ -132,12 +148,15 @@ print(json.dumps(out))
 
 
 def _step(url: str, step: str, arg: object = None) -> tuple[dict, float, float]:
-    done = subprocess.run(
-        ["/usr/bin/time", "-v", sys.executable, "-c", _STEP, url, step, json.dumps(arg)],
-        capture_output=True,
-        text=True,
-        env={**os.environ, "SHELFSCAN_DATABASE_URL": url, "SHELFSCAN_LOG_LEVEL": "WARNING"},
-    )
+    with tempfile.NamedTemporaryFile("w", suffix=".json") as given:  # shard lists outgrow argv
+        json.dump(arg, given)
+        given.flush()
+        done = subprocess.run(
+            ["/usr/bin/time", "-v", sys.executable, "-c", _STEP, url, step, given.name],
+            capture_output=True,
+            text=True,
+            env={**os.environ, "SHELFSCAN_DATABASE_URL": url, "SHELFSCAN_LOG_LEVEL": "WARNING"},
+        )
     if done.returncode != 0:
         raise SystemExit(f"step {step} failed:\n{done.stderr[-3000:]}")
     rss_mb = int(re.search(r"Maximum resident set size \(kbytes\): (\d+)", done.stderr)[1]) / 1024.0
@@ -167,7 +186,10 @@ def measure_size(url: str, overrides: dict[str, object], seed: int) -> list[dict
     rows.append({"size": size, "what": "whole pass (the unsharded run's input)", "rss": rss, "cpu": cpu})
     plan, rss, cpu = _step(url, "plan")
     assert plan["reads"] == reads
-    note = f"{plan['shards']} shards, {plan['sweeps']} sweeps, calibration {plan['calibration']}, context {plan['context_kb']:.0f} kB"
+    note = (
+        f"{plan['shards']} shards, {plan['sweeps']} sweeps, context {plan['context_kb']:.0f} kB; "
+        f"calibration from {plan['calibration']}: {plan['calibrate_s']:.1f} s of the CPU"
+    )
     rows.append({"size": size, "what": f"plan ({note})", "rss": rss, "cpu": cpu, "step": "plan"})
     largest = plan["largest"]
     shard, rss, cpu = _step(url, "shard", {"epcs": largest["epcs"], "refs": largest["refs"]})

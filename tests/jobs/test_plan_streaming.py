@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 from shelfscan.db.engine import session_scope
 from shelfscan.flows import localize_shards
-from shelfscan.flows.localize_shards import plan_data, plan_shards
+from shelfscan.flows.localize_shards import plan_data, plan_shards, reference_aisles
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.localize.calibration import CalibrationParams, calibrate, frequency_key_khz
 from shelfscan.localize.pass_scan import pass_index, pass_sweeps, scan_pass, self_calibration_tags
+from shelfscan.localize.pass_site import PassSite
 from shelfscan.localize.prepare import antenna_sweeps, build_pass_data
 from shelfscan.passes.models import Pass
 from shelfscan.passes.reads import load_reads
@@ -78,7 +79,8 @@ def test_the_plan_loads_only_the_calibrating_tags_and_gets_every_reads_calibrati
         return real(engine_, pk, epcs)
 
     monkeypatch.setattr(localize_shards, "load_reads", spy)
-    data, reads_per_epc = plan_data(engine, pass_pk, pass_id, None)
+    planned = plan_data(engine, pass_pk, pass_id, None)
+    reads_per_epc = planned.reads_per_epc
     # one load, of the reference tags or of the tags self-calibration uses: never the pass
     assert len(loaded) == 1 and loaded[0] is not None
     # self-calibration's step 1 over the whole pass: each tag's distinct (reader, port, kHz) cells
@@ -93,13 +95,25 @@ def test_the_plan_loads_only_the_calibrating_tags_and_gets_every_reads_calibrati
     assert len(picked) == CalibrationParams().self_max_tags
     assert sorted(loaded[0]) == sorted(({e for e in cells if e in refs}) | set(picked))
     assert len(loaded[0]) < len(cells) / 2
-    assert data.groups == ()
     for name in expected.__dataclass_fields__:
-        assert _equal(getattr(data.calibration, name), getattr(expected, name)), name
-    assert _same_sweeps(data.sweeps, whole.sweeps)
+        assert _equal(getattr(planned.calibration, name), getattr(expected, name)), name
+    assert _same_sweeps(planned.sweeps, whole.sweeps)
     epcs, counts = np.unique(everything["epc"], return_counts=True)
     assert reads_per_epc == dict(zip(epcs.tolist(), counts.tolist(), strict=True))
-    assert plan_shards(data, reads_per_epc, 2000) == plan_shards(whole, reads_per_epc, 2000)
+    # the layout's summary is that of the whole layout
+    expected_site = PassSite.of(whole)
+    assert planned.site.tag_items == expected_site.tag_items
+    assert planned.site.item_slots == expected_site.item_slots
+    assert [s.slot_id for s in planned.site.slots] == [s.slot_id for s in expected_site.slots]
+    assert all(
+        _equal(a.min_m, b.min_m) and _equal(a.max_m, b.max_m)
+        for a, b in zip(planned.site.slots, expected_site.slots, strict=True)
+    )
+    assert [(r.epc, r.position_m.tolist()) for r in planned.site.reference_tags] == [
+        (r.epc, r.position_m.tolist()) for r in whole.reference_tags
+    ]
+    assert plan_shards(planned.site, reads_per_epc, 2000) == plan_shards(expected_site, reads_per_epc, 2000)
+    assert reference_aisles(planned.site) == reference_aisles(whole)
 
 
 def test_sweeps_streamed_in_small_windows_are_those_of_every_read(engine, warehouse_files):  # type: ignore[no-untyped-def]

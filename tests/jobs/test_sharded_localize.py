@@ -16,6 +16,7 @@ from shelfscan.inventory.models import ItemPosition
 from shelfscan.jobs import queue, runs
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.worker import Worker
+from shelfscan.localize.pass_site import PassSite
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.sim import simulate, write_pass
 from shelfscan.sites.service import import_layout
@@ -168,7 +169,7 @@ def test_a_pass_without_aisles_is_split_per_n_tags_without_splitting_an_item(war
     layout = {**sim.layout, "slots": [{**s, "aisle_id": None} for s in sim.layout["slots"]]}
     data = build_pass_data("P", sim.reads, layout)
     epcs = data.epcs()
-    shards = plan_shards(data, dict.fromkeys(epcs, 1), max_tags=10)
+    shards = plan_shards(PassSite.of(data), dict.fromkeys(epcs, 1), max_tags=10)
     assert all(s.name.startswith("tags ") for s in shards)
     assert sorted(e for s in shards for e in s.epcs) == epcs  # every tag once
     owner = {e: i for s in shards for e in s.epcs for i in [data.tag_items.get(e)]}

@@ -47,10 +47,11 @@ from shelfscan.jobs.kinds import plain_result
 from shelfscan.jobs.models import Job
 from shelfscan.jobs.runs import progress_of
 from shelfscan.jobs.worker import Worker
-from shelfscan.localize.api import PassData
+from shelfscan.localize.api import PassCalibration, PassData, Sweep
 from shelfscan.localize.calibration import CalibrationParams, summary
 from shelfscan.localize.pass_scan import pass_index, pass_sweeps, scan_pass, self_calibration_tags
-from shelfscan.localize.prepare import build_pass_data, layout_pass_data, layout_slots
+from shelfscan.localize.pass_site import PassSite, item_aisles, pass_site
+from shelfscan.localize.prepare import build_pass_data, layout_slots
 from shelfscan.localize.registry import PluginRegistry, installed, validate_params
 from shelfscan.localize.runner import AUTO, localize_pass_data, split_params
 from shelfscan.localize.shared_context import decode_context, encode_context
@@ -75,18 +76,17 @@ class Shard:
     aisle: str | None = None
 
 
-def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int) -> list[Shard]:
+def plan_shards(site: PassSite, reads_per_epc: Mapping[str, int], max_tags: int) -> list[Shard]:
     """Split the pass's tags (those of ``reads_per_epc``, reference tags aside) into shards: one per
     aisle of the layout, in aisle order, then the rest (tags of items without an aisle, tags not in
     the layout) in shards of at most ``max_tags`` tags, never splitting an item's tags, in EPC order."""
-    aisle_of_slot = {s.slot_id: s.aisle_id for s in data.slots}
+    aisle_of_item = item_aisles(site)
     by_aisle: dict[str, list[str]] = {}
     units: dict[str, list[str]] = {}  # item id (or bare EPC) -> EPCs, for the tags outside any aisle
-    references = {r.epc for r in data.reference_tags}
+    references = {r.epc for r in site.reference_tags}
     for epc in sorted(e for e, n in reads_per_epc.items() if n > 0 and e not in references):
-        item_id = data.tag_items.get(epc)
-        item = data.items.get(item_id) if item_id is not None else None
-        aisle = aisle_of_slot.get(item.slot_id) if item is not None and item.slot_id is not None else None
+        item_id = site.tag_items.get(epc)
+        aisle = aisle_of_item.get(item_id) if item_id is not None else None
         if aisle is not None:
             by_aisle.setdefault(aisle, []).append(epc)
         else:
@@ -106,7 +106,7 @@ def plan_shards(data: PassData, reads_per_epc: Mapping[str, int], max_tags: int)
     return shards
 
 
-def reference_aisles(data: PassData) -> dict[str, str]:
+def reference_aisles(data: PassSite | PassData) -> dict[str, str]:
     """Each reference tag's aisle: that of the slot whose centre is nearest to it (none without slots)."""
     slots = [s for s in data.slots if s.aisle_id is not None]
     if not slots or not data.reference_tags:
@@ -136,12 +136,20 @@ def _pass_of(session: Session, pass_pk: int | None, job_id: int) -> Pass:
     return stored
 
 
-def plan_data(
-    engine: Engine, pass_pk: int, pass_id: str, robot_id: str | None
-) -> tuple[PassData, dict[str, int]]:
-    """What the plan needs of the whole pass, without ever holding its reads: its layout, sweeps
-    and calibration (calibrated and stored, as an unsharded run does) in a :class:`PassData`
-    without groups, and the reads of each EPC.
+@dataclass(frozen=True)
+class PlanInput:
+    """What the plan needs of a whole pass: its site summary, calibration, sweeps and reads per EPC."""
+
+    site: PassSite
+    calibration: PassCalibration | None
+    sweeps: tuple[Sweep, ...]
+    reads_per_epc: dict[str, int]
+
+
+def plan_data(engine: Engine, pass_pk: int, pass_id: str, robot_id: str | None) -> PlanInput:
+    """What the plan needs of the whole pass, without ever holding its reads or its whole layout:
+    the layout's summary for its EPCs (:func:`pass_site`), its sweeps, its calibration
+    (calibrated and stored, as an unsharded run does) and the reads of each EPC.
 
     The calibration gets the reads it uses from the whole pass and no other: the reference tags'
     and the tags self-calibration would pick (:func:`self_calibration_tags`, from one scan that
@@ -150,9 +158,8 @@ def plan_data(
     with engine.connect() as connection:
         index = pass_index(connection, pass_pk)
     with Session(engine) as session:
-        layout = layout_dict(session, epcs=set(index.epc))
-    bare = layout_pass_data(pass_id, layout, index.epc, robot_id=robot_id)
-    references = {r.epc for r in bare.reference_tags}
+        site = pass_site(session, index.epc)
+    references = {r.epc for r in site.reference_tags}
     params = CalibrationParams()
     with engine.connect() as connection:
         scan = scan_pass(connection, pass_pk, index, references)
@@ -160,10 +167,11 @@ def plan_data(
     calibrating = [e for e in index.epc if e in references]
     calibrating += self_calibration_tags(scan.cells_per_epc, scan.cells, references, params)
     reads = load_reads(engine, pass_pk, calibrating) if calibrating else empty_table()
-    calibrated = calibrate_stored_pass(
-        engine, pass_pk, build_pass_data(pass_id, reads, layout, sweeps=(), robot_id=robot_id), params
-    )
-    return replace(bare, sweeps=sweeps, calibration=calibrated.calibration), index.reads_per_epc()
+    # the calibration reads the groups and the reference tags, nothing else of the layout
+    data = build_pass_data(pass_id, reads, site.reference_layout(), sweeps=(), robot_id=robot_id)
+    del reads  # the groups hold sorted copies
+    calibration = calibrate_stored_pass(engine, pass_pk, data, params).calibration
+    return PlanInput(site, calibration, sweeps, index.reads_per_epc())
 
 
 def plan(
@@ -177,13 +185,13 @@ def plan(
     with Session(engine) as session:
         stored = _pass_of(session, parent.pass_pk, parent.id)
         pass_pk, pass_id, robot_id = stored.id, stored.pass_id, stored.robot_id
-    data, reads_per_epc = plan_data(engine, pass_pk, pass_id, robot_id)
-    shards = plan_shards(data, reads_per_epc, settings.localize_shard_tags or 1)
+    data = plan_data(engine, pass_pk, pass_id, robot_id)
+    shards = plan_shards(data.site, data.reads_per_epc, settings.localize_shard_tags or 1)
     context = {
         **encode_context(data.calibration, data.sweeps),
-        "slot_aisles": sorted({s.aisle_id for s in data.slots if s.aisle_id is not None}),
-        "slot_ids": sorted(s.slot_id for s in data.slots if s.aisle_id is None),
-        "reference_aisles": reference_aisles(data),
+        "slot_aisles": sorted({s.aisle_id for s in data.site.slots if s.aisle_id is not None}),
+        "slot_ids": sorted(s.slot_id for s in data.site.slots if s.aisle_id is None),
+        "reference_aisles": reference_aisles(data.site),
     }
     waiting = {
         "pass_id": pass_id,
