@@ -68,10 +68,12 @@ def refresh_positions(
 
     sites = _site_slots(session)
 
-    rows: list[dict[str, Any]] = []
-    derived: list[dict[str, Any]] = []
+    positioned = 0
     now = utcnow()
     for chunk in _chunks(pks):
+        # written a chunk at a time: a night's items' rows would otherwise all be held at once
+        rows: list[dict[str, Any]] = []
+        derived: list[dict[str, Any]] = []
         items = {i.id: i for i in session.scalars(select(Item).where(Item.id.in_(chunk)))}
         estimates: dict[int, list[Any]] = defaultdict(list)
         query = (
@@ -93,11 +95,12 @@ def refresh_positions(
             derived.extend(_derived_probabilities(item, group, site, models))
             rows.append(_position_row(item, group, toward, site, models, settings, now))
         session.execute(delete(ItemPosition).where(ItemPosition.item_pk.in_(chunk)))
-    for start in range(0, len(derived), _CHUNK):
-        session.execute(update(ItemEstimate), derived[start : start + _CHUNK])
-    for start in range(0, len(rows), _CHUNK):
-        session.execute(insert(ItemPosition), rows[start : start + _CHUNK])
-    return len(rows)
+        for start in range(0, len(derived), _CHUNK):
+            session.execute(update(ItemEstimate), derived[start : start + _CHUNK])
+        if rows:
+            session.execute(insert(ItemPosition), rows)
+        positioned += len(rows)
+    return positioned
 
 
 @dataclass(frozen=True)
