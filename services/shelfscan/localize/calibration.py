@@ -36,7 +36,7 @@ calibration is the prior of the next pass (:func:`combine_with_prior`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, replace
 from typing import Literal
 
@@ -867,6 +867,17 @@ def _best(
     return local[best]
 
 
+def choose_self_calibration_tags(
+    cells_per_epc: Mapping[str, int], n_cells: int, params: CalibrationParams
+) -> list[str]:
+    """Step 1 of :func:`self_calibration`: at most ``self_max_tags`` of the tags that read the most
+    distinct cells, each at least ``self_min_cells`` (or all ``n_cells`` the pass has, when it has
+    fewer: a fixed-frequency pass), ties by EPC."""
+    enough = min(params.self_min_cells, n_cells)
+    ranked = sorted(cells_per_epc, key=lambda e: (-cells_per_epc[e], e))
+    return [e for e in ranked if cells_per_epc[e] >= enough][: params.self_max_tags]
+
+
 def self_calibration(data: PassData, params: CalibrationParams | None = None) -> PassCalibration:
     """Offsets from the pass's own well-read tags: a bundle adjustment of (2) with a gauge per antenna.
 
@@ -896,11 +907,9 @@ def self_calibration(data: PassData, params: CalibrationParams | None = None) ->
         cells_per_tag.setdefault(g.epc, set()).update(
             (g.reader_id or "", g.antenna_port, int(k)) for k in keys
         )
-    ranked = sorted(cells_per_tag, key=lambda e: (-len(cells_per_tag[e]), e))
-    # a pass on fewer carriers than self_min_cells (fixed frequency) asks for all of them
-    n_cells = len(set().union(*cells_per_tag.values()))
-    enough = min(params.self_min_cells, n_cells)
-    chosen = [e for e in ranked if len(cells_per_tag[e]) >= enough][: params.self_max_tags]
+    chosen = choose_self_calibration_tags(
+        {e: len(c) for e, c in cells_per_tag.items()}, len(set().union(*cells_per_tag.values())), params
+    )
     if len(chosen) < 2:
         return _empty()
     reads = flatten_groups([g for g in candidates if g.epc in set(chosen)], params.knee_dbm)

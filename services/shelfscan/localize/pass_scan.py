@@ -24,7 +24,7 @@ import numpy as np
 from sqlalchemy import Connection
 
 from shelfscan.localize.api import Sweep
-from shelfscan.localize.calibration import CalibrationParams, frequency_key_khz
+from shelfscan.localize.calibration import CalibrationParams, choose_self_calibration_tags, frequency_key_khz
 from shelfscan.localize.sweep_stream import Antenna, ReadWindow, stream_sweeps
 from shelfscan.passes.reads import BlockIndex, block_index, epc_names, iter_reads, iter_windows
 
@@ -156,9 +156,7 @@ def self_calibration_tags(
     returns given every read of the pass: it picks the same tags among them (their counts and
     order are the same, and each has at least the cells it asks for) and reads no other tag."""
     candidates = {e: n for e, n in cells_per_epc.items() if e not in reference_epcs and n > 0}
-    enough = min(params.self_min_cells, cells)
-    ranked = sorted(candidates, key=lambda e: (-candidates[e], e))
-    return [e for e in ranked if candidates[e] >= enough][: params.self_max_tags]
+    return choose_self_calibration_tags(candidates, cells, params)
 
 
 def read_windows(
