@@ -17,7 +17,9 @@ import numpy as np
 from sqlalchemy import or_, select
 from sqlalchemy.orm import Session
 
-from shelfscan.localize.api import PassData, ReferenceTag, SlotBox
+from shelfscan.localize.api import PassData, ReferenceTag, SlotBox, Surface
+from shelfscan.localize.prepare import layout_surfaces
+from shelfscan.sites.export import surface_records
 from shelfscan.sites.models import Item, Slot, Tag
 from shelfscan.sites.models import ReferenceTag as ReferenceRow
 
@@ -28,13 +30,15 @@ _BATCH = 5_000
 @dataclass(frozen=True)
 class PassSite:
     """For a pass's EPCs: each one's item (every tag of an item that owns one of them), each such
-    item's assigned slot id (None: none), the slots near those items (sorted by slot id) and every
-    reference tag of the layout (by EPC)."""
+    item's assigned slot id (None: none), the slots near those items (sorted by slot id), every
+    reference tag of the layout (by EPC) and the layout's reflecting surfaces (the calibration
+    models the reference tags' image paths through them)."""
 
     tag_items: Mapping[str, str]
     item_slots: Mapping[str, str | None]
     slots: tuple[SlotBox, ...]
     reference_tags: tuple[ReferenceTag, ...]
+    surfaces: tuple[Surface, ...] = ()
 
     @classmethod
     def of(cls, data: PassData) -> PassSite:
@@ -44,10 +48,12 @@ class PassSite:
             item_slots={i: item.slot_id for i, item in data.items.items()},
             slots=data.slots,
             reference_tags=data.reference_tags,
+            surfaces=data.surfaces,
         )
 
     def reference_layout(self) -> dict[str, list[dict[str, object]]]:
-        """The layout's ``reference_tags`` in formats.md section 3 form (all a calibration reads of it)."""
+        """The layout's ``reference_tags`` in formats.md section 3 form (with :attr:`surfaces`, all a
+        calibration reads of the layout)."""
         return {
             "reference_tags": [
                 {"epc": r.epc, "position_m": r.position_m.tolist()} for r in self.reference_tags
@@ -92,6 +98,7 @@ def pass_site(session: Session, epcs: Iterable[str]) -> PassSite:
                 )
             )
         ),
+        surfaces=layout_surfaces({"surfaces": surface_records(session)}),
     )
 
 

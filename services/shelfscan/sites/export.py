@@ -74,7 +74,7 @@ def layout_dict(session: Session, *, epcs: Iterable[str] | None = None) -> dict[
             for i in items
         ],
         "reference_tags": _reference_tags(session),
-        "surfaces": _surfaces(session),
+        "surfaces": surface_records(session),
     }
 
 
@@ -85,7 +85,8 @@ def _reference_tags(session: Session) -> list[dict[str, Any]]:
     ]
 
 
-def _surfaces(session: Session) -> list[dict[str, Any]]:
+def surface_records(session: Session) -> list[dict[str, Any]]:
+    """The site's reflecting surfaces in layout.json form (formats.md section 3, ``surfaces``)."""
     out = []
     for s in session.scalars(select(Surface).order_by(Surface.surface_id)):
         surface: dict[str, Any] = {
