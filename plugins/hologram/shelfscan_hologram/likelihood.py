@@ -5,7 +5,8 @@ A read ``i`` of a tag at ``p`` through an antenna at ``a_i`` on carrier ``f_i`` 
     phi_i = (4*pi*f_i*|p - a_i|/c + theta_g) mod 2*pi                                  (H1)
 
 where ``theta_g`` is an unknown offset (reader, antenna cable and tag) that is the same for all
-reads of one *group* ``g``: one reader antenna on one channel. Back-rotating each read by the
+reads of one *group* ``g``: one reader antenna on one channel (or, with the reader's offsets
+removed by the pass calibration, one antenna over a stretch of track: ``locate.gather_reads``). Back-rotating each read by the
 phase the candidate point predicts and summing coherently within the group cancels ``theta_g``:
 
     L_g(p) = | sum_{i in g} exp(j*(phi_i - 4*pi*f_i*|p - a_i|/c)) | / n_g             (H2)
