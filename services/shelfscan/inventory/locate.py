@@ -14,7 +14,6 @@ from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-from psycopg.rows import dict_row
 from sqlalchemy import ARRAY, ColumnElement, Connection, Select, String, any_, bindparam, func, select
 from sqlalchemy.orm import InstrumentedAttribute, Session, aliased
 
@@ -286,6 +285,8 @@ def _rows_by_item_id(session: Session | Connection, keys: set[str]) -> dict[str,
     if isinstance(session, Connection) and session.dialect.name == "postgresql":
         if not _by_item_ids_sql:
             _by_item_ids_sql.append(str(BY_ITEM_IDS.compile(dialect=session.dialect)))
+        from psycopg.rows import dict_row  # only here: SQLite's commands need not load the driver
+
         driver = session.connection.driver_connection
         with driver.cursor(row_factory=dict_row) as cursor:  # type: ignore[union-attr]
             cursor.execute(_by_item_ids_sql[0], {"keys": sorted(keys)})
