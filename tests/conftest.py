@@ -35,6 +35,32 @@ def pytest_addoption(parser: pytest.Parser) -> None:
         choices=["sqlite", "postgresql"],
         help="database the suite runs against",
     )
+    parser.addoption(
+        "--every-test",
+        action="store_true",
+        help="on --backend postgresql, also run the tests that take no database fixture (they run"
+        " in the SQLite pass; see pytest_collection_modifyitems)",
+    )
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """The PostgreSQL pass runs only the tests that can tell the two backends apart.
+
+    A test reaches the pass's database only through a fixture built on ``backend`` (``db_url``,
+    ``engine``, ``shelfscan``, the API's ``server``, ``empty_db_url``...). A test that requests
+    none of them cannot see which backend the pass is for: it runs exactly as it does in the
+    SQLite pass, so it runs there only and is deselected here (pytest counts it as deselected).
+    Such tests may still use a database of their own (a SQLite file in ``tmp_path``, or both
+    backends side by side): they do so the same way in either pass. ``--every-test`` runs
+    them here too.
+    """
+    if config.getoption("--backend") != "postgresql" or config.getoption("--every-test"):
+        return
+    keep = [item for item in items if "backend" in getattr(item, "fixturenames", ())]
+    if len(keep) < len(items):
+        kept = set(map(id, keep))
+        config.hook.pytest_deselected(items=[item for item in items if id(item) not in kept])
+        items[:] = keep
 
 
 @pytest.fixture(scope="session")
