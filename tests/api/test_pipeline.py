@@ -12,14 +12,19 @@ from api_server import make_tokens, start_server, stop_server
 from shelfscan.db.engine import create, session_scope
 from sqlalchemy import func, select
 
+#: the demo's aisle cut from 10 bays to 4 (48 items, 3 of them misplaced): the test checks the
+#: pipeline's plumbing, which the bay count does not change, and localizes it twice on each backend;
+#: the accuracy on the full aisle is the benchmarks' (docs/benchmarks.md)
+SIZES: dict[str, dict[str, int]] = {"aisle": {"n_bays": 4}}
+
 
 @pytest.fixture(params=["mrl-3d", "aisle"])
 def simulated(request, tmp_path_factory: pytest.TempPathFactory) -> Path:  # type: ignore[no-untyped-def]
-    """A simulated pass: ``mrl-3d`` (one shelf) and ``aisle`` (the demo's realistic aisle)."""
+    """A simulated pass: ``mrl-3d`` (one shelf) and ``aisle`` (the demo's realistic aisle, shorter)."""
     from shelfscan.sim import simulate, write_pass
 
     out = tmp_path_factory.mktemp(request.param)
-    write_pass(simulate(request.param, 1), out)
+    write_pass(simulate(request.param, 1, **SIZES.get(request.param, {})), out)
     return out
 
 
