@@ -15,6 +15,7 @@ import subprocess
 import sys
 import uuid
 from collections.abc import Iterator
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import pytest
@@ -98,22 +99,68 @@ def _template(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
     admin.dispose()
 
 
+class _PgDatabases:
+    """The PostgreSQL test databases of one pytest process, copied from the template.
+
+    Creating a copy takes 0.1-0.5 s and dropping one about a second, mostly waiting on the disk
+    (each test on PostgreSQL makes and drops one): one thread of its own drops each test's
+    database after the test and has the next test's copy made meanwhile, so the next test's work
+    overlaps that wait. A drop that fails fails the session at its end.
+    """
+
+    def __init__(self, template: str) -> None:
+        self.template = template
+        self.admin = _pg_admin()
+        self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pg-databases")
+        self.drops: list[Future[None]] = []
+        self.spare: Future[str] | None = None
+
+    def _create(self) -> str:
+        name = f"shelfscan_t_{uuid.uuid4().hex[:12]}"
+        with self.admin.connect() as conn:
+            conn.execute(text(f'CREATE DATABASE "{name}" TEMPLATE "{self.template}"'))
+        return name
+
+    def _drop(self, name: str) -> None:
+        with self.admin.connect() as conn:
+            conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+
+    def new(self) -> str:
+        name = self.spare.result() if self.spare else self._create()
+        self.spare = self.pool.submit(self._create)
+        return name
+
+    def drop(self, name: str) -> None:
+        self.drops.append(self.pool.submit(self._drop, name))
+
+    def close(self) -> None:
+        if self.spare:
+            self.drop(self.spare.result())
+        self.pool.shutdown(wait=True)
+        self.admin.dispose()
+        for done in self.drops:
+            done.result()
+
+
+@pytest.fixture(scope="session")
+def _pg_databases(_template: str) -> Iterator[_PgDatabases]:
+    databases = _PgDatabases(_template)
+    yield databases
+    databases.close()
+
+
 @pytest.fixture
-def db_url(backend: str, _template: str, tmp_path: Path) -> Iterator[str]:
+def db_url(backend: str, _template: str, tmp_path: Path, request: pytest.FixtureRequest) -> Iterator[str]:
     """URL of a new database at migration head, dropped after the test."""
     if backend == "sqlite":
         path = tmp_path / "shelfscan.db"
         shutil.copyfile(_template, path)
         yield f"sqlite:///{path}"
         return
-    name = f"shelfscan_t_{uuid.uuid4().hex[:12]}"
-    admin = _pg_admin()
-    with admin.connect() as conn:
-        conn.execute(text(f'CREATE DATABASE "{name}" TEMPLATE "{_template}"'))
+    databases: _PgDatabases = request.getfixturevalue("_pg_databases")
+    name = databases.new()
     yield _pg_url(name)
-    with admin.connect() as conn:
-        conn.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
-    admin.dispose()
+    databases.drop(name)
 
 
 @pytest.fixture
