@@ -52,8 +52,15 @@ XDIST ?= -n auto --dist loadfile
 test-sqlite:
 	$(BIN)/python -m pytest --backend sqlite $(XDIST) --durations=15
 
-# The pure numeric suites (plugins, simulator) touch no database: they run once, in the SQLite pass;
-# so do the console's browser tests (they drive one demo server, which runs on SQLite).
+# What runs once, in the SQLite pass only:
+# - every test that takes no fixture built on `backend` (db_url, engine, shelfscan, the API's
+#   server...): it cannot see which database the pass is for, so on PostgreSQL it would only run
+#   again exactly as on SQLite (parsing, formats, planning maths, the localizers, CLI argument
+#   errors, tests with a SQLite file of their own). tests/conftest.py deselects them in the
+#   PostgreSQL pass (pytest counts them as deselected; `--every-test` keeps them);
+# - the pure numeric suites (plugins, simulator), which are not even collected there, and the
+#   console's browser tests (they drive one demo server, which runs on SQLite).
+# Every test that talks to the pass's database runs on both.
 PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin tests/console
 
 test-postgres:
