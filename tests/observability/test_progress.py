@@ -162,8 +162,10 @@ def test_simulate_ingest_localize_show_a_bar_on_a_terminal_and_lines_otherwise(
         assert stored.search(ANSI.sub("", err_ingest))
         assert re.search(r"localize SIM-mrl-2d-3: (\d+)/\1", ANSI.sub("", err_loc))
     else:
-        assert err == ""  # a small preset says nothing off a terminal, as before
-        assert "\x1b" not in err_ingest + err_loc
+        # off a terminal a small preset prints at most its own plain periodic lines (none when it
+        # takes under the interval, some on a loaded machine), never a bar
+        assert all(line.startswith("simulate mrl-2d: ") for line in err.splitlines()), err
+        assert "\x1b" not in err + err_ingest + err_loc
         assert [line for line in err_ingest.splitlines() if not stored.fullmatch(line)] == []
         # periodic lines while it runs (how many depends on the machine's speed), the count last:
         # reads done of the pass's, their rate, shards done of the total and the time left
