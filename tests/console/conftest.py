@@ -53,15 +53,13 @@ def demo(backend: str, _template: str, tmp_path_factory: pytest.TempPathFactory)
     db = work / "shelfscan.db"
     shutil.copyfile(_template, db)
     db_url = f"sqlite:///{db}"
-    # a short aisle (4 bays) read by a fixed-frequency reader: on one hopping pass this short the
-    # service, honestly, calls no item misplaced with confidence, and the pages must show one
+    # a short aisle (4 bays, hopping): the pages must show an item flagged misplaced and some that
+    # need a look, and this pass gives both (one of its three misplaced items is flagged)
     done = run_shelfscan(
         "demo",
         "--no-serve",
         "--set",
         "n_bays=4",
-        "--set",
-        "frequency_plan=fixed",
         "--workdir",
         str(work / "files"),
         db_url=db_url,

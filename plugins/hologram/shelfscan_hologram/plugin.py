@@ -26,12 +26,16 @@ def phase_multiplier(data: PassData, params: HologramParams) -> int:
 
 
 def usable_calibration(data: PassData, params: HologramParams, multiplier: int) -> PassCalibration | None:
-    """The pass calibration where ``use_calibration`` and the phases used know its modulus.
+    """The pass calibration where ``use_calibration``, the reader hops and the phases know its modulus.
 
-    Offsets known mod pi serve doubled phases only (``2 (theta + pi) = 2 theta mod 2 pi``).
+    Offsets known mod pi serve doubled phases only (``2 (theta + pi) = 2 theta mod 2 pi``). On one
+    carrier the offsets are all gauge and a channel's group already spans the whole pass, so the
+    calibration has nothing to add there.
     """
     cal = data.calibration
     if not params.use_calibration or cal is None or cal.source == "none" or cal.offset_rad.size == 0:
+        return None
+    if np.unique(np.rint(cal.frequency_hz / 1e3)).size < 2:
         return None
     return cal if multiplier * cal.modulus_rad > 1.5 * np.pi else None
 
