@@ -256,11 +256,11 @@ def test_a_calibrated_hopping_pass_is_summed_across_channels():
 def test_the_calibration_is_used_only_where_the_phases_know_its_modulus():
     data = pass_of([read_group("Q", np.array([0.5, 0.8, 0.9]), _track())])
     mod_pi = PassCalibration(
-        np.array([""], dtype=object),
-        np.array([1]),
-        np.array([902.75e6]),
-        np.zeros(1),
-        np.zeros(1),
+        np.array(["", ""], dtype=object),
+        np.array([1, 1]),
+        np.array([902.75e6, 903.25e6]),
+        np.zeros(2),
+        np.zeros(2),
         source="reference_tags",
         modulus_rad=np.pi,
     )
@@ -269,3 +269,5 @@ def test_the_calibration_is_used_only_where_the_phases_know_its_modulus():
     assert usable_calibration(with_cal, HologramParams(), 1) is None  # offsets mod pi, single phases
     assert usable_calibration(with_cal, HologramParams(use_calibration=False), 2) is None
     assert usable_calibration(data, HologramParams(), 2) is None
+    one_carrier = dataclasses.replace(mod_pi, frequency_hz=np.full(2, 902.75e6))  # all gauge
+    assert usable_calibration(dataclasses.replace(data, calibration=one_carrier), HologramParams(), 2) is None
