@@ -25,6 +25,7 @@ Usage::
 ``--drop surfaces|reference_tags`` removes that field from the layout before import (ablation);
 ``--set KEY=VALUE`` passes simulator overrides; ``--write`` stores the table in docs/accuracy.md
 (block ``misplacement-<preset>-<label>``). Progress goes to stderr, the table to stdout.
+``--keep DIR`` keeps each pass's simulation and database (a rerun replaces them).
 ``--save-raw FILE`` stores every read item's confidence and truth as JSON (under ``build/``, not
 committed) for ``accuracy_plots.py --reliability FILE``; ``--plots`` draws the reliability
 diagram at the end of the run (into docs/img/accuracy/).
@@ -147,6 +148,7 @@ def one_seed(
             layout.pop(key, None)
         layout_path = sim_dir / "layout-ablation.json"
         layout_path.write_text(json.dumps(layout))
+    (work / f"{preset}-{seed}.db").unlink(missing_ok=True)
     db = f"sqlite:///{work / f'{preset}-{seed}.db'}"
     run(["layout", "import", str(layout_path)], db)
     ingested = json.loads(run(["ingest", str(sim_dir / "pass.mcap")], db))
@@ -262,19 +264,28 @@ def main(argv: list[str] | None = None) -> None:
         metavar="DIR",
         help="draw the reliability diagram as PNG (default folder docs/img/accuracy)",
     )
+    parser.add_argument(
+        "--keep",
+        type=Path,
+        default=None,
+        metavar="DIR",
+        help="keep each pass's simulation and SQLite database in DIR (for a closer look afterwards)",
+    )
     args = parser.parse_args(argv)
     args.argv = sys.argv[1:] if argv is None else argv
     seeds = parse_seeds(args.seeds)
     uncertain_cmd = has_command("report", "uncertain")
     pooled = Pooled()
     with tempfile.TemporaryDirectory(prefix="shelfscan-bench-") as tmp:
+        work = Path(tmp) if args.keep is None else args.keep
+        work.mkdir(parents=True, exist_ok=True)
         for i, seed in enumerate(seeds):
             print(
                 f"bench_misplacement: {args.preset} seed {seed} ({i + 1}/{len(seeds)})",
                 file=sys.stderr,
                 flush=True,
             )
-            one_seed(args.preset, seed, Path(tmp), args, pooled, uncertain_cmd)
+            one_seed(args.preset, seed, work, args, pooled, uncertain_cmd)
     body = table(pooled, args, seeds)
     print(body)
     label = args.label or f"{seeds[0]}-{seeds[-1]}"

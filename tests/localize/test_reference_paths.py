@@ -85,17 +85,20 @@ def _errors(sim, params: CalibrationParams) -> np.ndarray:
     return np.concatenate(errors)
 
 
-PLAIN = CalibrationParams(model_surfaces=(), solve_drift=False)
+# each test isolates one part of the fit; smoothing over frequency, which helps both, stays off
+PLAIN = CalibrationParams(model_surfaces=(), solve_drift=False, smooth_over_frequency=False)
+SURFACES = CalibrationParams(solve_drift=False, smooth_over_frequency=False)
 
 
 def test_modelling_the_shelf_back_cuts_the_reference_calibration_error():
     sim = simulate("aisle", 1, noiseless=True)  # multipath on, no noise, no track error
-    plain, modelled = _errors(sim, PLAIN), _errors(sim, CalibrationParams(solve_drift=False))
+    plain, modelled = _errors(sim, PLAIN), _errors(sim, SURFACES)
     assert np.median(modelled) < 0.15
     assert np.median(modelled) < 0.5 * np.median(plain)
 
 
 def test_solving_the_track_drift_cuts_the_reference_calibration_tail():
     sim = simulate("aisle", 1, noiseless=True, odometry_error=True)
-    fixed, solved = _errors(sim, CalibrationParams(solve_drift=False)), _errors(sim, CalibrationParams())
+    fixed = _errors(sim, SURFACES)
+    solved = _errors(sim, CalibrationParams(smooth_over_frequency=False))
     assert np.percentile(solved, 90) < 0.6 * np.percentile(fixed, 90)
