@@ -7,9 +7,22 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from shelfscan.localize.api import NotLocated, PassCalibration, Quality, ReadGroup, Sweep, TagEstimate
+from shelfscan.localize.api import (
+    NotLocated,
+    PassCalibration,
+    Quality,
+    ReadGroup,
+    Surface,
+    Sweep,
+    TagEstimate,
+)
 from shelfscan.localize.phase import channel_keys, coherence_groups, group_starts
-from shelfscan.localize.search_region import SearchRegion, antenna_aperture, search_region
+from shelfscan.localize.search_region import (
+    SearchRegion,
+    antenna_aperture,
+    clip_behind_planes,
+    search_region,
+)
 from shelfscan.localize.uncertainty import sigma_of
 
 from .likelihood import aggregate_reads, hologram_likelihood
@@ -140,13 +153,16 @@ def locate_tag(
     clock: Callable[[], float] = time.monotonic,
     multiplier: int = 1,
     calibration: PassCalibration | None = None,
+    shelf_backs: Sequence[Surface] = (),
 ) -> TagEstimate | NotLocated:
     """Locate one tag by a coarse-to-fine search of the hologram likelihood (``likelihood`` H3).
 
     ``sweeps`` (the pass's straight runs, from the core) speed up the coarse level of a 3D search
     (``segments``); without them each antenna's reads count as one run if they lie on a line.
     ``multiplier`` 2 sums doubled phases, for a reader with the pi ambiguity (``plugin``);
-    ``calibration`` makes the calibrated reads coherent across channels (``gather_reads``).
+    ``calibration`` makes the calibrated reads coherent across channels (``gather_reads``);
+    the depth search stops at the nearest of ``shelf_backs`` it looks through
+    (``search_region.clip_behind_planes``).
     """
     started = clock()
     reads = gather_reads(groups, multiplier, calibration, params.calibrated_block_s)
@@ -181,6 +197,8 @@ def locate_tag(
         along_margin_m=params.along_margin_m,
         cross_margin_m=params.cross_margin_m,
     )
+    if shelf_backs:
+        region = clip_behind_planes(region, shelf_backs, margin_m=params.back_margin_m)
     coarse_step_m = params.coarse_step_3d_m if dims == 3 else params.coarse_step_m
     # the peak is narrowest along the track, far wider across it (depth resolution is poor)
     grid_step_m = np.full(dims, coarse_step_m * params.cross_step_factor)

@@ -55,6 +55,16 @@ class HologramParams(BaseModel):
         ge=0,
         description="3D: search this far beyond the antennas' span on the second in-plane axis (height)",
     )
+    behind_shelf_backs: bool = Field(
+        False,
+        description="also search behind the layout's shelf backs; off: the depth search stops at the "
+        "back panel a tag's shelf has (plus back_margin_m), where a peak is the tag's mirror image",
+    )
+    back_margin_m: float = Field(
+        0.05,
+        ge=0,
+        description="how far behind a shelf back the search still looks (the survey's and the track's error)",
+    )
     min_aperture_m: float = Field(
         0.1, gt=0, description="the antenna must move at least this far while reading a tag to locate it"
     )

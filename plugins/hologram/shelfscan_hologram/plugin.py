@@ -78,9 +78,16 @@ class HologramLocalizer:
                 by_epc[group.epc].append(group)
         multiplier = phase_multiplier(data, params)
         calibration = usable_calibration(data, params, multiplier)
+        backs = () if params.behind_shelf_backs else tuple(s for s in data.surfaces if s.kind == "shelf_back")
         for done, epc in enumerate(epcs, start=1):
             outcome = locate_tag(
-                epc, by_epc[epc], params, data.sweeps, multiplier=multiplier, calibration=calibration
+                epc,
+                by_epc[epc],
+                params,
+                data.sweeps,
+                multiplier=multiplier,
+                calibration=calibration,
+                shelf_backs=backs,
             )
             if isinstance(outcome, NotLocated):
                 result.not_located.append(outcome)

@@ -271,3 +271,29 @@ def test_the_calibration_is_used_only_where_the_phases_know_its_modulus():
     assert usable_calibration(data, HologramParams(), 2) is None
     one_carrier = dataclasses.replace(mod_pi, frequency_hz=np.full(2, 902.75e6))  # all gauge
     assert usable_calibration(dataclasses.replace(data, calibration=one_carrier), HologramParams(), 2) is None
+
+
+def _shelf_back(y_m):
+    from shelfscan.localize.api import Surface
+
+    nan3 = np.full(3, np.nan)
+    return Surface(
+        "back", "shelf_back", np.array([0.0, y_m, 0.0]), np.array([0.0, -1.0, 0.0]), nan3, nan3, -0.9
+    )
+
+
+@pytest.mark.parametrize("behind", [False, True])
+def test_the_search_stops_at_the_layouts_shelf_back_unless_told_otherwise(behind):
+    """Reads that put the tag 1.2 m deep, behind a back panel at 1.0 m (what the tag's mirror
+    image in the panel looks like): no tag stands there, so by default the answer stays in front."""
+    tag = np.array([0.5, 1.2, 0.9])
+    data = dataclasses.replace(pass_of([read_group("T1", tag, _track())]), surfaces=(_shelf_back(1.0),))
+    params = HologramParams(**FAST, behind_shelf_backs=behind, back_margin_m=0.05)
+    [est] = HologramLocalizer().localize(data, params).tags
+    if behind:
+        assert abs(est.position_m[1] - 1.2) < 0.003
+    else:
+        # the coarse grid covers its box, so its last row may lie up to one depth step beyond it
+        depth_step_m = params.coarse_step_m * params.cross_step_factor
+        assert est.position_m[1] <= 1.05 + depth_step_m + 1e-9
+        assert est.position_m[1] < 1.15

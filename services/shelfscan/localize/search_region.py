@@ -16,10 +16,12 @@ same box for the same reads.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
+from shelfscan.localize.api import Surface
 from shelfscan.localize.sweeps import sweep_up
 
 MAP_UP = np.array([0.0, 0.0, 1.0])
@@ -170,4 +172,53 @@ def search_region(
         upper[-1] = lower[-1] + (max_range_m - min_range_m)
     return SearchRegion(
         origin_m=ap.mean_m, axes=axes, lower_m=lower, upper_m=upper, unresolved_axis=unresolved
+    )
+
+
+def clip_behind_planes(
+    region: SearchRegion,
+    surfaces: Sequence[Surface],
+    *,
+    margin_m: float,
+    max_tilt_deg: float = 30.0,
+) -> SearchRegion:
+    """``region`` with its far depth bound pulled in to the nearest of ``surfaces`` it looks
+    through: no tag stands behind its shelf's metal back panel (the antenna reads nothing
+    through it), so a peak there is an image of the tag, not the tag.
+
+    A plane counts when it faces the search (its normal, toward the aisle, within
+    ``max_tilt_deg`` of minus the depth axis), its extent (where given) spans the region's centre
+    along the plane, and it lies beyond the region's near depth bound. With depth axis ``d`` and
+    origin ``o``, the plane through ``q`` with normal ``n`` is reached at depth
+    ``t = ((q - o) . n) / (d . n)``; the far bound becomes ``min(upper, t + margin_m)``.
+    """
+    d = region.axes[-1]
+    centre = region.to_map(0.5 * (region.lower_m + region.upper_m))[0]
+    upper = float(region.upper_m[-1])
+    cos_min = float(np.cos(np.radians(max_tilt_deg)))
+    for s in surfaces:
+        n = np.asarray(s.normal_xyz, dtype=np.float64)
+        facing = float(-(d @ n))
+        if facing < cos_min:
+            continue
+        t = float(((np.asarray(s.point_m, dtype=np.float64) - region.origin_m) @ n) / (d @ n))
+        if t <= region.lower_m[-1]:
+            continue
+        on_plane = centre - ((centre - s.point_m) @ n) * n
+        lo, hi = np.asarray(s.min_m, dtype=np.float64), np.asarray(s.max_m, dtype=np.float64)
+        inside = np.where(np.isfinite(lo), on_plane >= lo - margin_m, True) & np.where(
+            np.isfinite(hi), on_plane <= hi + margin_m, True
+        )
+        if np.all(inside):
+            upper = min(upper, t + margin_m)
+    if upper >= region.upper_m[-1]:
+        return region
+    new_upper = region.upper_m.copy()
+    new_upper[-1] = upper
+    return SearchRegion(
+        origin_m=region.origin_m,
+        axes=region.axes,
+        lower_m=region.lower_m,
+        upper_m=new_upper,
+        unresolved_axis=region.unresolved_axis,
     )
