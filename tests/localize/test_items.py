@@ -63,3 +63,38 @@ def test_items_from_tags_splits_placed_and_not_located_in_order():
     placed, missing = items_from_tags([third, second, first], located)
     assert [p.item_id for p in placed] == ["C", "A"]
     assert [(m.key, m.kind) for m in missing] == [("B", "item")]
+
+
+def _shelved(offsets: list[tuple[float, float, float]]) -> ItemLayout:
+    return ItemLayout("BOX", None, "A01-B01-L1", None, _item(offsets).tags)
+
+
+@pytest.mark.parametrize("yaw_deg", [0.0, 90.0, 217.0])
+def test_an_item_on_a_shelf_stands_on_its_base_so_its_height_is_known_whatever_its_yaw(yaw_deg):
+    a = np.deg2rad(yaw_deg)
+    r = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    offset = (0.1, -0.12, 0.14)
+    centre = np.array([3.0, 1.0, 0.8])
+    est = item_from_tags(_shelved([offset]), {"E0": _tag(0, centre + r @ np.array(offset), sigma=0.0)})
+    np.testing.assert_allclose(est.position_m[2], centre[2], atol=1e-12)
+    lean = np.radians(10.0)
+    flat = np.hypot(0.1, 0.12)
+    across = flat + 0.14 * np.sin(lean)
+    assert np.linalg.norm(est.position_m[:2] - centre[:2]) <= across + 1e-12
+    np.testing.assert_allclose(est.sigma_m[:2], across)
+    # the height's sigma is the lean's allowance only: far below the unknown-rotation bound
+    np.testing.assert_allclose(est.sigma_m[2], flat * np.sin(lean) + 0.14 * (1 - np.cos(lean)))
+    assert est.sigma_m[2] < 0.2 * np.linalg.norm(offset)
+    loose = item_from_tags(_item([offset]), {"E0": _tag(0, centre + r @ np.array(offset), sigma=0.0)})
+    np.testing.assert_allclose(loose.sigma_m, np.linalg.norm(offset))
+    np.testing.assert_allclose(loose.position_m[2], centre[2] + 0.14)
+
+
+def test_a_leaning_shelved_item_stays_within_its_sigma():
+    tilt = np.radians(10.0)
+    lean = np.array([[1, 0, 0], [0, np.cos(tilt), -np.sin(tilt)], [0, np.sin(tilt), np.cos(tilt)]])
+    offset = np.array([0.0, -0.2, 0.1])
+    centre = np.array([1.0, 1.0, 1.0])
+    est = item_from_tags(_shelved([tuple(offset)]), {"E0": _tag(0, centre + lean @ offset, sigma=0.0)})
+    assert np.abs(est.position_m[2] - centre[2]) <= est.sigma_m[2] + 1e-12
+    assert np.linalg.norm(est.position_m[:2] - centre[:2]) <= est.sigma_m[0] + 1e-12
