@@ -53,13 +53,12 @@ def demo(backend: str, _template: str, tmp_path_factory: pytest.TempPathFactory)
     db = work / "shelfscan.db"
     shutil.copyfile(_template, db)
     db_url = f"sqlite:///{db}"
-    # a short aisle (4 bays, hopping): the pages must show an item flagged misplaced and some that
-    # need a look, and this pass gives both (one of its three misplaced items is flagged)
+    # the demo's own aisle: the pages must show an item flagged misplaced and some that need a
+    # look, and this pass gives both (two of its three misplaced items are flagged); a shorter
+    # aisle flags none, its 50 items telling its error model too little
     done = run_shelfscan(
         "demo",
         "--no-serve",
-        "--set",
-        "n_bays=4",
         "--workdir",
         str(work / "files"),
         db_url=db_url,
