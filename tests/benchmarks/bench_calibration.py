@@ -144,20 +144,23 @@ def run_sim(presets: list[str], seeds: dict[str, list[int]], rows: Rows) -> None
                 refs = sim.layout.get("reference_tags", [])
                 if refs:
                     data = build_pass_data(sim.pass_id, reads, sim.layout)
+                    # the shipped fit, then each part taken away; the ablations are not smoothed
+                    # over frequency, so that each row differs from the next by one part
+                    plain = {"smooth_over_frequency": False}
                     for variant, params in (
                         ("reference_tags", CalibrationParams()),
+                        ("reference_tags, not smoothed over frequency", CalibrationParams(**plain)),
                         (
                             "reference_tags, direct path only (no planes, no drift)",
-                            CalibrationParams(model_surfaces=(), solve_drift=False),
+                            CalibrationParams(model_surfaces=(), solve_drift=False, **plain),
                         ),
-                        ("reference_tags, shelf back but no drift", CalibrationParams(solve_drift=False)),
+                        (
+                            "reference_tags, shelf back but no drift",
+                            CalibrationParams(solve_drift=False, **plain),
+                        ),
                         (
                             "reference_tags, floor and opposite rack modelled too",
-                            CalibrationParams(model_surfaces=("shelf_back", "floor", "other")),
-                        ),
-                        (
-                            "reference_tags, smoothed over frequency",
-                            CalibrationParams(smooth_over_frequency=True),
+                            CalibrationParams(model_surfaces=("shelf_back", "floor", "other"), **plain),
                         ),
                     ):
                         t = time.perf_counter()
@@ -181,7 +184,7 @@ def run_sim(presets: list[str], seeds: dict[str, list[int]], rows: Rows) -> None
                         layout["reference_tags"][0]["position_m"][axis] += move_m
                         moved = build_pass_data(sim.pass_id, reads, layout)
                         t = time.perf_counter()
-                        cal = reference_calibration(moved)
+                        cal = reference_calibration(moved, CalibrationParams(smooth_over_frequency=False))
                         flagged = cal.outlier_reference_epcs == (
                             str(layout["reference_tags"][0]["epc"]).upper(),
                         )

@@ -5,7 +5,7 @@ import dataclasses
 import numpy as np
 import pytest
 from pydantic import ValidationError
-from shelfscan.localize.api import NotLocated, PassCalibration, ReadGroup, TagEstimate
+from shelfscan.localize.api import NotLocated, PassCalibration, ReadGroup, Surface, TagEstimate
 from shelfscan.localize.calibration import known_offsets
 from shelfscan.localize.phase import round_trip_k_rad_m
 from shelfscan.localize.registry import PluginRegistry
@@ -274,8 +274,6 @@ def test_the_calibration_is_used_only_where_the_phases_know_its_modulus():
 
 
 def _shelf_back(y_m):
-    from shelfscan.localize.api import Surface
-
     nan3 = np.full(3, np.nan)
     return Surface(
         "back", "shelf_back", np.array([0.0, y_m, 0.0]), np.array([0.0, -1.0, 0.0]), nan3, nan3, -0.9

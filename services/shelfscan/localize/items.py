@@ -14,9 +14,12 @@ the vertical only (ours; the layout's ``dims_m`` and ``offset_m`` give the item'
 ``z`` up). Then the height offset is known, ``c_z = mean(p_z) - mean(o_z)``, and the bound
 ``|mean(o_xy)|`` applies across only; a lean of up to :data:`LEAN_RAD` (``l``) widens it to
 ``|o_xy| + |o_z| sin l`` across and ``|o_xy| sin l + |o_z| (1 - cos l)`` in height, which are
-added to the sigmas (``o = mean(o_t)``). Without the
-assumption a 15 cm offset put 15 cm of sigma on every axis, height included, where levels are
-45 cm apart (docs/accuracy.md, "Items stand on their base").
+added to the sigmas (``o = mean(o_t)``). Without the assumption a 15 cm offset put 15 cm of
+sigma on every axis, height included, where levels are 45 cm apart (docs/accuracy.md, "Items
+stand on their base"). Items without a slot keep the bound on every axis. An item that lies on
+another face (a box on its side) is then placed with a wrong height and too small a sigma;
+3dloc, where it locates a box, measures its orientation instead, and the layout has no field yet
+to say an item may lie on any face.
 """
 
 from __future__ import annotations
