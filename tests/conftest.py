@@ -18,6 +18,13 @@ from collections.abc import Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
+# One BLAS thread per process: the suite already runs a pytest-xdist worker per core (and the CLI
+# and servers it starts), and OpenBLAS's default of a thread per core on top of that made the
+# numeric tests 2-3 times slower on a 2-core machine. Set before anything imports numpy; the
+# subprocesses the tests start inherit it.
+for _blas_threads in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_blas_threads, "1")
+
 import pytest
 from shelfscan.db.engine import create
 from shelfscan.db.migrate import upgrade

@@ -1,18 +1,20 @@
-"""The shipped localization plugins are installed, load, join ``auto`` by declaration and pass the conformance suite."""
+"""The shipped localization plugins are installed, load, join ``auto`` by declaration and are the
+classes their own suites hold to the conformance suite."""
+
+import importlib
 
 import pytest
-from shelfscan.localize.conformance import check_localizer
 from shelfscan.localize.registry import installed
 
 SHIPPED = ("mrl", "hologram", "3dloc")
-CHECKS = [
-    "contract",
-    "noiseless recovery",
-    "translation invariance",
-    "read order invariance",
-    "input untouched",
-    "degenerate input",
-]
+#: the class each plugin's own tests run ``check_localizer`` on, on its default conformance scene
+#: (plugins/mrl/tests/test_mrl_plugin.py, plugins/hologram/tests/test_hologram_conformance.py,
+#: plugins/threedloc/tests/test_threedloc_plugin.py)
+CHECKED = {
+    "mrl": ("shelfscan_mrl.plugin", "MrlLocalizer"),
+    "hologram": ("shelfscan_hologram.plugin", "HologramLocalizer"),
+    "3dloc": ("shelfscan_threedloc.plugin", "ThreeDLocLocalizer"),
+}
 
 
 def test_the_shipped_plugins_are_installed_and_load():
@@ -30,5 +32,8 @@ def test_the_shipped_plugins_declare_the_auto_chain():
 
 
 @pytest.mark.parametrize("name", SHIPPED)
-def test_conformance(name):
-    assert check_localizer(installed().get(name).cls) == CHECKS
+def test_the_installed_plugin_is_the_class_its_suite_checks(name):
+    # Running the conformance suite here too ran it twice on each plugin; what this file adds is
+    # that the class the entry point loads is the one that passed it there.
+    module, attr = CHECKED[name]
+    assert installed().get(name).cls is getattr(importlib.import_module(module), attr)

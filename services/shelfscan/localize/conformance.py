@@ -149,10 +149,25 @@ def check_reordering(plugin_cls: type, scene: Scene, baseline: LocalizationResul
         assert np.allclose(before[epc], after[epc], atol=1e-6), f"reordering the reads moved tag {epc}"
 
 
-def check_input_untouched(plugin_cls: type, data: PassData) -> None:
-    copies = [(g.phase_rad.copy(), g.t_s.copy(), g.antenna_xyz_m.copy()) for g in data.groups]
-    _run(plugin_cls, data)
-    for g, (phase, t, xyz) in zip(data.groups, copies, strict=True):
+def _snapshot(data: PassData) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    return [(g.phase_rad.copy(), g.t_s.copy(), g.antenna_xyz_m.copy()) for g in data.groups]
+
+
+def check_input_untouched(
+    plugin_cls: type,
+    data: PassData,
+    before: list[tuple[np.ndarray, np.ndarray, np.ndarray]] | None = None,
+) -> None:
+    """The reads of ``data`` are as they were before the plugin saw them.
+
+    ``before`` is a ``_snapshot`` of ``data`` taken before earlier checks ran the plugin on it
+    (``check_localizer`` passes the one from before its contract and noiseless checks, so that
+    no extra localization is needed); without it the plugin is run on ``data`` here.
+    """
+    if before is None:
+        before = _snapshot(data)
+        _run(plugin_cls, data)
+    for g, (phase, t, xyz) in zip(data.groups, before, strict=True):
         assert (
             np.array_equal(g.phase_rad, phase)
             and np.array_equal(g.t_s, t)
@@ -210,6 +225,10 @@ def check_localizer(
     passed = []
     clean = make_scene(scene)
     data = build_pass_data("conformance", clean.reads, clean.layout)
+    # the contract's ``accepts`` and the noiseless run get ``data`` itself: whether they changed it
+    # is checked below against this copy, not by localizing once more only for that (a quarter
+    # of the suite's time for a slow plugin)
+    untouched = _snapshot(data)
     check_contract(plugin_cls, data)
     passed.append("contract")
     baseline = check_noiseless_recovery(plugin_cls, clean, data, tolerance_m)
@@ -218,7 +237,7 @@ def check_localizer(
     passed.append("translation invariance")
     check_reordering(plugin_cls, clean, baseline)
     passed.append("read order invariance")
-    check_input_untouched(plugin_cls, data)
+    check_input_untouched(plugin_cls, data, untouched)
     passed.append("input untouched")
     check_degenerate(plugin_cls, clean)
     passed.append("degenerate input")
