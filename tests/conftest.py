@@ -36,6 +36,16 @@ SHARED = REPO.parent / "shared"
 PG_URL = os.environ.get("SHELFSCAN_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres")
 
 
+def pg_scratch_name(kind: str) -> str:
+    """A new database name for the suite: ``<pass database>_<kind>_<random>``, so that the
+    databases one pass makes are named after the one ``SHELFSCAN_TEST_PG_URL`` names (``make
+    test``'s ``PG_TEST_DB``) and two suites sharing a server can tell theirs apart; ``shelfscan_...``
+    when it names the server's default ``postgres``."""
+    database = make_url(PG_URL).database
+    prefix = database if database and database != "postgres" else "shelfscan"
+    return f"{prefix}_{kind}_{uuid.uuid4().hex[:12]}"
+
+
 def pytest_addoption(parser: pytest.Parser) -> None:
     parser.addoption(
         "--backend",
@@ -93,7 +103,7 @@ def _template(backend: str, tmp_path_factory: pytest.TempPathFactory) -> Iterato
         engine.dispose()
         yield str(path)
         return
-    name = f"shelfscan_tpl_{os.getpid()}_{uuid.uuid4().hex[:6]}"
+    name = pg_scratch_name(f"tpl_{os.getpid()}")
     admin = _pg_admin()
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
@@ -123,7 +133,7 @@ class _PgDatabases:
         self.spare: Future[str] | None = None
 
     def _create(self) -> str:
-        name = f"shelfscan_t_{uuid.uuid4().hex[:12]}"
+        name = pg_scratch_name("t")
         with self.admin.connect() as conn:
             conn.execute(text(f'CREATE DATABASE "{name}" TEMPLATE "{self.template}"'))
         return name

@@ -6,13 +6,14 @@ from __future__ import annotations
 import os
 import shutil
 import sys
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from sqlalchemy import create_engine, text
 from sqlalchemy.engine import make_url
+
+from tests.conftest import pg_scratch_name
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # api_seed and api_server, imported by the test modules
@@ -30,7 +31,7 @@ def api_db_url(backend: str, _template: str, tmp_path_factory: pytest.TempPathFa
         shutil.copyfile(_template, path)
         yield f"sqlite:///{path}"
         return
-    name = f"shelfscan_api_{uuid.uuid4().hex[:12]}"
+    name = pg_scratch_name("api")
     admin = create_engine(PG_URL, isolation_level="AUTOCOMMIT")
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}" TEMPLATE "{_template}"'))

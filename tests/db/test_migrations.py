@@ -1,5 +1,4 @@
 import os
-import uuid
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -8,10 +7,12 @@ from alembic import command
 from alembic.autogenerate import compare_metadata
 from alembic.runtime.migration import MigrationContext
 from shelfscan.db.engine import create
-from shelfscan.db.migrate import alembic_config, current_revision, head_revision, upgrade
+from shelfscan.db.migrate import alembic_config, current_revision, declared_head, head_revision, upgrade
 from shelfscan.models import Base
 from sqlalchemy import Engine, create_engine, inspect, text
 from sqlalchemy.engine import make_url
+
+from tests.conftest import pg_scratch_name
 
 
 def test_fresh_database_is_at_head(engine):
@@ -56,7 +57,7 @@ def empty_engine(backend: str, tmp_path: Path) -> Iterator[Engine]:
         "SHELFSCAN_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres"
     )
     admin = create_engine(admin_url, isolation_level="AUTOCOMMIT")
-    name = f"shelfscan_mig_{uuid.uuid4().hex[:12]}"
+    name = pg_scratch_name("mig")
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))
     eng = create(make_url(admin_url).set(database=name).render_as_string(hide_password=False))
@@ -134,3 +135,31 @@ def test_error_models_upgrade_keeps_estimates_and_reads_them_as_the_plugins_word
     assert "pass_error_models" not in inspect(empty_engine).get_table_names()
     with empty_engine.connect() as c:
         assert c.execute(text("SELECT count(*) FROM item_estimates")).scalar_one() == 1
+
+
+def test_the_head_read_from_the_revision_files_is_alembics():
+    # head_revision reads the files' declarations so that a command's start does not import alembic
+    from alembic.script import ScriptDirectory
+
+    assert head_revision() == ScriptDirectory.from_config(alembic_config()).get_current_head()
+
+
+def test_the_current_revision_read_from_the_table_is_alembics(engine, empty_engine):
+    for eng in (engine, empty_engine):
+        with eng.connect() as connection:
+            assert current_revision(eng) == MigrationContext.configure(connection).get_current_revision()
+
+
+def test_a_history_that_is_not_one_chain_is_left_to_alembic(tmp_path):
+    def revision(name: str, down: str) -> None:
+        (tmp_path / f"{name}.py").write_text(f'revision: str = "{name}"\ndown_revision = {down}\n')
+
+    revision("a", "None")
+    revision("b", '"a"')
+    assert declared_head(tmp_path) == "b"
+    revision("c", '"a"')  # a second head
+    assert declared_head(tmp_path) is None
+    revision("d", '("b", "c")')  # merged
+    assert declared_head(tmp_path) == "d"
+    (tmp_path / "e.py").write_text('revision = "e"\ndown_revision = compute()\n')
+    assert declared_head(tmp_path) is None

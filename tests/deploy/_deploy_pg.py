@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 import os
-import uuid
 
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
+
+from tests.conftest import pg_scratch_name
 
 #: The same server the suite's fixtures use (tests/conftest.py).
 PG_URL = os.environ.get("SHELFSCAN_TEST_PG_URL", "postgresql+psycopg://postgres@127.0.0.1:5432/postgres")
@@ -20,8 +21,8 @@ def pg_url(name: str) -> str:
     return make_url(PG_URL).set(database=name).render_as_string(hide_password=False)
 
 
-def new_pg_database(prefix: str) -> str:
-    name = f"{prefix}_{uuid.uuid4().hex[:10]}"
+def new_pg_database(kind: str) -> str:
+    name = pg_scratch_name(kind)
     admin = pg_admin()
     with admin.connect() as conn:
         conn.execute(text(f'CREATE DATABASE "{name}"'))

@@ -22,7 +22,7 @@ def empty_db_url(backend: str, tmp_path: Path) -> Iterator[str]:
     if backend == "sqlite":
         yield f"sqlite:///{tmp_path / 'empty.db'}"
         return
-    name = new_pg_database("shelfscan_empty")
+    name = new_pg_database("empty")
     yield pg_url(name)
     drop_pg_database(name)
 

@@ -28,7 +28,7 @@ def restore_target(backend):
     for tool in ("pg_dump", "pg_restore"):
         if shutil.which(tool) is None:
             pytest.skip(f"{tool} is not installed")
-    name = new_pg_database("shelfscan_restore")
+    name = new_pg_database("restore")
     yield name
     drop_pg_database(name)
 

@@ -67,7 +67,7 @@ def _wait_until(what: str, check, timeout_s: float, procs: list[subprocess.Popen
 def deployment(backend, tmp_path):
     if backend != "postgresql":
         pytest.skip("the deployment smoke test runs against PostgreSQL: --backend postgresql")
-    name = new_pg_database("shelfscan_smoke")
+    name = new_pg_database("smoke")
     migrations = tmp_path / "opt" / "migrations"
     shutil.copytree(REPO / "migrations", migrations, ignore=shutil.ignore_patterns("__pycache__"))
     work = tmp_path / "var"

@@ -44,7 +44,7 @@ N_READS = 1_000_000
 N_TAGS = 2_000
 NIGHT_AISLES = int(os.environ.get("SHELFSCAN_BENCH_NIGHT_AISLES", "12"))
 WAREHOUSE_AISLES = 123  # the preset's n_aisles (docs/simulator.md)
-PG_PREFIX = os.environ.get("SHELFSCAN_BENCH_PG_PREFIX", "shelfscan_storage")
+PG_PREFIX = os.environ.get("SHELFSCAN_BENCH_PG_PREFIX", "storage")
 COMMAND = ".venv/bin/python -m pytest tests/deploy/test_storage_bench.py -m slow -s"
 
 

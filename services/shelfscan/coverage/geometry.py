@@ -23,7 +23,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+# scipy.spatial (cKDTree) is imported in the functions that use it: it takes about 0.5 s, and CLI
+# commands that never build a tree import this module too.
 
 #: Antenna positions are merged onto this grid before testing (m): the robot moves about 1 mm
 #: between reads, and 2 cm changes no slot's range or angle by more than 1.3 degrees at 0.9 m.
@@ -230,6 +232,8 @@ def slot_geometry(
     if s_count == 0 or poses.shape[0] == 0:
         return SlotGeometry(count > 0, count, best_range, best_angle)
     occluders = occluders or Occluders.none()
+    from scipy.spatial import cKDTree
+
     pose_tree = cKDTree(poses)
     for first in range(0, s_count, _TARGET_CHUNK):
         chunk = targets[first : first + _TARGET_CHUNK]
@@ -276,6 +280,8 @@ def neighbour_pairs(min_m: np.ndarray, max_m: np.ndarray, distance_m: float) -> 
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     centre = 0.5 * (lo + hi)
     reach = distance_m + np.linalg.norm(hi - lo, axis=1).max()
+    from scipy.spatial import cKDTree
+
     candidates = cKDTree(centre).query_pairs(reach, output_type="ndarray")
     i, j = candidates[:, 0], candidates[:, 1]
     close = box_gaps_m(lo[i], hi[i], lo[j], hi[j]) <= distance_m
@@ -293,6 +299,8 @@ def points_near_boxes(
         return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
     centre = 0.5 * (lo + hi)
     reach = distance_m + 0.5 * np.linalg.norm(hi - lo, axis=1).max()
+    from scipy.spatial import cKDTree
+
     near = cKDTree(centre).sparse_distance_matrix(cKDTree(pts), reach, output_type="ndarray")
     box, point = near["i"].astype(np.int64), near["j"].astype(np.int64)
     close = box_gaps_m(lo[box], hi[box], pts[point], pts[point]) <= distance_m

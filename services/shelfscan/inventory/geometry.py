@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
+
+# scipy.spatial (cKDTree) is imported in the functions that use it: it takes about 0.5 s, and CLI
+# commands that never build a tree import this module too.
 
 
 def containing_box(position_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray) -> int | None:
@@ -29,6 +31,8 @@ class BoxIndex:
     def __init__(self, box_min_m: np.ndarray, box_max_m: np.ndarray) -> None:
         self.min_m = np.asarray(box_min_m, dtype=float).reshape(-1, 3)
         self.max_m = np.asarray(box_max_m, dtype=float).reshape(-1, 3)
+        from scipy.spatial import cKDTree
+
         self.tree = cKDTree(0.5 * (self.min_m + self.max_m))
         half = 0.5 * np.linalg.norm(self.max_m - self.min_m, axis=1)
         #: the largest half-diagonal: a box reaches this far from its centre
