@@ -8,6 +8,8 @@ PLUGINS := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml plugin
 PROJECT_FILES := pyproject.toml $(wildcard plugins/*/pyproject.toml)
 PG_ADMIN_URL ?= postgresql+psycopg://postgres@127.0.0.1:5432/postgres
 PG_TEST_DB ?= shelfscan_ci
+# the suite names the databases it makes after this one (tests/conftest.py, pg_scratch_name)
+PG_TEST_URL = postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)
 
 .PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks chromium
 
@@ -45,9 +47,12 @@ lint:
 	$(BIN)/lint-imports
 
 # Both passes spread their test files over the machine's cores (pytest-xdist): a file's tests stay on
-# one worker, so its module fixtures (a demo server, a simulated pass) are built once. The slowest
-# tests are listed at the end of each pass, to see where the time goes.
-XDIST ?= -n auto --dist loadfile
+# one worker, so its module fixtures (a demo server, a simulated pass) are built once. Files are
+# handed out in collection order (--no-loadscope-reorder; xdist's default puts the files with the
+# most tests first), and tests/conftest.py puts the longest files first (LONGEST_FILES), so that
+# no long file starts last and keeps one core busy alone at the end. The slowest tests are listed
+# at the end of each pass, to see where the time goes.
+XDIST ?= -n auto --dist loadfile --no-loadscope-reorder
 
 test-sqlite:
 	$(BIN)/python -m pytest --backend sqlite $(XDIST) --durations=15
@@ -64,7 +69,7 @@ test-sqlite:
 PURE_SUITES := plugins/mrl plugins/hologram plugins/threedloc plugins/shelfml tests/sim tests/example_plugin tests/console
 
 test-postgres:
-	SHELFSCAN_TEST_PG_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB) $(BIN)/python -m pytest --backend postgresql $(XDIST) --durations=15 $(foreach d,$(PURE_SUITES),--ignore=$(d))
+	SHELFSCAN_TEST_PG_URL=$(PG_TEST_URL) $(BIN)/python -m pytest --backend postgresql $(XDIST) --durations=15 $(foreach d,$(PURE_SUITES),--ignore=$(d))
 
 # An empty database of each kind upgraded to head, then `alembic check`: the models and the
 # migrations must agree exactly.
@@ -77,8 +82,11 @@ migrations-check:
 	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)_migrations $(BIN)/alembic -c alembic.ini upgrade head
 	SHELFSCAN_DATABASE_URL=postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)_migrations $(BIN)/alembic -c alembic.ini check
 
+# Under `make test`, deploy/check leaves out tests/deploy/test_deploy_files.py (--files-tested):
+# test-sqlite has just run it (PyYAML is in the test extra). `make deploy-check` alone runs it.
+test: DEPLOY_CHECK_FLAGS := --files-tested
 deploy-check:
-	@if [ -x deploy/check ]; then deploy/check; else echo "deploy/check missing" >&2; exit 1; fi
+	@if [ -x deploy/check ]; then SHELFSCAN_TEST_PG_URL=$(PG_TEST_URL) deploy/check $(DEPLOY_CHECK_FLAGS); else echo "deploy/check missing" >&2; exit 1; fi
 
 # Benchmarks stay out of `make test`; each writes its table into docs/ (see docs/benchmarks.md).
 benchmarks: setup

@@ -71,14 +71,53 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     Such tests may still use a database of their own (a SQLite file in ``tmp_path``, or both
     backends side by side): they do so the same way in either pass. ``--every-test`` runs
     them here too.
+
+    In either pass the longest files then go first (:data:`LONGEST_FILES`).
     """
-    if config.getoption("--backend") != "postgresql" or config.getoption("--every-test"):
-        return
-    keep = [item for item in items if "backend" in getattr(item, "fixturenames", ())]
-    if len(keep) < len(items):
-        kept = set(map(id, keep))
-        config.hook.pytest_deselected(items=[item for item in items if id(item) not in kept])
-        items[:] = keep
+    if config.getoption("--backend") == "postgresql" and not config.getoption("--every-test"):
+        keep = [item for item in items if "backend" in getattr(item, "fixturenames", ())]
+        if len(keep) < len(items):
+            kept = set(map(id, keep))
+            config.hook.pytest_deselected(items=[item for item in items if id(item) not in kept])
+            items[:] = keep
+    _longest_files_first(items)
+
+
+#: The test files that take longest (``--durations``, both passes), longest first. The Makefile's
+#: passes hand whole files to the workers in collection order (``--dist loadfile
+#: --no-loadscope-reorder``): these start first and the many short files fill in beside them,
+#: where a long file handed out near the end kept one core busy alone. Order only: no test's
+#: outcome depends on it (every test has its own database).
+LONGEST_FILES = (
+    "tests/jobs/test_sharded_localize.py",
+    "plugins/shelfml/tests/test_shelfml_localize.py",
+    "tests/reports/test_foxglove_scene.py",
+    "tests/reports/test_nightly.py",
+    "tests/inventory/test_relocalize.py",
+    "tests/ingest/test_bad_input.py",
+    "tests/observability/test_progress.py",
+    "tests/inventory/test_cli_inventory.py",
+    "tests/api/test_pipeline.py",
+    "tests/console/test_console_browser.py",
+    "tests/inventory/test_gs1_items.py",
+    "tests/jobs/test_plan_streaming.py",
+    "tests/inventory/test_three_outcomes.py",
+    "tests/coverage/test_cli.py",
+    "tests/db/test_compact_reads_migration.py",
+    "tests/api/test_schema_fuzz.py",
+    "plugins/threedloc/tests/test_threedloc_plugin.py",
+    "tests/api/test_demo.py",
+    "tests/reports/test_epcis_export.py",
+    "tests/inventory/test_pass_error_models.py",
+    "tests/api/test_body_limits.py",
+    "tests/jobs/test_workers_pg.py",
+    "tests/deploy/test_docs_contracts.py",
+)
+
+
+def _longest_files_first(items: list[pytest.Item]) -> None:
+    rank = {path: i for i, path in enumerate(LONGEST_FILES)}
+    items.sort(key=lambda item: rank.get(item.nodeid.split("::", 1)[0], len(rank)))  # stable
 
 
 @pytest.fixture(scope="session")
