@@ -11,7 +11,7 @@ PG_TEST_DB ?= shelfscan_ci
 # the suite names the databases it makes after this one (tests/conftest.py, pg_scratch_name)
 PG_TEST_URL = postgresql+psycopg://postgres@127.0.0.1:5432/$(PG_TEST_DB)
 
-.PHONY: setup demo test lint test-sqlite test-postgres migrations-check deploy-check postgres benchmarks chromium
+.PHONY: setup demo test lint test-passes test-sqlite test-postgres migrations-check deploy-check postgres benchmarks chromium
 
 setup: $(VENV)/.installed chromium
 
@@ -38,7 +38,15 @@ postgres:
 	@for i in $$(seq 30); do pg_isready -q -h 127.0.0.1 -p 5432 && break; sleep 1; done
 	psql -q -h 127.0.0.1 -U postgres -d postgres -c 'DROP DATABASE IF EXISTS $(PG_TEST_DB) WITH (FORCE)' -c 'CREATE DATABASE $(PG_TEST_DB)'
 
-test: setup lint postgres test-sqlite test-postgres migrations-check deploy-check
+test: setup lint postgres test-passes migrations-check deploy-check
+
+# The two passes run at the same time (`make test PASSES_JOBS=1`: one after the other). Neither keeps
+# two cores busy on its own (its tests wait for servers to start, for PostgreSQL's disk, for the
+# timeouts they check); together they do: on a 2-core machine both took 1105 s side by side
+# against 1396 s in turn. Each pass's output is printed whole when it ends (--output-sync).
+PASSES_JOBS ?= 2
+test-passes:
+	@$(MAKE) --no-print-directory -j$(PASSES_JOBS) --output-sync=target test-sqlite test-postgres
 
 # ruff (lint and the formatter's check) and the import-linter contract that imports point down
 lint:

@@ -156,6 +156,13 @@ def _shown(page) -> list[dict]:  # type: ignore[no-untyped-def]
     )
 
 
+def _apply_filters(page) -> None:  # type: ignore[no-untyped-def]
+    # The filters are a GET form: wait for the page it loads, or the rows read next may be the
+    # previous page's, or none while the new one loads (seen on a loaded machine).
+    with page.expect_navigation(wait_until="load"):
+        page.click("#filters button[type=submit]")
+
+
 def test_the_night_page_is_the_stored_report_and_its_filters_and_csv_follow_it(demo: Demo, tab: Tab):
     sign_in(demo, tab, "/console/night")
     page = tab.page
@@ -172,13 +179,13 @@ def test_the_night_page_is_the_stored_report_and_its_filters_and_csv_follow_it(d
     confidences = sorted(r["confidence"] for r in everything)
     threshold = round(confidences[len(confidences) // 2], 2)
     page.fill("#filter-confidence", str(threshold))
-    page.click("#filters button[type=submit]")
+    _apply_filters(page)
     sure = sorted(r["item_id"] for r in everything if r["confidence"] >= threshold)
     assert 0 < len(sure) < len(everything)
     assert sorted(r["item_id"] for r in _shown(page)) == sure
 
     page.select_option("#filter-status", "misplaced")
-    page.click("#filters button[type=submit]")
+    _apply_filters(page)
     rows = _shown(page)
     sure_misplaced = sorted(i for i, r in misplaced.items() if r["confidence"] >= threshold)
     assert sorted(r["item_id"] for r in rows) == sure_misplaced and {r["status"] for r in rows} <= {
@@ -186,7 +193,7 @@ def test_the_night_page_is_the_stored_report_and_its_filters_and_csv_follow_it(d
     }
 
     page.select_option("#filter-aisle", "A01")
-    page.click("#filters button[type=submit]")
+    _apply_filters(page)
     assert sorted(r["item_id"] for r in _shown(page)) == sure_misplaced  # the demo has one aisle
 
     with page.expect_download() as download:
@@ -199,7 +206,7 @@ def test_the_night_page_is_the_stored_report_and_its_filters_and_csv_follow_it(d
 
     page.select_option("#filter-status", "uncertain")
     page.fill("#filter-confidence", "")
-    page.click("#filters button[type=submit]")
+    _apply_filters(page)
     assert sorted(r["item_id"] for r in _shown(page)) == sorted(uncertain)
     assert "No earlier night" in page.inner_text("#changes")
     # a navigation that became a download ends, for the browser, as an aborted request
