@@ -42,8 +42,9 @@ test: setup lint postgres test-passes migrations-check deploy-check
 
 # The two passes run at the same time (`make test PASSES_JOBS=1`: one after the other). Neither keeps
 # two cores busy on its own (its tests wait for servers to start, for PostgreSQL's disk, for the
-# timeouts they check); together they do: on a 2-core machine both took 1105 s side by side
-# against 1396 s in turn. Each pass's output is printed whole when it ends (--output-sync).
+# timeouts they check): the SQLite pass used about one core's worth of CPU over its run. Together
+# they fill both (a whole `make test` took 732 s this way on a 2-core machine that was also running
+# other jobs). Each pass's output is printed whole when it ends (--output-sync).
 PASSES_JOBS ?= 2
 test-passes:
 	@$(MAKE) --no-print-directory -j$(PASSES_JOBS) --output-sync=target test-sqlite test-postgres
