@@ -25,7 +25,7 @@ from shelfscan.errors import InputError, NotFoundError
 from shelfscan.passes.models import Pass
 from shelfscan.passes.reads import STREAM_BLOCKS, block_index, epc_names, iter_reads
 from shelfscan.passes.table import ReadTable
-from shelfscan.sites.models import Item, ReferenceTag, Site, Slot, Surface, Tag
+from shelfscan.sites.models import SLOT_BOX_COLUMNS, Item, ReferenceTag, Site, Slot, Surface, Tag
 
 #: Item coverage states (beside the slot decision's in_place / misplaced / uncertain).
 READ = "read"
@@ -73,12 +73,7 @@ def load_site_geometry(session: Session, site_pks: list[int] | None = None) -> S
         select(
             Slot.id,
             Slot.slot_id,
-            Slot.min_x_m,
-            Slot.min_y_m,
-            Slot.min_z_m,
-            Slot.max_x_m,
-            Slot.max_y_m,
-            Slot.max_z_m,
+            *SLOT_BOX_COLUMNS,
         )
         .where(*of_sites(Slot))
         .order_by(Slot.id)

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.inventory import geometry
 from shelfscan.inventory.slot_evidence import SiteSlots
-from shelfscan.sites.models import Slot
+from shelfscan.sites.models import SLOT_BOX_COLUMNS, Slot
 
 
 @dataclass(frozen=True)
@@ -54,12 +54,7 @@ def load_slots(session: Session | Connection, *where: Any, order_by: Any = Slot.
             Slot.site_pk,
             Slot.slot_id,
             Slot.aisle_id,
-            Slot.min_x_m,
-            Slot.min_y_m,
-            Slot.min_z_m,
-            Slot.max_x_m,
-            Slot.max_y_m,
-            Slot.max_z_m,
+            *SLOT_BOX_COLUMNS,
         )
         .where(*where)
         .order_by(order_by)

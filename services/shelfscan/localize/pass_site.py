@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 from shelfscan.localize.api import PassData, ReferenceTag, SlotBox, Surface
 from shelfscan.localize.prepare import layout_surfaces
 from shelfscan.sites.export import surface_records
-from shelfscan.sites.models import Item, Slot, Tag
+from shelfscan.sites.models import SLOT_BOX_COLUMNS, Item, Slot, Tag
 from shelfscan.sites.models import ReferenceTag as ReferenceRow
 
 #: EPCs per ``IN (...)`` list: below SQLite's bound-parameter limit.
@@ -113,12 +113,7 @@ def _slots(session: Session, aisles: list[str], slot_ids: list[str]) -> tuple[Sl
     columns = (
         Slot.slot_id,
         Slot.aisle_id,
-        Slot.min_x_m,
-        Slot.min_y_m,
-        Slot.min_z_m,
-        Slot.max_x_m,
-        Slot.max_y_m,
-        Slot.max_z_m,
+        *SLOT_BOX_COLUMNS,
     )
     for row in session.execute(select(*columns).where(or_(*conditions))):
         found[str(row[0])] = SlotBox(

@@ -45,6 +45,10 @@ class Slot(Base):
     site: Mapped[Site] = relationship(back_populates="slots")
 
 
+#: a slot's box as six columns, min corner then max corner, for queries that read boxes as arrays
+SLOT_BOX_COLUMNS = (Slot.min_x_m, Slot.min_y_m, Slot.min_z_m, Slot.max_x_m, Slot.max_y_m, Slot.max_z_m)
+
+
 class Item(Base):
     __tablename__ = "items"
 
