@@ -74,6 +74,8 @@ class ItemEstimate(Base):
     slot_probabilities: Mapped[dict | None] = mapped_column(JsonType)
     p_no_slot: Mapped[float | None] = mapped_column(Float)
     slot_probabilities_source: Mapped[str | None] = mapped_column(String(8))
+    #: the height the item was heard best from (``shelfscan.localize.heard_height``); None before 0011
+    heard_height_m: Mapped[float | None] = mapped_column(Float)
     observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
 
@@ -98,5 +100,11 @@ class PassErrorModel(Base):
     outlier_sigma_y_m: Mapped[float] = mapped_column(Float)
     outlier_sigma_z_m: Mapped[float] = mapped_column(Float)
     outlier_dof: Mapped[float | None] = mapped_column(Float)
+    #: the heard height's map (``shelfscan.inventory.height_evidence``, V1); all None: no map
+    height_offset_m: Mapped[float | None] = mapped_column(Float)
+    height_slope: Mapped[float | None] = mapped_column(Float)
+    height_scale_m: Mapped[float | None] = mapped_column(Float)
+    height_z_min_m: Mapped[float | None] = mapped_column(Float)
+    height_z_max_m: Mapped[float | None] = mapped_column(Float)
     items_used: Mapped[int] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

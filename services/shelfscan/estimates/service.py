@@ -35,6 +35,7 @@ def replace_results(
     tag_observed_at: Mapping[str, datetime] | None = None,
     item_observed_at: Mapping[str, datetime] | None = None,
     item_tags_used: Mapping[str, int] | None = None,
+    item_heard_height_m: Mapping[str, float] | None = None,
     only_epcs: Collection[str] | None = None,
     only_items: Collection[str] | None = None,
 ) -> tuple[int, int]:
@@ -44,7 +45,8 @@ def replace_results(
     items are replaced; the rest of the pass's rows stay.
 
     Items not in the layout cannot be stored as item estimates (they have no row); their tags are
-    still stored.
+    still stored. ``item_heard_height_m`` is the height each item was heard best from
+    (``shelfscan.localize.heard_height``), the same whichever plugin placed it.
     """
     if only_epcs is None and only_items is None:
         session.execute(delete(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == plugin))
@@ -127,6 +129,7 @@ def replace_results(
                 "quality": it.quality,
                 "tags_used": int((item_tags_used or {}).get(it.item_id, 0)),
                 "observed_at": (item_observed_at or {}).get(it.item_id),
+                "heard_height_m": (item_heard_height_m or {}).get(it.item_id),
                 **_slot_probability_columns(plugin, it),
             }
         )

@@ -26,6 +26,7 @@ from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import PassData
 from shelfscan.localize.calibration import summary
+from shelfscan.localize.heard_height import item_heard_heights_m
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import AUTO, localize_pass_data
@@ -113,6 +114,8 @@ def store_runs(
     item_epcs: dict[str, list[str]] = {}
     for epc, item_id in data.tag_items.items():
         item_epcs.setdefault(item_id, []).append(epc)
+    # read power alone, not any plugin's: evidence of the level beside the position
+    heard = item_heard_heights_m(data.groups, data.tag_items)
     for run in runs:
         located = {t.epc for t in run.result.tags}
         replace_results(
@@ -133,6 +136,7 @@ def store_runs(
             item_tags_used={
                 it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
             },
+            item_heard_height_m=heard,
             only_epcs=epcs,
             only_items=item_ids,
         )

@@ -34,7 +34,9 @@ sigmas four times too pessimistic to sixteen times too optimistic and lost sprea
 assigned slots keeps the plugin's word (the identity model).
 
 The fitted model then scores every slot of every estimate of the pass the same way
-(:func:`slot_log_likelihoods`): the slot's likelihood is the mixture of its held and lost masses.
+(:func:`slot_log_likelihoods`): the slot's likelihood is the mixture of its held and lost masses,
+times, where the pass has one, the heard height's likelihood of the slot's level
+(``height_evidence``, V2), which the model carries as ``height``.
 """
 
 from __future__ import annotations
@@ -44,7 +46,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtri, stdtrit
 
-from shelfscan.inventory import slot_probability
+from shelfscan.inventory import height_evidence, slot_probability
+from shelfscan.inventory.height_evidence import HeightMap
 
 SCALES = 2.0 ** (np.arange(-4, 9) / 2.0)
 OUTLIER_SHARES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9])
@@ -67,6 +70,8 @@ class ErrorModel:
     outlier_dof: float | None = None
     #: items the fit used (0: not fitted)
     n_items: int = 0
+    #: how the pass's heard heights follow the items' heights (``height_evidence``); None: unused
+    height: HeightMap | None = None
 
     def held_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
         return self.sigma_scale * np.asarray(sigma_m, dtype=float)
@@ -98,6 +103,7 @@ class ErrorModel:
             "outlier_sigma_m": list(self.outlier_sigma_m),
             "outlier_dof": self.outlier_dof,
             "items": self.n_items,
+            "height": None if self.height is None else self.height.as_dict(),
         }
 
 
@@ -198,19 +204,26 @@ def slot_log_likelihoods(
     box_max_m: np.ndarray,
     site_volume_m3: float,
     model: ErrorModel = IDENTITY,
+    heard_height_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``slot_probability.slot_log_likelihoods`` under ``model``: per slot and for "elsewhere",
-    ``(1 - eps) L_held + eps L_lost`` (module docstring)."""
+    ``(1 - eps) L_held + eps L_lost`` (module docstring), times the heard height's ``L_h`` (V2 of
+    ``height_evidence``) where the model has a height map and the estimate a heard height."""
     held = slot_probability.slot_log_likelihoods(
         position_m, model.held_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
     )
     if model.p_outlier <= 0:
-        return held
-    lost = slot_probability.slot_log_likelihoods(
-        position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3, model.outlier_dof
+        log_l, log_e = held
+    else:
+        lost = slot_probability.slot_log_likelihoods(
+            position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3, model.outlier_dof
+        )
+        w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
+        log_l = np.logaddexp(w_held + held[0], w_lost + lost[0])
+        log_e = np.logaddexp(w_held + held[1], w_lost + lost[1])
+    if model.height is None or heard_height_m is None or not np.isfinite(heard_height_m):
+        return log_l, log_e
+    slots_h, elsewhere_h = height_evidence.log_likelihood(
+        model.height, float(heard_height_m), np.asarray(box_min_m)[:, 2], np.asarray(box_max_m)[:, 2]
     )
-    w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
-    return (
-        np.logaddexp(w_held + held[0], w_lost + lost[0]),
-        np.logaddexp(w_held + held[1], w_lost + lost[1]),
-    )
+    return log_l + slots_h[None, :], log_e + elsewhere_h

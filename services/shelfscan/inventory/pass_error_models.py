@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable
+from dataclasses import replace
 from typing import Any, Literal
 
 import numpy as np
@@ -17,6 +18,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
+from shelfscan.inventory.height_evidence import HeightMap, fit_height_map
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.sites.models import Item, Tag
 
@@ -32,7 +34,13 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
     each within its item's slot), stored, replacing the pass's earlier models. Where too few items
     had an assigned slot the model is the identity and nothing is stored."""
     item_rows = session.execute(
-        select(ItemEstimate.plugin, *_position_columns(ItemEstimate), Item.slot_pk, Item.site_pk)
+        select(
+            ItemEstimate.plugin,
+            *_position_columns(ItemEstimate),
+            ItemEstimate.heard_height_m,
+            Item.slot_pk,
+            Item.site_pk,
+        )
         .join(Item, Item.id == ItemEstimate.item_pk)
         .where(
             ItemEstimate.pass_pk == pass_pk,
@@ -77,13 +85,18 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
         outlier_sigma_z_m=m.outlier_sigma_m[2],
         outlier_dof=m.outlier_dof,
         items_used=m.n_items,
+        height_offset_m=None if m.height is None else m.height.offset_m,
+        height_slope=None if m.height is None else m.height.slope,
+        height_scale_m=None if m.height is None else m.height.scale_m,
+        height_z_min_m=None if m.height is None else m.height.z_min_m,
+        height_z_max_m=None if m.height is None else m.height.z_max_m,
     )
 
 
 def _fit(group: list, sites: dict) -> ErrorModel:
     """One plugin's model from its estimates that belong to an item with an assigned slot, each
-    scored against that slot's box."""
-    mu, sigma, lo, hi = [], [], [], []
+    scored against that slot's box; for items, with the heard heights' map (``height_evidence``)."""
+    mu, sigma, lo, hi, heard = [], [], [], [], []
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     for r in group:
         site = sites.get(r.site_pk)
@@ -94,11 +107,15 @@ def _fit(group: list, sites: dict) -> ErrorModel:
         sigma.append((r.sigma_x_m, r.sigma_y_m, r.sigma_z_m))
         lo.append(site.min_m[k])
         hi.append(site.max_m[k])
+        h = getattr(r, "heard_height_m", None)
+        heard.append(np.nan if h is None else float(h))
     if not mu:
         return IDENTITY
-    return fit_error_model(
-        np.array(mu, float), np.array(sigma, float), np.array(lo, float), np.array(hi, float)
-    )
+    lo_m, hi_m = np.array(lo, float), np.array(hi, float)
+    model = fit_error_model(np.array(mu, float), np.array(sigma, float), lo_m, hi_m)
+    if model.n_items == 0:
+        return model
+    return replace(model, height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]))
 
 
 def load_models(session: Session, pass_pks: Iterable[int], subject: Subject = "item") -> Models:
@@ -124,7 +141,21 @@ def as_model(row: PassErrorModel) -> ErrorModel:
         ),
         outlier_dof=None if row.outlier_dof is None else float(row.outlier_dof),
         n_items=int(row.items_used),
+        height=_height_map(row),
     )
+
+
+def _height_map(row: PassErrorModel) -> HeightMap | None:
+    values = (
+        row.height_offset_m,
+        row.height_slope,
+        row.height_scale_m,
+        row.height_z_min_m,
+        row.height_z_max_m,
+    )
+    if any(v is None for v in values):
+        return None
+    return HeightMap(*(float(v) for v in values))
 
 
 def model_of(models: Models, estimate: Any) -> ErrorModel:

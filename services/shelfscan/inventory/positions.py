@@ -130,6 +130,7 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
             np.array([est.sigma_x_m, est.sigma_y_m, est.sigma_z_m]),
             assigned,
             model_of(models, est),
+            est.heard_height_m,
         )
         out.append(
             {
@@ -302,4 +303,5 @@ def _evidence(est: ItemEstimate, models: Models) -> PassEvidence:
         probabilities=est.slot_probabilities if plugin_given else None,
         p_no_slot=est.p_no_slot if plugin_given else None,
         error_model=model_of(models, est),
+        heard_height_m=est.heard_height_m,
     )

@@ -96,6 +96,9 @@ class PassEvidence:
     p_no_slot: float | None = None
     #: How far this pass's sigmas hold (fitted on the pass's items); applies to the Gaussian only.
     error_model: ErrorModel = IDENTITY
+    #: The height the item was heard best from (``shelfscan.localize.heard_height``), or None;
+    #: evidence of its level where the error model has a height map.
+    heard_height_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -117,6 +120,7 @@ def derive_pass_probabilities(
     sigma_m: np.ndarray,
     assigned: int | None,
     model: ErrorModel = IDENTITY,
+    heard_height_m: float | None = None,
 ) -> tuple[dict[str, float], float]:
     """The core's per-pass slot probabilities for one estimate: over its candidates and the
     assigned slot, with P(elsewhere) as the remainder (``slot_probability.normalize_log`` of
@@ -126,7 +130,7 @@ def derive_pass_probabilities(
         idx = np.sort(np.append(idx, assigned))
     p, p_e = slot_probability.normalize_log(
         *error_model.slot_log_likelihoods(
-            position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3, model
+            position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3, model, heard_height_m
         )
     )
     return {site.slot_id[j]: significant(p[0, k]) for k, j in enumerate(idx)}, significant(p_e[0])
@@ -167,7 +171,13 @@ def decide_slot(
     for p in passes:
         if p.probabilities is None:
             log_l, log_e = error_model.slot_log_likelihoods(
-                p.position_m, p.sigma_m, site.min_m[order], site.max_m[order], site.volume_m3, p.error_model
+                p.position_m,
+                p.sigma_m,
+                site.min_m[order],
+                site.max_m[order],
+                site.volume_m3,
+                p.error_model,
+                p.heard_height_m,
             )
             rows.append(np.append(log_l[0], log_e[0]))
         else:
