@@ -32,7 +32,8 @@ def stored(db_url):  # type: ignore[no-untyped-def]
     """A rack of 40 slots, 120 items in their slots, one pass whose ``hologram`` estimates are off
     by 3x their claimed sigma, and a 30 % share lost by about half a metre per axis; of the last two
     items, one is seen one bay (1 m) from its slot, the other six bays, both with a small sigma. A
-    second plugin gives its own slot probabilities."""
+    second plugin gives its own slot probabilities. Every item was heard best from
+    ``0.5 + 0.55 z`` (its true height), give or take 3 cm."""
     rng = np.random.default_rng(7)
     engine = create(db_url)
     with session_scope(engine) as s:
@@ -76,9 +77,11 @@ def stored(db_url):  # type: ignore[no-untyped-def]
         s.add(p)
         s.flush()
         estimates = []
+        heard = {}
         for i, k in enumerate(which):
             lo = np.array([slots[k].min_x_m, slots[k].min_y_m, slots[k].min_z_m])
             x = lo + rng.uniform(size=3) * SIZE_M
+            heard[items[i].item_id] = 0.5 + 0.55 * x[2] + 0.03 * rng.normal()
             mu = x + rng.normal(size=3) * 3.0 * CLAIMED_SIGMA_M
             if rng.uniform() < 0.3:
                 mu = mu + rng.normal(size=3) * 0.5
@@ -88,7 +91,9 @@ def stored(db_url):  # type: ignore[no-untyped-def]
         common = dict(pass_pk=p.id, plugin_version="1", params_hash="h")
         # each item's one tag, seen where the item was
         tags = [TagEstimate(f"EE{i:04d}", e.position_m, e.sigma_m, "fair") for i, e in enumerate(estimates)]
-        replace_results(s, plugin="hologram", items=estimates, tags=tags, **common)
+        replace_results(
+            s, plugin="hologram", items=estimates, tags=tags, item_heard_height_m=heard, **common
+        )
         own = [
             ItemEstimate(
                 items[0].item_id,
@@ -122,6 +127,20 @@ def test_the_model_is_fitted_per_plugin_and_kept_on_its_estimates(stored) -> Non
         # a re-run replaces the pass's models (one for items, one for tags), never adds to them
         fit_pass_error_models(s, pass_pk)
         assert s.scalar(select(func.count()).select_from(PassErrorModel)) == 2
+
+
+def test_the_heard_heights_map_is_fitted_for_items_and_kept(stored) -> None:  # type: ignore[no-untyped-def]
+    engine, pass_pk, models, _ = stored
+    height = models["item"]["hologram"].height
+    assert height is not None
+    assert abs(height.slope - 0.55) < 0.05 and abs(height.offset_m - 0.5) < 0.05
+    # 3 cm of noise plus the spread of heights within a 0.45 m level about its middle (V1's fit)
+    assert 0.04 <= height.scale_m < 0.12
+    assert models["tag"]["hologram"].height is None  # tags carry no heard height
+    with session_scope(engine) as s:
+        stored_heard = s.scalars(select(ItemRow.heard_height_m).where(ItemRow.plugin == "hologram")).all()
+        assert len(stored_heard) == N_ITEMS and all(h is not None for h in stored_heard)
+        assert load_models(s, [pass_pk])[(pass_pk, "hologram")].height == height
 
 
 def test_tags_report_the_spread_of_their_own_model_beside_the_plugins_sigma(stored) -> None:  # type: ignore[no-untyped-def]

@@ -9,7 +9,9 @@ fitted on the pass itself, from the items in their assigned slots (ours; empiric
 
 with ``T_4`` Student's t with 4 degrees of freedom (the few misplaced items and the tags heard
 through a reflection only widen it). ``a`` and ``b`` come from a Huber-weighted least-squares
-fit of ``h`` on the slot's mid-height, ``s`` from the residuals' median absolute deviation.
+fit of ``h`` on the slot's mid-height, ``s`` from the residuals' median absolute deviation (it
+takes in the spread of the items' heights about their level's middle too, which (V2) counts
+again: the evidence errs on the cautious side).
 The slot's likelihood, its height interval mapped by (V1), is::
 
     L_h(slot) = [T_4((a + b z_hi - h) / s) - T_4((a + b z_lo - h) / s)] / (b (z_hi - z_lo))    (V2)
