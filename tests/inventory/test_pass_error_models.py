@@ -91,9 +91,7 @@ def stored(db_url):  # type: ignore[no-untyped-def]
         common = dict(pass_pk=p.id, plugin_version="1", params_hash="h")
         # each item's one tag, seen where the item was
         tags = [TagEstimate(f"EE{i:04d}", e.position_m, e.sigma_m, "fair") for i, e in enumerate(estimates)]
-        replace_results(
-            s, plugin="hologram", items=estimates, tags=tags, item_heard_height_m=heard, **common
-        )
+        replace_results(s, plugin="hologram", items=estimates, tags=tags, item_heard_height_m=heard, **common)
         own = [
             ItemEstimate(
                 items[0].item_id,

@@ -45,7 +45,11 @@ def test_only_the_strongest_reads_count() -> None:
 
 def test_no_reads_no_height_and_items_gather_their_tags() -> None:
     assert heard_height_m([empty_group("A")]) is None
-    groups = [_group("A", 1, 0.75, [-60.0] * 3), _group("B", 2, 1.55, [-60.0] * 3), _group("C", 1, 0.75, [-70.0])]
+    groups = [
+        _group("A", 1, 0.75, [-60.0] * 3),
+        _group("B", 2, 1.55, [-60.0] * 3),
+        _group("C", 1, 0.75, [-70.0]),
+    ]
     heights = item_heard_heights_m(groups, {"A": "I1", "B": "I1", "C": "I2"})
     assert abs(heights["I1"] - 1.15) < 1e-9  # its two tags, one per antenna, equally loud
     assert abs(heights["I2"] - 0.75) < 1e-9
