@@ -112,3 +112,24 @@ def test_a_t_without_variance_reports_the_gaussian_of_its_interquartile_range() 
     # Cauchy quartiles at +-1 scale; a Gaussian's at +-0.6745 sigma: sigma = 1 / 0.6745
     cauchy = ErrorModel(sigma_scale=1.0, p_outlier=1.0, outlier_sigma_m=(1.0, 1.0, 1.0), outlier_dof=1.0)
     np.testing.assert_allclose(cauchy.total_sigma_m(np.zeros(3)), np.full(3, 1.0 / 0.6744897501960817))
+
+
+def test_lost_estimates_bounded_by_the_search_region_leave_a_far_move_flagged(monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    """Lost estimates spread up to a metre (a search region's size) on every axis: an item seen
+    2.5 bays from its slot is flagged under the fitted model; under a Cauchy lost component fitted
+    to the same pass (the infinite-variance choice the grid no longer offers) it is not."""
+    rng = np.random.default_rng(11)
+    sigma = np.array([0.03, 0.05, 0.04])
+    site, slot, mu, claimed = scene(400, rng, sigma, sigma)
+    lost = rng.uniform(size=400) < 0.3
+    mu[lost] += rng.uniform(-1.0, 1.0, size=(int(lost.sum()), 3))
+    assigned = 2 * LEVELS + 1
+    far = site.min_m[assigned] + SIZE_M / 2 + np.array([2.5, 0.0, 0.0])
+    kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95}
+    model = fit(site, slot, mu, claimed)
+    assert model.outlier_dof is None or model.outlier_dof >= 4
+    assert decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=model)], **kwargs).status == "misplaced"
+    monkeypatch.setattr(error_model, "OUTLIER_DOFS", (1.0,))
+    cauchy = fit(site, slot, mu, claimed)
+    assert cauchy.outlier_dof == 1.0
+    assert decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=cauchy)], **kwargs).status != "misplaced"

@@ -12,8 +12,11 @@ empirical Bayes, one fit per pass and plugin):
   box) is either *held*, ``mu ~ N(x, diag((s sigma)^2))``, with probability ``1 - eps``, or *lost*
   (a wrong lobe, an image path taken for the direct one), with probability ``eps``: per axis
   Student's t with ``nu`` degrees of freedom and scale ``sqrt((s sigma)^2 + t^2)``, ``t`` per axis
-  (a straight track resolves along it far better than across; ``nu`` lets the tails be as heavy
-  as a localizer's lost estimates are: a Gaussian where ``nu`` is None);
+  (a straight track resolves along it far better than across; ``nu`` lets the tails be heavier
+  than a Gaussian's, which is ``nu`` None). ``nu`` is 4 or more: a localizer's estimate lies in
+  its search region, a few metres around the antennas that read the tag, so its errors have a
+  finite variance, and a t of 1 or 2 degrees of freedom (infinite variance) puts mass metres away
+  that no localizer produces: there it kept an item two bays from its slot "possibly in place";
 - every item of the pass is taken to stand in its assigned slot. The few that do not only widen
   the fitted errors, which makes the decisions more cautious. The other choice, a misplaced
   component in the fit, cannot be told apart from the localizer's own tails on one pass and lets
@@ -52,8 +55,9 @@ from shelfscan.inventory.height_evidence import HeightMap
 SCALES = 2.0 ** (np.arange(-4, 9) / 2.0)
 OUTLIER_SHARES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9])
 OUTLIER_SIGMAS_M = np.array([0.1, 0.2, 0.35, 0.5, 0.75, 1.0, 1.5, 2.0, 3.0])
-#: the lost component's degrees of freedom; None: Gaussian
-OUTLIER_DOFS = (1.0, 2.0, 4.0, None)
+#: the lost component's degrees of freedom; None: Gaussian. Finite variance only (module docstring);
+#: models stored with 1 or 2 before are still read (``total_sigma_m``)
+OUTLIER_DOFS = (4.0, None)
 #: fewer items in assigned slots than this and the fit says too little to overrule the plugin
 MIN_ITEMS = 30
 #: the fit uses at most this many items, evenly spread over the pass (plenty for six numbers)
