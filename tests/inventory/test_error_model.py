@@ -128,8 +128,14 @@ def test_lost_estimates_bounded_by_the_search_region_leave_a_far_move_flagged(mo
     kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95}
     model = fit(site, slot, mu, claimed)
     assert model.outlier_dof is None or model.outlier_dof >= 4
-    assert decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=model)], **kwargs).status == "misplaced"
+    assert (
+        decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=model)], **kwargs).status
+        == "misplaced"
+    )
     monkeypatch.setattr(error_model, "OUTLIER_DOFS", (1.0,))
     cauchy = fit(site, slot, mu, claimed)
     assert cauchy.outlier_dof == 1.0
-    assert decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=cauchy)], **kwargs).status != "misplaced"
+    assert (
+        decide_slot(site, assigned, [PassEvidence(far, sigma, error_model=cauchy)], **kwargs).status
+        != "misplaced"
+    )
