@@ -15,8 +15,8 @@ empirical Bayes, one fit per pass and plugin):
   (a straight track resolves along it far better than across; ``nu`` lets the tails be heavier
   than a Gaussian's, which is ``nu`` None). ``nu`` is 4 or more: a localizer's estimate lies in
   its search region, a few metres around the antennas that read the tag, so its errors have a
-  finite variance, and a t of 1 or 2 degrees of freedom (infinite variance) puts mass metres away
-  that no localizer produces: there it kept an item two bays from its slot "possibly in place";
+  finite variance, and a t of 1 or 2 degrees of freedom (infinite variance) puts mass metres away,
+  where no localizer's estimate lands;
 - every item of the pass is taken to stand in its assigned slot. The few that do not only widen
   the fitted errors, which makes the decisions more cautious. The other choice, a misplaced
   component in the fit, cannot be told apart from the localizer's own tails on one pass and lets

@@ -107,7 +107,7 @@ def _fit(group: list, sites: dict) -> ErrorModel:
         sigma.append((r.sigma_x_m, r.sigma_y_m, r.sigma_z_m))
         lo.append(site.min_m[k])
         hi.append(site.max_m[k])
-        h = getattr(r, "heard_height_m", None)
+        h = getattr(r, "heard_height_m", None)  # tags have none: their models get no height map
         heard.append(np.nan if h is None else float(h))
     if not mu:
         return IDENTITY
