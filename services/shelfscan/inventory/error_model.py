@@ -9,8 +9,7 @@ do not), so the pass itself shows how large the localizer's errors really were. 
 empirical Bayes, one fit per pass and plugin):
 
 - the estimate ``mu`` of an item that stands in its slot box ``B`` (its centroid uniform in the
-  box, or, where its height is known, mostly resting on the board: R1 of ``slot_probability``)
-  is either *held*, ``mu ~ N(x, diag((s sigma)^2))``, with probability ``1 - eps``, or *lost*
+  box) is either *held*, ``mu ~ N(x, diag((s sigma)^2))``, with probability ``1 - eps``, or *lost*
   (a wrong lobe, an image path taken for the direct one), with probability ``eps``: per axis
   Student's t with ``nu`` degrees of freedom and scale ``sqrt((s sigma)^2 + t^2)``, ``t`` per axis
   (a straight track resolves along it far better than across; ``nu`` lets the tails be heavier
@@ -131,33 +130,21 @@ def _log_axis_density(
     box_min_m: np.ndarray,
     box_max_m: np.ndarray,
     dof: float | None = None,
-    half_height_m: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per item and axis, ``log`` of its own box's interval mass over the interval's length: ``(n, 3)``.
 
-    Summed over the axes this is ``log(M(B_i; mu_i, sigma_i) / V_i)``: the axes factorise. Given
-    the items' ``half_height_m`` (NaN where unknown), the height column is
-    ``slot_probability.log_height_factor`` (R1: items rest on their board).
+    Summed over the axes this is ``log(M(B_i; mu_i, sigma_i) / V_i)``: the axes factorise.
     """
     lo = np.asarray(box_min_m, dtype=float)
     hi = np.asarray(box_max_m, dtype=float)
     sigma = np.maximum(np.asarray(sigma_m, dtype=float), slot_probability.MIN_SIGMA_M)
     mu = np.asarray(position_m, dtype=float)
     log_mass = slot_probability.log_interval_mass((lo - mu) / sigma, (hi - mu) / sigma, dof)
-    out = log_mass - np.log(np.maximum(hi - lo, 1e-12))
-    if half_height_m is not None:
-        out[:, 2] = slot_probability.log_height_factor(
-            mu[:, 2], sigma[:, 2], lo[:, 2], hi[:, 2], half_height_m, dof
-        )
-    return out
+    return log_mass - np.log(np.maximum(hi - lo, 1e-12))
 
 
 def fit_error_model(
-    position_m: np.ndarray,
-    sigma_m: np.ndarray,
-    box_min_m: np.ndarray,
-    box_max_m: np.ndarray,
-    half_height_m: np.ndarray | None = None,
+    position_m: np.ndarray, sigma_m: np.ndarray, box_min_m: np.ndarray, box_max_m: np.ndarray
 ) -> ErrorModel:
     """``(s, eps, t_x, t_y, t_z, nu)`` maximising ``sum_i log L_i`` of (E1) over the grid.
 
@@ -167,9 +154,6 @@ def fit_error_model(
         The pass's item estimates and the plugin's per-axis sigmas.
     box_min_m, box_max_m : (n, 3)
         Each item's assigned slot box.
-    half_height_m : (n,), optional
-        Each item's half height where known (NaN where not): its box's height factor is then
-        (R1) of ``slot_probability``, the item resting on its board.
     """
     mu = np.asarray(position_m, dtype=float).reshape(-1, 3)
     n = mu.shape[0]
@@ -180,12 +164,9 @@ def fit_error_model(
     sigma = np.asarray(sigma_m, dtype=float).reshape(-1, 3)[take]
     lo = np.asarray(box_min_m, dtype=float).reshape(-1, 3)[take]
     hi = np.asarray(box_max_m, dtype=float).reshape(-1, 3)[take]
-    half = None if half_height_m is None else np.asarray(half_height_m, dtype=float).reshape(-1)[take]
     n = mu.shape[0]
     n_t = OUTLIER_SIGMAS_M.size
-    held = np.stack(
-        [_log_axis_density(mu, s * sigma, lo, hi, None, half).sum(axis=1) for s in SCALES]
-    )  # (S, n)
+    held = np.stack([_log_axis_density(mu, s * sigma, lo, hi).sum(axis=1) for s in SCALES])  # (S, n)
     with np.errstate(divide="ignore"):
         log_eps = np.log(OUTLIER_SHARES)
     log_keep = np.log1p(-OUTLIER_SHARES)
@@ -195,7 +176,7 @@ def fit_error_model(
             # per axis and t: (T, n, 3); a lost estimate's log density is the sum over the axes
             axis = np.stack(
                 [
-                    _log_axis_density(mu, np.sqrt((s * sigma) ** 2 + t**2), lo, hi, dof, half)
+                    _log_axis_density(mu, np.sqrt((s * sigma) ** 2 + t**2), lo, hi, dof)
                     for t in OUTLIER_SIGMAS_M
                 ]
             )
@@ -228,26 +209,18 @@ def slot_log_likelihoods(
     site_volume_m3: float,
     model: ErrorModel = IDENTITY,
     heard_height_m: float | None = None,
-    half_height_m: float | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``slot_probability.slot_log_likelihoods`` under ``model``: per slot and for "elsewhere",
     ``(1 - eps) L_held + eps L_lost`` (module docstring), times the heard height's ``L_h`` (V2 of
-    ``height_evidence``) where the model has a height map and the estimate a heard height. Given
-    the item's ``half_height_m``, each component's height factor is (R1) of ``slot_probability``."""
+    ``height_evidence``) where the model has a height map and the estimate a heard height."""
     held = slot_probability.slot_log_likelihoods(
-        position_m, model.held_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3, None, half_height_m
+        position_m, model.held_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
     )
     if model.p_outlier <= 0:
         log_l, log_e = held
     else:
         lost = slot_probability.slot_log_likelihoods(
-            position_m,
-            model.lost_sigma_m(sigma_m),
-            box_min_m,
-            box_max_m,
-            site_volume_m3,
-            model.outlier_dof,
-            half_height_m,
+            position_m, model.lost_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3, model.outlier_dof
         )
         w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
         log_l = np.logaddexp(w_held + held[0], w_lost + lost[0])

@@ -38,7 +38,6 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
             ItemEstimate.plugin,
             *_position_columns(ItemEstimate),
             ItemEstimate.heard_height_m,
-            Item.dim_z_m,
             Item.slot_pk,
             Item.site_pk,
         )
@@ -97,7 +96,7 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
 def _fit(group: list, sites: dict) -> ErrorModel:
     """One plugin's model from its estimates that belong to an item with an assigned slot, each
     scored against that slot's box; for items, with the heard heights' map (``height_evidence``)."""
-    mu, sigma, lo, hi, heard, half = [], [], [], [], [], []
+    mu, sigma, lo, hi, heard = [], [], [], [], []
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     for r in group:
         site = sites.get(r.site_pk)
@@ -108,15 +107,12 @@ def _fit(group: list, sites: dict) -> ErrorModel:
         sigma.append((r.sigma_x_m, r.sigma_y_m, r.sigma_z_m))
         lo.append(site.min_m[k])
         hi.append(site.max_m[k])
-        # tags have neither: their models get no height map, and a tag is not an item's centroid
-        h = getattr(r, "heard_height_m", None)
+        h = getattr(r, "heard_height_m", None)  # tags have none: their models get no height map
         heard.append(np.nan if h is None else float(h))
-        dim_z = getattr(r, "dim_z_m", None)
-        half.append(np.nan if dim_z is None else 0.5 * float(dim_z))
     if not mu:
         return IDENTITY
     lo_m, hi_m = np.array(lo, float), np.array(hi, float)
-    model = fit_error_model(np.array(mu, float), np.array(sigma, float), lo_m, hi_m, np.array(half))
+    model = fit_error_model(np.array(mu, float), np.array(sigma, float), lo_m, hi_m)
     if model.n_items == 0:
         return model
     return replace(model, height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]))

@@ -131,7 +131,6 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
             assigned,
             model_of(models, est),
             est.heard_height_m,
-            half_height_m(item),
         )
         out.append(
             {
@@ -224,7 +223,6 @@ def _position_row(
         misplaced_below=settings.misplaced_below_p,
         in_place_above=settings.in_place_above_p,
         older_pass_disagreed=moved,
-        half_height_m=half_height_m(item),
     )
     distance_m = None
     if assigned is not None:
@@ -287,12 +285,6 @@ def _position_row(
         "status_reason": decision.reason,
         "updated_at": now,
     }
-
-
-def half_height_m(item: Item) -> float | None:
-    """Half the item's height from the layout, where known: where its centroid stands when it
-    rests on its board (``slot_probability``, R1)."""
-    return None if item.dim_z_m is None else 0.5 * float(item.dim_z_m)
 
 
 def _sigma_m(est: ItemEstimate, models: Models) -> np.ndarray:

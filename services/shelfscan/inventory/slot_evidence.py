@@ -121,7 +121,6 @@ def derive_pass_probabilities(
     assigned: int | None,
     model: ErrorModel = IDENTITY,
     heard_height_m: float | None = None,
-    half_height_m: float | None = None,
 ) -> tuple[dict[str, float], float]:
     """The core's per-pass slot probabilities for one estimate: over its candidates and the
     assigned slot, with P(elsewhere) as the remainder (``slot_probability.normalize_log`` of
@@ -131,14 +130,7 @@ def derive_pass_probabilities(
         idx = np.sort(np.append(idx, assigned))
     p, p_e = slot_probability.normalize_log(
         *error_model.slot_log_likelihoods(
-            position_m,
-            sigma_m,
-            site.min_m[idx],
-            site.max_m[idx],
-            site.volume_m3,
-            model,
-            heard_height_m,
-            half_height_m,
+            position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3, model, heard_height_m
         )
     )
     return {site.slot_id[j]: significant(p[0, k]) for k, j in enumerate(idx)}, significant(p_e[0])
@@ -153,15 +145,13 @@ def decide_slot(
     misplaced_below: float,
     in_place_above: float,
     older_pass_disagreed: bool = False,
-    half_height_m: float | None = None,
 ) -> SlotDecision:
     """Fuse the passes' slot evidence under the prior and decide (``slot_fusion``).
 
     Hypotheses: the assigned slot, every candidate of a pass without plugin probabilities, every
     slot a plugin listed, and "elsewhere". A pass without plugin probabilities is scored over all
     of them from its Gaussian (``slot_probability.slot_log_likelihoods``), so it never needs the
-    "not listed" rule a plugin's answer does. ``half_height_m`` (the item's, where its height is
-    known) makes the height factor (R1) of ``slot_probability``: the item resting on its board.
+    "not listed" rule a plugin's answer does.
     """
     index_of_id = site.index_of_id
     derived = [p for p in passes if p.probabilities is None]
@@ -188,7 +178,6 @@ def decide_slot(
                 site.volume_m3,
                 p.error_model,
                 p.heard_height_m,
-                half_height_m,
             )
             rows.append(np.append(log_l[0], log_e[0]))
         else:
