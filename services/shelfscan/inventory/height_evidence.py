@@ -26,7 +26,7 @@ the decision is the position's alone.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 
 import numpy as np
 
@@ -56,13 +56,7 @@ class HeightMap:
     z_max_m: float
 
     def as_dict(self) -> dict[str, float]:
-        return {
-            "offset_m": self.offset_m,
-            "slope": self.slope,
-            "scale_m": self.scale_m,
-            "z_min_m": self.z_min_m,
-            "z_max_m": self.z_max_m,
-        }
+        return asdict(self)
 
 
 def fit_height_map(heard_m: np.ndarray, box_min_z_m: np.ndarray, box_max_z_m: np.ndarray) -> HeightMap | None:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from collections.abc import Iterable
-from dataclasses import replace
+from dataclasses import fields, replace
 from typing import Any, Literal
 
 import numpy as np
@@ -85,11 +85,11 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
         outlier_sigma_z_m=m.outlier_sigma_m[2],
         outlier_dof=m.outlier_dof,
         items_used=m.n_items,
-        height_offset_m=None if m.height is None else m.height.offset_m,
-        height_slope=None if m.height is None else m.height.slope,
-        height_scale_m=None if m.height is None else m.height.scale_m,
-        height_z_min_m=None if m.height is None else m.height.z_min_m,
-        height_z_max_m=None if m.height is None else m.height.z_max_m,
+        # the map's columns are its fields under a ``height_`` prefix, all None without a map
+        **{
+            f"height_{f.name}": None if m.height is None else getattr(m.height, f.name)
+            for f in fields(HeightMap)
+        },
     )
 
 
@@ -146,16 +146,10 @@ def as_model(row: PassErrorModel) -> ErrorModel:
 
 
 def _height_map(row: PassErrorModel) -> HeightMap | None:
-    values = (
-        row.height_offset_m,
-        row.height_slope,
-        row.height_scale_m,
-        row.height_z_min_m,
-        row.height_z_max_m,
-    )
-    if any(v is None for v in values):
+    values = {f.name: getattr(row, f"height_{f.name}") for f in fields(HeightMap)}
+    if any(v is None for v in values.values()):
         return None
-    return HeightMap(*(float(v) for v in values))
+    return HeightMap(**{name: float(v) for name, v in values.items()})
 
 
 def model_of(models: Models, estimate: Any) -> ErrorModel:
