@@ -26,6 +26,10 @@ Usage::
 ``--set KEY=VALUE`` passes simulator overrides; ``--write`` stores the table in docs/accuracy.md
 (block ``misplacement-<preset>-<label>``). Progress goes to stderr, the table to stdout.
 ``--keep DIR`` keeps each pass's simulation and database (a rerun replaces them).
+``--nights N`` reads each scene on N successive nights (the simulator's ``scene_seed``,
+``reader_seed`` and ``start_day``: the same shelves and reader, each night's own motion and
+reads) into one database, scores the report after each night and prints that beside the last
+night's full table; night 1 is the plain pass of the seed.
 ``--save-raw FILE`` stores every read item's confidence and truth as JSON (under ``build/``, not
 committed) for ``accuracy_plots.py --reliability FILE``; ``--plots`` draws the reliability
 diagram at the end of the run (into docs/img/accuracy/).
@@ -135,28 +139,52 @@ def score_pass(sim_dir: Path, db: str, pooled: Pooled, *, uncertain_cmd: bool, p
         pooled.sigma_xyz_m.append(np.asarray(t["sigma_m"]))
 
 
+#: a later night's pass seed: the scene's seed plus this times (night - 1), clear of any seed range
+NIGHT_SEED_STRIDE = 100_000
+
+
+def night_settings(seed: int, night: int, nights: int) -> tuple[int, list[str]]:
+    """The pass seed and simulator overrides of ``night`` (1-based) over the scene of ``seed``.
+
+    One night is the plain pass of ``seed``. With more, every night shares the scene and the
+    reader of ``seed`` (``scene_seed``, ``reader_seed``) and starts a day after the one before;
+    night 1 is still, read for read, the plain pass of ``seed``.
+    """
+    if nights == 1:
+        return seed, []
+    pass_seed = seed + NIGHT_SEED_STRIDE * (night - 1)
+    sets = [f"scene_seed={seed}", f"reader_seed={seed}", f"start_day={night - 1}"]
+    return pass_seed, [a for kv in sets for a in ("--set", kv)]
+
+
 def one_seed(
-    preset: str, seed: int, work: Path, args: argparse.Namespace, pooled: Pooled, uncertain_cmd: bool
+    preset: str, seed: int, work: Path, args: argparse.Namespace, pooled: list[Pooled], uncertain_cmd: bool
 ) -> None:
-    sim_dir = work / f"{preset}-{seed}"
+    """Every night of the scene of ``seed`` into one database, scored into ``pooled[night - 1]``
+    after each night's localization: the report the operator reads that morning."""
     sets = [a for kv in args.set for a in ("--set", kv)]
-    run(["simulate", preset, "--seed", str(seed), "--out", str(sim_dir), "--no-csv", *sets], "sqlite://")
-    layout_path = sim_dir / "layout.json"
-    if args.drop:
-        layout = json.loads(layout_path.read_text())
-        for key in args.drop:
-            layout.pop(key, None)
-        layout_path = sim_dir / "layout-ablation.json"
-        layout_path.write_text(json.dumps(layout))
     (work / f"{preset}-{seed}.db").unlink(missing_ok=True)
     db = f"sqlite:///{work / f'{preset}-{seed}.db'}"
-    run(["layout", "import", str(layout_path)], db)
-    ingested = json.loads(run(["ingest", str(sim_dir / "pass.mcap")], db))
-    pooled.reads += int(ingested["reads_stored"])
-    started = time.perf_counter()
-    run(["localize", ingested["pass_id"], "--plugin", args.plugin], db)
-    pooled.localize_s += time.perf_counter() - started
-    score_pass(sim_dir, db, pooled, uncertain_cmd=uncertain_cmd, plugin=args.plugin)
+    for night in range(1, len(pooled) + 1):
+        pass_seed, night_sets = night_settings(seed, night, len(pooled))
+        sim_dir = work / (f"{preset}-{seed}" if night == 1 else f"{preset}-{seed}-night-{night}")
+        simulate = ["simulate", preset, "--seed", str(pass_seed), "--out", str(sim_dir), "--no-csv"]
+        run([*simulate, *sets, *night_sets], "sqlite://")
+        if night == 1:
+            layout_path = sim_dir / "layout.json"
+            if args.drop:
+                layout = json.loads(layout_path.read_text())
+                for key in args.drop:
+                    layout.pop(key, None)
+                layout_path = sim_dir / "layout-ablation.json"
+                layout_path.write_text(json.dumps(layout))
+            run(["layout", "import", str(layout_path)], db)
+        ingested = json.loads(run(["ingest", str(sim_dir / "pass.mcap")], db))
+        pooled[night - 1].reads += int(ingested["reads_stored"])
+        started = time.perf_counter()
+        run(["localize", ingested["pass_id"], "--plugin", args.plugin], db)
+        pooled[night - 1].localize_s += time.perf_counter() - started
+        score_pass(sim_dir, db, pooled[night - 1], uncertain_cmd=uncertain_cmd, plugin=args.plugin)
 
 
 def _ratio(a: int, b: int) -> str:
@@ -185,6 +213,11 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
         f"Command: `.venv/bin/python tests/benchmarks/bench_misplacement.py {' '.join(args.argv)}`",
         "",
         f"{args.preset}, seeds {seeds[0]}-{seeds[-1]} ({len(seeds)} passes, pooled), plugin `{args.plugin}`"
+        + (
+            f"; each scene read on {args.nights} successive nights, the report after the last"
+            if args.nights > 1
+            else ""
+        )
         + (f", layout without {', '.join(args.drop)}" if args.drop else "")
         + (f", simulator overrides {' '.join(args.set)}" if args.set else "")
         + ".",
@@ -239,6 +272,21 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
     return "\n".join(lines)
 
 
+def by_night(pooled: list[Pooled]) -> str:
+    """The morning report after each night: how the fused passes move the decisions."""
+    lines = [
+        "| after night | flags (right) / truly misplaced | precision / recall | uncertain (of read items) | truly misplaced among the uncertain |",
+        "|---|---|---|---|---|",
+    ]
+    for night, p in enumerate(pooled, start=1):
+        lines.append(
+            f"| {night} | {p.flagged} ({p.hits}) / {p.misplaced_truth} | {_ratio(p.hits, p.flagged)} / "
+            f"{_ratio(p.found, p.misplaced_truth)} | {p.uncertain} ({_ratio(p.uncertain, p.read_items)}) | "
+            f"{p.uncertain_misplaced} |"
+        )
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--preset", default="aisle")
@@ -271,11 +319,20 @@ def main(argv: list[str] | None = None) -> None:
         metavar="DIR",
         help="keep each pass's simulation and SQLite database in DIR (for a closer look afterwards)",
     )
+    parser.add_argument(
+        "--nights",
+        type=int,
+        default=1,
+        metavar="N",
+        help="read each scene on N successive nights into one database and report after each (default 1)",
+    )
     args = parser.parse_args(argv)
+    if args.nights < 1:
+        parser.error("--nights must be at least 1")
     args.argv = sys.argv[1:] if argv is None else argv
     seeds = parse_seeds(args.seeds)
     uncertain_cmd = has_command("report", "uncertain")
-    pooled = Pooled()
+    pooled = [Pooled() for _ in range(args.nights)]
     with tempfile.TemporaryDirectory(prefix="shelfscan-bench-") as tmp:
         work = Path(tmp) if args.keep is None else args.keep
         work.mkdir(parents=True, exist_ok=True)
@@ -286,15 +343,19 @@ def main(argv: list[str] | None = None) -> None:
                 flush=True,
             )
             one_seed(args.preset, seed, work, args, pooled, uncertain_cmd)
-    body = table(pooled, args, seeds)
+    body = table(pooled[-1], args, seeds)
+    if args.nights > 1:
+        body = f"{body}\n\nThe morning report after each night, pooled over the scenes:\n\n{by_night(pooled)}"
     print(body)
     label = args.label or f"{seeds[0]}-{seeds[-1]}"
     extra = "".join(f"-no-{d.replace('_', '-')}" for d in args.drop)
+    if args.nights > 1:
+        extra += f"-nights-{args.nights}"
     raw = {
         "command": f".venv/bin/python tests/benchmarks/bench_misplacement.py {' '.join(args.argv)}",
         "label": f"{args.preset}-{label}{extra}",
-        "confidence": pooled.confidence,
-        "truly_misplaced": pooled.truly_misplaced,
+        "confidence": pooled[-1].confidence,
+        "truly_misplaced": pooled[-1].truly_misplaced,
     }
     if args.save_raw is not None:
         args.save_raw.parent.mkdir(parents=True, exist_ok=True)

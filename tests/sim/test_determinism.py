@@ -102,3 +102,39 @@ def test_one_reader_seed_is_one_reader_over_successive_passes() -> None:
 
 def test_without_a_reader_seed_the_pass_is_unchanged() -> None:
     assert _same(simulate("aisle", 5, n_bays=2), simulate("aisle", 5, n_bays=2, reader_seed=None))
+
+
+def _without_config(truth: dict) -> str:
+    return json.dumps({k: v for k, v in truth.items() if k != "config"}, sort_keys=True)
+
+
+def test_one_scene_seed_is_one_scene_over_successive_nights() -> None:
+    night_1 = simulate("aisle", 3, n_bays=2, scene_seed=3)
+    night_2 = simulate("aisle", 40, n_bays=2, scene_seed=3, start_day=1)
+    own_2 = simulate("aisle", 40, n_bays=2)
+    # the shelves, the items, who is misplaced and the tags' own offsets are the scene's...
+    assert night_2.truth["items"] == night_1.truth["items"]
+    assert night_2.truth["misplaced"] == night_1.truth["misplaced"]
+    assert night_2.truth["tags"] == night_1.truth["tags"]
+    assert night_2.layout == night_1.layout
+    np.testing.assert_array_equal(night_2.offsets.tag_phase_rad, night_1.offsets.tag_phase_rad)
+    assert night_2.truth["tags"] != own_2.truth["tags"]
+    # ...while the robot's motion, the reader and the reads are the night's own
+    np.testing.assert_array_equal(night_2.trajectory.reported, own_2.trajectory.reported)
+    np.testing.assert_array_equal(night_2.offsets.reader_phase_rad, own_2.offsets.reader_phase_rad)
+    assert night_2.pass_id == "SIM-aisle-40"
+    # a day later, to the second
+    assert night_2.reads["t_s"].min() - night_1.reads["t_s"].min() == pytest.approx(86400.0, abs=1.0)
+    assert night_2.truth["sweeps"][0]["t_start_s"] - night_1.truth["sweeps"][0]["t_start_s"] == 86400.0
+
+
+def test_a_scene_seed_equal_to_the_pass_seed_changes_nothing() -> None:
+    plain, same = simulate("aisle", 5, n_bays=2), simulate("aisle", 5, n_bays=2, scene_seed=5)
+    assert _without_config(plain.truth) == _without_config(same.truth)
+    for name in plain.reads:
+        np.testing.assert_array_equal(plain.reads[name], same.reads[name])
+
+
+def test_a_negative_start_day_is_refused() -> None:
+    with pytest.raises(InputError, match="start_day"):
+        simulate("aisle", 1, n_bays=2, start_day=-1)

@@ -84,6 +84,13 @@ class SimConfig:
     #: jitter); None: the pass's seed. Passes of different seeds with one ``reader_seed`` are
     #: successive nights of one reader, whose calibration carries over from pass to pass.
     reader_seed: int | None = None
+    #: the random stream of the scene (racks, items, their tags and each tag's own phase offsets,
+    #: which items are misplaced); None: the pass's seed. Passes of different seeds with one
+    #: ``scene_seed`` are successive nights over the same shelves: the robot's motion, the reads
+    #: and their noise are each pass's own.
+    scene_seed: int | None = None
+    #: whole days after the simulator's epoch the pass starts: later nights of one scene
+    start_day: int = 0
 
     # --- scene sizes (each preset reads the ones it uses) ---
     n_tags: int | None = None
@@ -166,6 +173,8 @@ def apply_overrides(config: SimConfig, overrides: dict[str, Any]) -> SimConfig:
         raise InputError(f"override speed_m_s {out.speed_m_s} must be > 0")
     if out.read_rate_hz <= 0:
         raise InputError(f"override read_rate_hz {out.read_rate_hz} must be > 0")
+    if int(out.start_day) < 0:
+        raise InputError(f"override start_day {out.start_day} must be >= 0")
     for name in ("n_tags", "n_boxes", "n_bays", "n_levels", "n_aisles", "items_per_slot"):
         value = getattr(out, name)
         if value is not None and int(value) < 1:

@@ -83,6 +83,14 @@ def draw_offsets(scene: Scene, config: SimConfig, rng: np.random.Generator) -> O
     jitter = rng.standard_normal((ports.shape[0], channels_hz.shape[0])) * config.channel_jitter_rad
     tag_constant = rng.uniform(0.0, 2.0 * np.pi, scene.n_tags)
     wobble = rng.standard_normal((scene.n_tags, channels_hz.shape[0])) * config.tag_wobble_rad
+    if config.scene_seed is not None:
+        # the tags' own offsets are the scene's: the same draws in the same order from its stream
+        stream = np.random.default_rng([int(config.scene_seed), 3])
+        stream.uniform(lo, hi, ports.shape[0])
+        stream.uniform(0.0, 2.0 * np.pi, ports.shape[0])
+        stream.standard_normal((ports.shape[0], channels_hz.shape[0]))
+        tag_constant = stream.uniform(0.0, 2.0 * np.pi, scene.n_tags)
+        wobble = stream.standard_normal((scene.n_tags, channels_hz.shape[0])) * config.tag_wobble_rad
     if config.reader_seed is not None:
         # the same draws in the same order from the reader's own stream; the tags' draws above
         # stay those of the pass, so a pass without reader_seed is unchanged

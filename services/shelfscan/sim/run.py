@@ -16,7 +16,9 @@ from shelfscan.sim.reader import draw_offsets, simulate_reads
 from shelfscan.sim.result import SimulatedPass
 
 #: the pass starts at 2025-12-13T00:00:00Z, whatever the seed, so files are reproducible
+#: (``start_day`` days later where set)
 T0_S = 1765584000.0
+DAY_S = 86400.0
 
 
 def preset_config(preset: str, **overrides: Any) -> SimConfig:
@@ -41,13 +43,15 @@ def simulate(
     """
     config = preset_config(preset, **overrides)
     seed = int(seed)
-    scene = get_preset(preset).build(config, np.random.default_rng([seed, 1]), seed)
+    scene_seed = seed if config.scene_seed is None else int(config.scene_seed)
+    t0_s = T0_S + DAY_S * int(config.start_day)
+    scene = get_preset(preset).build(config, np.random.default_rng([scene_seed, 1]), scene_seed)
     trajectory = sample_trajectory(scene.route, config, np.random.default_rng([seed, 2]))
     offsets = draw_offsets(scene, config, np.random.default_rng([seed, 3]))
     raw = simulate_reads(scene, config, trajectory, offsets, seed, progress, workers=workers)
     n = raw.t_s.shape[0]
     reads: ReadTable = {
-        "t_s": T0_S + raw.t_s,
+        "t_s": t0_s + raw.t_s,
         "epc": scene.epcs[raw.tag],
         "antenna_port": raw.antenna_port.astype(np.int64),
         "reader_id": np.full(n, None, dtype=object),
@@ -65,7 +69,7 @@ def simulate(
     }
     reads = {name: np.asarray(reads[name], dtype=dtype) for name, dtype in COLUMNS.items()}
     pass_id = f"SIM-{preset}-{seed}"
-    truth = _truth(preset, seed, pass_id, scene, trajectory, offsets, config)
+    truth = _truth(preset, seed, pass_id, scene, trajectory, offsets, config, t0_s)
     return SimulatedPass(
         preset=preset,
         seed=seed,
@@ -79,7 +83,7 @@ def simulate(
         offsets=offsets,
         tag_index=raw.tag,
         true_antenna_xyz_m=raw.true_xyz_m,
-        t0_s=T0_S,
+        t0_s=t0_s,
     )
 
 
@@ -87,7 +91,7 @@ def _round(values: np.ndarray, digits: int = 6) -> list:
     return np.round(np.asarray(values, dtype=float), digits).tolist()
 
 
-def _truth(preset, seed, pass_id, scene, trajectory, offsets, config) -> dict:  # type: ignore[no-untyped-def]
+def _truth(preset, seed, pass_id, scene, trajectory, offsets, config, t0_s) -> dict:  # type: ignore[no-untyped-def]
     """truth.json (formats.md section 5) plus: sweeps, the true antenna track, the reader offsets."""
     # the true track, thinned to at most ~20000 samples per antenna so truth.json stays small
     step = max(1, trajectory.t_s.shape[0] // 20000)
@@ -96,12 +100,12 @@ def _truth(preset, seed, pass_id, scene, trajectory, offsets, config) -> dict:  
     for m in scene.rig.mounts:
         xyz, bore, _ = scene.rig.antenna_pose(np.full(idx.shape[0], m.port), trajectory.true[idx])
         antennas[str(m.port)] = {
-            "t_s": _round(T0_S + trajectory.t_s[idx], 3),
+            "t_s": _round(t0_s + trajectory.t_s[idx], 3),
             "position_m": _round(xyz, 5),
             "boresight": _round(bore, 5),
         }
     sweeps = [
-        {"kind": kind, "t_start_s": round(T0_S + t0, 3), "t_end_s": round(T0_S + t1, 3)}
+        {"kind": kind, "t_start_s": round(t0_s + t0, 3), "t_end_s": round(t0_s + t1, 3)}
         for t0, t1, kind, reading in scene.route.segments
         if reading and kind in ("horizontal", "vertical")
     ]
