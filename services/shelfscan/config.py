@@ -68,6 +68,11 @@ class Settings(BaseSettings):
     fusion_window_h: float = 72.0
     #: Older estimates further than this many combined sigmas from the newest mean the item moved.
     fusion_consistency_k: float = 3.0
+    #: The share of one pass's error that the item's other passes repeat (rho, 0-1): the same
+    #: shelves reflect the same way every night. 1 counts passes that agree as one pass's
+    #: evidence and never lets their fused sigma shrink below the sharpest; 0 takes them as
+    #: independent (docs/service.md, "Across passes").
+    fusion_error_correlation: float = Field(1.0, ge=0.0, le=1.0)
     #: Prior probability that an item does not stand in its assigned slot (epsilon); the slot
     #: decision multiplies it with the passes' evidence (docs/service.md, "Misplaced, uncertain").
     #: The default equals 1 - in_place_above_p, so that no item is "in place" on the prior alone.

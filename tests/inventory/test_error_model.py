@@ -78,17 +78,20 @@ def test_the_identity_model_scores_slots_exactly_as_the_gaussian() -> None:
     np.testing.assert_array_equal(plain[1], mixed[1])
 
 
-@pytest.mark.parametrize("n_passes, expected", [(1, "uncertain"), (3, "misplaced")])
+@pytest.mark.parametrize(
+    "n_passes, rho, expected", [(1, 1.0, "uncertain"), (3, 0.0, "misplaced"), (3, 1.0, "uncertain")]
+)
 def test_a_confident_estimate_far_from_its_slot_is_not_a_confident_flag_when_lost_estimates_are_common(
-    n_passes: int, expected: str
+    n_passes: int, rho: float, expected: str
 ) -> None:
     """One pass that says "two bays away" is as likely a lost estimate as a moved item; passes
-    that agree on it are not."""
+    that agree on it are not, if their errors are independent; if each repeats the others' error
+    (the same reflection every night), they say no more than one pass."""
     site = rack()
     assigned = 5 * LEVELS + 1
     far = site.min_m[assigned] + SIZE_M / 2 + np.array([2.0, 0.0, 0.0])
     sigma = np.array([0.03, 0.05, 0.04])
-    kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95}
+    kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95, "error_correlation": rho}
     trusting = decide_slot(site, assigned, [PassEvidence(far, sigma)], **kwargs)
     assert trusting.status == "misplaced"
     model = ErrorModel(sigma_scale=1.0, p_outlier=0.3, outlier_sigma_m=(1.0, 1.0, 1.0), n_items=300)
@@ -125,7 +128,7 @@ def test_lost_estimates_bounded_by_the_search_region_leave_a_far_move_flagged(mo
     mu[lost] += rng.uniform(-1.0, 1.0, size=(int(lost.sum()), 3))
     assigned = 2 * LEVELS + 1
     far = site.min_m[assigned] + SIZE_M / 2 + np.array([2.5, 0.0, 0.0])
-    kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95}
+    kwargs = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95, "error_correlation": 1.0}
     model = fit(site, slot, mu, claimed)
     assert model.outlier_dof is None or model.outlier_dof >= 4
     assert (

@@ -38,6 +38,25 @@ def test_agreeing_estimates_are_inverse_variance_weighted():
     assert f.newest == 1 and set(f.used) == {0, 1}
 
 
+def test_estimates_that_share_their_errors_do_not_shrink_the_sigma_as_independent_ones_would():
+    pos = [[0.0, 0, 0], [0.02, 0, 0], [0.01, 0, 0]]
+    same = [[0.05] * 3] * 3
+    t = [0.0, 60.0, 120.0]
+    shared = fuse(pos, same, t, window_s=HOUR, k=3, correlation=1.0)
+    assert shared.sigma_m.tolist() == pytest.approx([0.05] * 3)  # three looks at one error: one look
+    independent = fuse(pos, same, t, window_s=HOUR, k=3, correlation=0.0)
+    assert independent.sigma_m[0] == pytest.approx(0.05 / math.sqrt(3))
+    # unequal sigmas, half shared: (P1) by hand
+    s1, s2, rho = 0.1, 0.05, 0.5
+    half = fuse(
+        [[0.0, 0, 0], [0.1, 0, 0]], [[s1] * 3, [s2] * 3], [0.0, 60.0], window_s=HOUR, k=3, correlation=rho
+    )
+    w = 1 / s1**2 + 1 / s2**2
+    var = (1 - rho) / w + rho * ((1 / s1 + 1 / s2) / w) ** 2
+    assert half.sigma_m[0] == pytest.approx(math.sqrt(var))
+    assert half.position_m[0] == pytest.approx(0.1 * (1 / s2**2) / w)  # the mean is the independent one's
+
+
 def test_an_item_that_moved_keeps_only_its_newest_estimate():
     f = fuse([[0.0, 0, 0], [1.0, 0, 0]], [[0.02] * 3, [0.02] * 3], [0.0, 60.0], window_s=HOUR, k=3)
     assert f.position_m == pytest.approx([1.0, 0, 0]) and f.used == (1,)

@@ -62,12 +62,12 @@ def test_a_position_between_two_levels_is_decided_by_the_heard_height() -> None:
     # assigned level 2, placed 0.25 m into level 3 with a sigma of 0.1 m: the position leaves
     # it uncertain (P(assigned) about 0.57 under the prior)
     evidence = PassEvidence(np.array([0.5, 1.15, 1.3]), np.array([0.05, 0.05, 0.1]))
-    plain = decide_slot(site, 1, [evidence], epsilon=0.05, misplaced_below=0.05, in_place_above=0.95)
+    args = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95, "error_correlation": 1.0}
+    plain = decide_slot(site, 1, [evidence], **args)
     m = height_evidence.HeightMap(offset_m=0.5, slope=0.55, scale_m=0.04, z_min_m=0.15, z_max_m=1.95)
     model = replace(ErrorModel(), height=m)
     heard_in_3 = replace(evidence, error_model=model, heard_height_m=0.5 + 0.55 * 1.3)
     heard_in_2 = replace(evidence, error_model=model, heard_height_m=0.5 + 0.55 * 0.85)
-    args = {"epsilon": 0.05, "misplaced_below": 0.05, "in_place_above": 0.95}
     moved = decide_slot(site, 1, [heard_in_3], **args)
     stays = decide_slot(site, 1, [heard_in_2], **args)
     assert plain.status == "uncertain"

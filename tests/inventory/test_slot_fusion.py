@@ -17,7 +17,7 @@ from shelfscan.inventory.slot_fusion import (
     listed_log_likelihood,
 )
 
-THRESHOLDS = {"misplaced_below": 0.05, "in_place_above": 0.95}
+THRESHOLDS = {"misplaced_below": 0.05, "in_place_above": 0.95, "error_correlation": 1.0}
 
 
 def two_slots() -> SiteSlots:
@@ -77,7 +77,7 @@ def test_a_slot_a_plugin_did_not_list_gets_the_largest_likelihood_its_answer_all
     [(0.01, MISPLACED), (0.0499, MISPLACED), (0.05, UNCERTAIN), (0.95, UNCERTAIN), (0.951, IN_PLACE)],
 )
 def test_decision_thresholds(p, outcome):
-    assert decide(p, **THRESHOLDS) == outcome
+    assert decide(p, misplaced_below=0.05, in_place_above=0.95) == outcome
 
 
 def test_one_pass_inside_the_assigned_slot_is_in_place_and_inside_another_is_misplaced():
@@ -109,17 +109,45 @@ def test_an_estimate_near_the_border_needs_a_look_and_says_why():
     )
 
 
-def test_more_agreeing_passes_settle_what_one_pass_left_open():
+def test_more_agreeing_passes_settle_what_one_pass_left_open_when_their_errors_are_independent():
     site = two_slots()
     near = PassEvidence(np.array([1.06, 0.5, 0.5]), np.full(3, 0.05))
     ratio = norm.sf(-1.2) / norm.cdf(-1.2)  # L(B) / L(A) per pass
+    independent = {**THRESHOLDS, "error_correlation": 0.0}
     p_a = []
     for n in (1, 2, 4):
-        decision = decide_slot(site, 0, [near] * n, epsilon=0.05, **THRESHOLDS)
+        decision = decide_slot(site, 0, [near] * n, epsilon=0.05, **independent)
         assert decision.p_assigned == pytest.approx(0.95 / (0.95 + 0.025 * ratio**n), rel=1e-4)
         p_a.append((decision.p_assigned, decision.status))
     assert [s for _, s in p_a] == [UNCERTAIN, UNCERTAIN, MISPLACED]
     assert p_a[0][0] > p_a[1][0] > p_a[2][0]
+
+
+@pytest.mark.parametrize("rho", [0.5, 1.0])
+def test_passes_that_share_their_errors_count_as_fewer_passes(rho: float) -> None:
+    """Four passes that repeat one estimate, read as sharing ``rho`` of their errors, weigh
+    ``4 / (1 + 3 rho)`` passes (F1): with every error shared, exactly one pass."""
+    site = two_slots()
+    near = PassEvidence(np.array([1.06, 0.5, 0.5]), np.full(3, 0.05))
+    ratio = norm.sf(-1.2) / norm.cdf(-1.2)
+    kwargs = {**THRESHOLDS, "error_correlation": rho}
+    one = decide_slot(site, 0, [near], epsilon=0.05, **kwargs)
+    four = decide_slot(site, 0, [near] * 4, epsilon=0.05, **kwargs)
+    assert four.p_assigned == pytest.approx(0.95 / (0.95 + 0.025 * ratio ** (4 / (1 + 3 * rho))), rel=1e-4)
+    if rho == 1.0:
+        assert four.p_assigned == pytest.approx(one.p_assigned, rel=1e-9)
+        assert four.status == one.status == UNCERTAIN
+    else:
+        assert four.p_assigned < one.p_assigned
+
+
+def test_a_pass_without_evidence_does_not_count_among_the_shared_passes():
+    evidence = np.log([[0.2, 0.8, 1e-9]])
+    silent = np.full((1, 3), -np.inf)
+    prior = hypothesis_prior(2, 0, 0.05)
+    alone = fuse_passes(evidence, prior, correlation=0.5)
+    beside = fuse_passes(np.vstack([evidence, silent]), prior, correlation=0.5)
+    assert beside.tolist() == pytest.approx(alone.tolist())
 
 
 def test_plugin_probabilities_are_used_instead_of_the_gaussian():

@@ -8,8 +8,15 @@ The rule (documented in docs/service.md):
    no older than ``window_s`` before the newest and agrees with the newest on every axis within
    ``k * sqrt(sigma_new^2 + sigma_old^2)``; one that disagrees means the item was moved, so it and
    everything older are dropped.
-3. The position is the inverse-variance weighted mean per axis, and its sigma
-   ``1 / sqrt(sum 1 / sigma_i^2)``; orientation comes from the newest estimate that has one.
+3. The position is the inverse-variance weighted mean per axis; orientation comes from the
+   newest estimate that has one. Its sigma is the weighted mean's standard deviation when the
+   estimates share ``rho`` of their errors (equicorrelated; passes over the same shelves repeat
+   their reflections, ``slot_fusion`` F1), per axis, with ``W = sum 1 / sigma_i^2``::
+
+       sigma^2 = (1 - rho) / W + rho * (sum_i 1 / sigma_i)^2 / W^2                    (P1)
+
+   ``rho`` 0 gives ``1 / sqrt(W)`` (independent estimates); 1 a weighted mean of the sigmas,
+   which no number of agreeing passes shrinks below the sharpest one's.
 """
 
 from __future__ import annotations
@@ -48,10 +55,19 @@ class Fused:
     used: tuple[int, ...]
 
 
-def fuse(position_m: np.ndarray, sigma_m: np.ndarray, t_s: np.ndarray, *, window_s: float, k: float) -> Fused:
+def fuse(
+    position_m: np.ndarray,
+    sigma_m: np.ndarray,
+    t_s: np.ndarray,
+    *,
+    window_s: float,
+    k: float,
+    correlation: float = 0.0,
+) -> Fused:
     """Fuse ``n`` per-pass estimates (``position_m``, ``sigma_m``: ``(n, 3)``; ``t_s``: ``(n,)``).
 
-    Estimates must be one per pass. ``t_s`` is the observation time in seconds (any epoch).
+    Estimates must be one per pass. ``t_s`` is the observation time in seconds (any epoch);
+    ``correlation`` is ``rho`` of (P1).
     """
     position_m = np.asarray(position_m, dtype=float).reshape(-1, 3)
     sigma_m = np.maximum(np.asarray(sigma_m, dtype=float).reshape(-1, 3), 1e-6)
@@ -70,6 +86,8 @@ def fuse(position_m: np.ndarray, sigma_m: np.ndarray, t_s: np.ndarray, *, window
             break
         used.append(int(i))
     w = 1.0 / sigma_m[used] ** 2
-    mean = (w * position_m[used]).sum(axis=0) / w.sum(axis=0)
-    sigma = 1.0 / np.sqrt(w.sum(axis=0))
+    total = w.sum(axis=0)
+    mean = (w * position_m[used]).sum(axis=0) / total
+    rho = float(correlation)
+    sigma = np.sqrt((1.0 - rho) / total + rho * ((1.0 / sigma_m[used]).sum(axis=0) / total) ** 2)  # (P1)
     return Fused(position_m=mean, sigma_m=sigma, newest=newest, used=tuple(used))

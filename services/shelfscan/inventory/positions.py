@@ -196,7 +196,14 @@ def _position_row(
     sig = np.array([_sigma_m(e, models) for e, _ in chosen])
     t_s = np.array([o.timestamp() if o else 0.0 for _, o in chosen])
     window_s = settings.fusion_window_h * 3600.0
-    fused = fuse(pos, sig, t_s, window_s=window_s, k=settings.fusion_consistency_k)
+    fused = fuse(
+        pos,
+        sig,
+        t_s,
+        window_s=window_s,
+        k=settings.fusion_consistency_k,
+        correlation=settings.fusion_error_correlation,
+    )
     newest, observed = chosen[fused.newest]
     oriented = next((chosen[i][0] for i in fused.used if chosen[i][0].qw is not None), None)
     # the orientation's own candidates, else (every fused estimate ambiguous) the newest candidates
@@ -222,6 +229,7 @@ def _position_row(
         epsilon=settings.misplaced_prior,
         misplaced_below=settings.misplaced_below_p,
         in_place_above=settings.in_place_above_p,
+        error_correlation=settings.fusion_error_correlation,
         older_pass_disagreed=moved,
     )
     distance_m = None

@@ -144,9 +144,11 @@ def decide_slot(
     epsilon: float,
     misplaced_below: float,
     in_place_above: float,
+    error_correlation: float,
     older_pass_disagreed: bool = False,
 ) -> SlotDecision:
-    """Fuse the passes' slot evidence under the prior and decide (``slot_fusion``).
+    """Fuse the passes' slot evidence under the prior and decide (``slot_fusion``); the passes
+    share ``error_correlation`` of their errors (``rho`` of ``slot_fusion`` F1).
 
     Hypotheses: the assigned slot, every candidate of a pass without plugin probabilities, every
     slot a plugin listed, and "elsewhere". A pass without plugin probabilities is scored over all
@@ -185,7 +187,9 @@ def decide_slot(
             rows.append(slot_fusion.listed_log_likelihood(p.probabilities, max(remainder, 0.0), ids))
     a = None if assigned is None else int(np.flatnonzero(order == assigned)[0])
     prior = slot_fusion.hypothesis_prior(len(order), a, epsilon)
-    post = slot_fusion.fuse_passes(np.array(rows).reshape(len(rows), len(order) + 1), prior)
+    post = slot_fusion.fuse_passes(
+        np.array(rows).reshape(len(rows), len(order) + 1), prior, correlation=error_correlation
+    )
     best = int(np.argmax(post))
     most_probable = None if best == len(order) else int(order[best])
     posterior = {

@@ -1,13 +1,21 @@
 """Slot evidence from several passes, fused under the site's misplacement prior, and the decision.
 
 Hypotheses are slots plus "elsewhere" (in none of them), always stored with "elsewhere" last.
-Passes are independent evidence about where the item stands, so by Bayes' rule::
+By Bayes' rule, with the passes' evidence tempered for what they share::
 
-    posterior(h) = prior(h) * prod_p L_p(h) / sum_h' prior(h') * prod_p L_p(h')
+    posterior(h) = prior(h) * [prod_p L_p(h)]^w / sum_h' prior(h') * [prod_p L_p(h')]^w,
+    w = 1 / (1 + (n - 1) rho)                                                              (F1)
 
-where ``L_p`` is pass ``p``'s likelihood up to a constant factor per pass (which cancels).
-Probabilities a plugin gives under a uniform prior over its candidates are such likelihoods; so
-are the core's (``inventory.slot_probability``).
+where ``L_p`` is pass ``p``'s likelihood up to a constant factor per pass (which cancels), ``n``
+the passes and ``rho`` the share of a pass's error that the others repeat. Passes over the same
+shelves are not independent: the shelf back and the floor reflect the same way every night, and
+the item stands at the same place in its box, so a wrong lobe or an edge of the box taken on one
+night is taken again on the next. ``1 + (n - 1) rho`` is the variance inflation of the mean of
+``n`` equicorrelated measurements (Kish's design effect, *Survey Sampling*, 1965); for Gaussian
+evidence of one size, (F1) with it gives the mean's likelihood with exactly that variance (ours:
+a composite likelihood so adjusted). ``rho`` 0 is the plain product (independent passes), 1 counts
+passes that agree as one pass's evidence. Probabilities a plugin gives under a uniform prior over
+its candidates are such likelihoods; so are the core's (``inventory.slot_probability``).
 
 The prior (ours): the item stands in its assigned slot with probability ``1 - epsilon``; the
 rest, ``epsilon``, is spread evenly over every other hypothesis. Without an assigned slot the
@@ -70,19 +78,20 @@ def listed_log_likelihood(
         return np.log(np.clip(out, 0.0, None))
 
 
-def fuse_passes(log_likelihood: np.ndarray, prior: np.ndarray) -> np.ndarray:
+def fuse_passes(log_likelihood: np.ndarray, prior: np.ndarray, correlation: float = 0.0) -> np.ndarray:
     """Posterior over the hypotheses from per-pass ``log L`` rows ``(passes, h)`` and a prior ``(h,)``.
 
-    ``posterior ~ prior * prod_p L_p`` (module docstring), computed in logs; each pass is first
-    scaled to its best hypothesis and floored at :data:`LOG_FLOOR`. A pass with no finite
-    likelihood carries no information and is skipped.
+    (F1) of the module docstring with ``rho`` = ``correlation`` (0: independent passes), computed
+    in logs; each pass is first scaled to its best hypothesis and floored at :data:`LOG_FLOOR`. A
+    pass with no finite likelihood carries no information, is skipped and does not count in ``n``.
     """
     log_l = np.atleast_2d(np.asarray(log_likelihood, dtype=float))
     top = np.max(log_l, axis=1, keepdims=True)
     informative = np.isfinite(top[:, 0])
     scaled = np.maximum(log_l[informative] - top[informative], LOG_FLOOR)
+    weight = 1.0 / (1.0 + (max(scaled.shape[0], 1) - 1) * float(correlation))  # (F1)
     with np.errstate(divide="ignore"):
-        log_post = np.log(np.asarray(prior, dtype=float)) + scaled.sum(axis=0)
+        log_post = np.log(np.asarray(prior, dtype=float)) + weight * scaled.sum(axis=0)
     log_post -= np.max(log_post)
     post = np.exp(log_post)
     return post / post.sum()
