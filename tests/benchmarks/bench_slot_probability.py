@@ -159,6 +159,7 @@ def bench_aisle(seeds: list[int], settings: Settings, error_models: bool = True)
                     epsilon=settings.misplaced_prior,
                     misplaced_below=settings.misplaced_below_p,
                     in_place_above=settings.in_place_above_p,
+                    error_correlation=settings.fusion_error_correlation,
                 )
                 scores.decisions[(item.item_id in misplaced, decision.status)] += 1
     return scores
