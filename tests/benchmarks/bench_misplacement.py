@@ -11,7 +11,9 @@ Scoring (the report's contract, formats.md section 4):
   slot the row names; the share of hits naming the true slot is reported beside it;
 - a truly misplaced item reported *uncertain* counts as missed;
 - "uncertain share" is the uncertain items over the items whose tags were read;
-- per-tag 3D error and sigma honesty over the located tags (``shelfscan tags``);
+- per-tag 3D error and sigma honesty over the located tags (``shelfscan tags``), and the same for
+  the items' current positions (``shelfscan positions``: fused over the passes kept, so after
+  several ``--nights`` they show what fusion does to the sigma);
 - the reliability table bins every read item by ``1 - P(assigned slot)`` (the misplacement
   confidence, from ``positions``' ``slot_probabilities`` where the service gives them) and shows
   the share truly misplaced in each bin.
@@ -86,6 +88,9 @@ class Pooled:
     tags_located: int = 0
     err_xyz_m: list[np.ndarray] = field(default_factory=list)
     sigma_xyz_m: list[np.ndarray] = field(default_factory=list)
+    #: the items' current (fused) positions against truth, and the sigma they report
+    item_err_xyz_m: list[np.ndarray] = field(default_factory=list)
+    item_sigma_xyz_m: list[np.ndarray] = field(default_factory=list)
     confidence: list[float] = field(default_factory=list)
     truly_misplaced: list[bool] = field(default_factory=list)
     localize_s: float = 0.0
@@ -122,6 +127,11 @@ def score_pass(sim_dir: Path, db: str, pooled: Pooled, *, uncertain_cmd: bool, p
 
     read_items = {p["item_id"] for p in positions}
     pooled.read_items += len(read_items)
+    for p in positions:
+        true_item = truth["items"].get(p["item_id"])
+        if true_item is not None and p.get("sigma_m") is not None:
+            pooled.item_err_xyz_m.append(np.asarray(p["position_m"]) - np.asarray(true_item["position_m"]))
+            pooled.item_sigma_xyz_m.append(np.asarray(p["sigma_m"]))
     for p in positions:
         probs = p.get("slot_probabilities")
         if probs is None:
@@ -247,6 +257,19 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
             "| within 3 sigma x / y / z | " + " / ".join(f"{v:.0%}" for v in within3) + " |",
             "| median sigma / median abs error x / y / z | " + " / ".join(f"{v:.2f}" for v in sharp) + " |",
         ]
+    if pooled.item_err_xyz_m:
+        item_err = np.abs(np.array(pooled.item_err_xyz_m))
+        item_z = item_err / np.maximum(np.array(pooled.item_sigma_xyz_m), 1e-9)
+        med = np.median(100 * item_err, axis=0)
+        lines += [
+            f"| items' positions (fused over the passes kept): median error x / y / z (cm) | {med[0]:.1f} / {med[1]:.1f} / {med[2]:.1f} |",
+            "| items within 2 sigma x / y / z | "
+            + " / ".join(f"{v:.0%}" for v in np.mean(item_z <= 2, axis=0))
+            + " |",
+            "| items within 3 sigma x / y / z | "
+            + " / ".join(f"{v:.0%}" for v in np.mean(item_z <= 3, axis=0))
+            + " |",
+        ]
     rate = pooled.reads / pooled.localize_s if pooled.localize_s else 0.0
     lines.append(
         f"| localize wall time, whole CLI call (s) | {pooled.localize_s:.1f} ({rate:,.0f} reads/s incl. start-up) |"
@@ -275,14 +298,19 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
 def by_night(pooled: list[Pooled]) -> str:
     """The morning report after each night: how the fused passes move the decisions."""
     lines = [
-        "| after night | flags (right) / truly misplaced | precision / recall | uncertain (of read items) | truly misplaced among the uncertain |",
-        "|---|---|---|---|---|",
+        "| after night | flags (right) / truly misplaced | precision / recall | uncertain (of read items) "
+        "| truly misplaced among the uncertain | items within 3 sigma x / y / z |",
+        "|---|---|---|---|---|---|",
     ]
     for night, p in enumerate(pooled, start=1):
+        within = "-"
+        if p.item_err_xyz_m:
+            z = np.abs(np.array(p.item_err_xyz_m)) / np.maximum(np.array(p.item_sigma_xyz_m), 1e-9)
+            within = " / ".join(f"{v:.0%}" for v in np.mean(z <= 3, axis=0))
         lines.append(
             f"| {night} | {p.flagged} ({p.hits}) / {p.misplaced_truth} | {_ratio(p.hits, p.flagged)} / "
             f"{_ratio(p.found, p.misplaced_truth)} | {p.uncertain} ({_ratio(p.uncertain, p.read_items)}) | "
-            f"{p.uncertain_misplaced} |"
+            f"{p.uncertain_misplaced} | {within} |"
         )
     return "\n".join(lines)
 
