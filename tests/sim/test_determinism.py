@@ -135,6 +135,7 @@ def test_a_scene_seed_equal_to_the_pass_seed_changes_nothing() -> None:
         np.testing.assert_array_equal(plain.reads[name], same.reads[name])
 
 
-def test_a_negative_start_day_is_refused() -> None:
-    with pytest.raises(InputError, match="start_day"):
-        simulate("aisle", 1, n_bays=2, start_day=-1)
+@pytest.mark.parametrize("day", [-1, 1.5])
+def test_a_start_day_that_is_not_a_whole_day_ahead_is_refused(day: float) -> None:
+    with pytest.raises(InputError, match="start_day .* must be a whole number of days >= 0"):
+        simulate("aisle", 1, n_bays=2, start_day=day)
