@@ -137,8 +137,13 @@ def test_passes_that_share_their_errors_count_as_fewer_passes(rho: float) -> Non
     if rho == 1.0:
         assert four.p_assigned == pytest.approx(one.p_assigned, rel=1e-9)
         assert four.status == one.status == UNCERTAIN
+        assert four.reason is not None
+        assert four.reason.endswith(
+            "; 4 passes, which count as one: the same shelves mislead each pass alike"
+        )
     else:
         assert four.p_assigned < one.p_assigned
+        assert four.reason is not None and "4 passes, which count as 1.6" in four.reason
 
 
 def test_a_pass_without_evidence_does_not_count_among_the_shared_passes():

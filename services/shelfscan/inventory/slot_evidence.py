@@ -203,7 +203,7 @@ def decide_slot(
     status = slot_fusion.decide(p_assigned, misplaced_below=misplaced_below, in_place_above=in_place_above)
     reason = None
     if status == slot_fusion.UNCERTAIN:
-        reason = _reason(ids, post, a, len(passes), older_pass_disagreed)
+        reason = _reason(ids, post, a, len(passes), older_pass_disagreed, error_correlation)
     return SlotDecision(
         status, p_assigned, most_probable, float(post[best]), posterior, float(post[-1]), reason
     )
@@ -214,7 +214,7 @@ def significant(p: float) -> float:
     return float(f"{float(p):.6g}")
 
 
-def _reason(ids: list[str], post: np.ndarray, a: int, n_passes: int, moved: bool) -> str:
+def _reason(ids: list[str], post: np.ndarray, a: int, n_passes: int, moved: bool, rho: float) -> str:
     """Why an item needs a look: its odds in words, then what makes the evidence thin."""
     others = [k for k in np.argsort(-post, kind="stable") if k != a]
     first = f"P(assigned {ids[a]}) = {post[a]:.2f}"
@@ -228,4 +228,9 @@ def _reason(ids: list[str], post: np.ndarray, a: int, n_passes: int, moved: bool
         parts.append("an older pass saw it elsewhere, so only the newer ones count (moved?)")
     elif n_passes == 1:
         parts.append("read in one pass only")
+    else:
+        # why more nights did not settle it: they repeat each other's errors (slot_fusion F1)
+        n_eff = n_passes / (1.0 + (n_passes - 1) * rho)
+        counted = "one" if n_eff < 1.05 else f"{n_eff:.1f}"
+        parts.append(f"{n_passes} passes, which count as {counted}: the same shelves mislead each pass alike")
     return "; ".join(parts)
