@@ -222,7 +222,7 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
     lines = [
         f"Command: `.venv/bin/python tests/benchmarks/bench_misplacement.py {' '.join(args.argv)}`",
         "",
-        f"{args.preset}, seeds {seeds[0]}-{seeds[-1]} ({len(seeds)} passes, pooled), plugin `{args.plugin}`"
+        f"{args.preset}, seeds {args.seeds} ({len(seeds)} passes, pooled), plugin `{args.plugin}`"
         + (
             f"; each scene read on {args.nights} successive nights, the report after the last"
             if args.nights > 1
