@@ -230,7 +230,7 @@ def _reason(ids: list[str], post: np.ndarray, a: int, n_passes: int, moved: bool
         parts.append("read in one pass only")
     else:
         # why more nights did not settle it: they repeat each other's errors (slot_fusion F1)
-        n_eff = n_passes / (1.0 + (n_passes - 1) * rho)
+        n_eff = slot_fusion.effective_passes(n_passes, rho)
         counted = "one" if n_eff < 1.05 else f"{n_eff:.1f}"
         parts.append(f"{n_passes} passes, which count as {counted}: the same shelves mislead each pass alike")
     return "; ".join(parts)

@@ -78,6 +78,13 @@ def listed_log_likelihood(
         return np.log(np.clip(out, 0.0, None))
 
 
+def effective_passes(n_passes: int, correlation: float) -> float:
+    """How many independent passes ``n_passes`` that share ``correlation`` of their errors are
+    worth: ``n / (1 + (n - 1) rho)``, the ``n w`` of (F1)."""
+    n = max(int(n_passes), 1)
+    return n / (1.0 + (n - 1) * float(correlation))
+
+
 def fuse_passes(log_likelihood: np.ndarray, prior: np.ndarray, correlation: float = 0.0) -> np.ndarray:
     """Posterior over the hypotheses from per-pass ``log L`` rows ``(passes, h)`` and a prior ``(h,)``.
 
@@ -89,7 +96,8 @@ def fuse_passes(log_likelihood: np.ndarray, prior: np.ndarray, correlation: floa
     top = np.max(log_l, axis=1, keepdims=True)
     informative = np.isfinite(top[:, 0])
     scaled = np.maximum(log_l[informative] - top[informative], LOG_FLOOR)
-    weight = 1.0 / (1.0 + (max(scaled.shape[0], 1) - 1) * float(correlation))  # (F1)
+    n = max(scaled.shape[0], 1)
+    weight = effective_passes(n, correlation) / n  # (F1)
     with np.errstate(divide="ignore"):
         log_post = np.log(np.asarray(prior, dtype=float)) + weight * scaled.sum(axis=0)
     log_post -= np.max(log_post)
