@@ -214,6 +214,12 @@ def headline(pooled: Pooled) -> dict[str, str]:
     }
 
 
+def items_within(pooled: Pooled, n_sigma: float) -> np.ndarray:
+    """Per axis, the share of the items' current positions within ``n_sigma`` of truth."""
+    err = np.abs(np.array(pooled.item_err_xyz_m))
+    return np.mean(err / np.maximum(np.array(pooled.item_sigma_xyz_m), 1e-9) <= n_sigma, axis=0)
+
+
 def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
     err = np.abs(np.array(pooled.err_xyz_m)) if pooled.err_xyz_m else np.zeros((0, 3))
     sig = np.array(pooled.sigma_xyz_m) if pooled.sigma_xyz_m else np.zeros((0, 3))
@@ -258,16 +264,14 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
             "| median sigma / median abs error x / y / z | " + " / ".join(f"{v:.2f}" for v in sharp) + " |",
         ]
     if pooled.item_err_xyz_m:
-        item_err = np.abs(np.array(pooled.item_err_xyz_m))
-        item_z = item_err / np.maximum(np.array(pooled.item_sigma_xyz_m), 1e-9)
-        med = np.median(100 * item_err, axis=0)
+        med = np.median(100 * np.abs(np.array(pooled.item_err_xyz_m)), axis=0)
         lines += [
             f"| items' positions (fused over the passes kept): median error x / y / z (cm) | {med[0]:.1f} / {med[1]:.1f} / {med[2]:.1f} |",
             "| items within 2 sigma x / y / z | "
-            + " / ".join(f"{v:.0%}" for v in np.mean(item_z <= 2, axis=0))
+            + " / ".join(f"{v:.0%}" for v in items_within(pooled, 2))
             + " |",
             "| items within 3 sigma x / y / z | "
-            + " / ".join(f"{v:.0%}" for v in np.mean(item_z <= 3, axis=0))
+            + " / ".join(f"{v:.0%}" for v in items_within(pooled, 3))
             + " |",
         ]
     rate = pooled.reads / pooled.localize_s if pooled.localize_s else 0.0
@@ -305,8 +309,7 @@ def by_night(pooled: list[Pooled]) -> str:
     for night, p in enumerate(pooled, start=1):
         within = "-"
         if p.item_err_xyz_m:
-            z = np.abs(np.array(p.item_err_xyz_m)) / np.maximum(np.array(p.item_sigma_xyz_m), 1e-9)
-            within = " / ".join(f"{v:.0%}" for v in np.mean(z <= 3, axis=0))
+            within = " / ".join(f"{v:.0%}" for v in items_within(p, 3))
         lines.append(
             f"| {night} | {p.flagged} ({p.hits}) / {p.misplaced_truth} | {_ratio(p.hits, p.flagged)} / "
             f"{_ratio(p.found, p.misplaced_truth)} | {p.uncertain} ({_ratio(p.uncertain, p.read_items)}) | "
