@@ -44,7 +44,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Surface
-from shelfscan.localize.phase import round_trip_k_rad_m, wrap_rad
+from shelfscan.localize.phase import group_starts, grouped_coherence, round_trip_k_rad_m, wrap_rad
 from shelfscan.localize.reference_paths import (
     DriftBasis,
     drift_basis,
@@ -783,7 +783,6 @@ def grouped_likelihood(
     k_rad_m: np.ndarray,
     w: np.ndarray,
     group: np.ndarray,
-    n_groups: int,
     *,
     chunk: int = 2048,
 ) -> np.ndarray:
@@ -792,23 +791,26 @@ def grouped_likelihood(
     One unknown phase per group ``g`` (the hologram's grouped coherent sum, 3DLoc Eq. 5 / MRL's
     per-channel profile): with groups = cells it needs no calibration, with groups = (tag,
     antenna) after removing calibrated offsets it is coherent across channels. ``phase_rad`` and
-    ``k_rad_m`` are already multiplied by ``m``.
+    ``k_rad_m`` are already multiplied by ``m``. The sums are the core's
+    :func:`~shelfscan.localize.phase.grouped_coherence` over the reads sorted by group (its
+    modulus is the same for the conjugated phasors ``w_i exp(-j phase_i)``).
     """
+    order = np.argsort(group, kind="stable")
+    starts = group_starts(np.asarray(group)[order])
+    conj = np.asarray(w)[order] * np.exp(-1j * np.asarray(phase_rad)[order])
+    k = np.asarray(k_rad_m)[order]
+    xyz = np.asarray(xyz_m, dtype=np.float64)[order]
     out = np.empty(candidates_m.shape[0])
-    onehot = np.zeros((group.size, n_groups))
-    onehot[np.arange(group.size), group] = 1.0
-    centre = xyz_m.mean(axis=0)  # centred, so the expanded square loses no precision
-    xyz_t = (xyz_m - centre).T
-    a2 = np.sum((xyz_m - centre) ** 2, axis=1)
+    centre = xyz.mean(axis=0)  # centred, so the expanded square loses no precision
+    xyz_t = (xyz - centre).T
+    a2 = np.sum((xyz - centre) ** 2, axis=1)
     candidates_m = candidates_m - centre
     p2 = np.sum(candidates_m**2, axis=1)
     for a in range(0, candidates_m.shape[0], chunk):
         p = candidates_m[a : a + chunk]
         # |p - a|^2 = |p|^2 + |a|^2 - 2 p.a: one matrix product instead of an (m, n, 3) temporary
         d = np.sqrt(np.maximum(p2[a : a + chunk, None] + a2[None, :] - 2.0 * (p @ xyz_t), 0.0))
-        e = w * np.exp(1j * (phase_rad - k_rad_m * d))
-        acc = e @ onehot
-        out[a : a + chunk] = np.abs(acc).sum(axis=1)
+        out[a : a + chunk] = grouped_coherence(k[None, :] * d, conj, starts)
     return out
 
 
@@ -854,15 +856,8 @@ def _best(
     if local.size == 0:
         local = ((region.lower + region.upper) / 2)[None, :]
     candidates = region.region_origin + local @ region.region_axes
-    groups, inverse = np.unique(group, return_inverse=True)
     score = grouped_likelihood(
-        candidates,
-        reads.xyz_m[mine],
-        phase,
-        multiplier * reads.k_rad_m[mine],
-        reads.w[mine],
-        inverse.reshape(-1),
-        groups.size,
+        candidates, reads.xyz_m[mine], phase, multiplier * reads.k_rad_m[mine], reads.w[mine], group
     )
     best = int(np.argmax(score))
     return local[best]
