@@ -95,6 +95,10 @@ class Pooled:
     truly_misplaced: list[bool] = field(default_factory=list)
     localize_s: float = 0.0
     reads: int = 0
+    #: items the simulator moved on a later night (``n_moved``): how many, flagged, uncertain
+    moved: int = 0
+    moved_flagged: int = 0
+    moved_uncertain: int = 0
 
 
 def score_pass(sim_dir: Path, db: str, pooled: Pooled, *, uncertain_cmd: bool, plugin: str) -> None:
@@ -124,6 +128,10 @@ def score_pass(sim_dir: Path, db: str, pooled: Pooled, *, uncertain_cmd: bool, p
     pooled.found += len(misplaced_truth & set(flagged))
     pooled.uncertain += len(uncertain)
     pooled.uncertain_misplaced += len(uncertain & misplaced_truth)
+    moved = {item_id for item_id, item in truth["items"].items() if "moved_on_day" in item}
+    pooled.moved += len(moved)
+    pooled.moved_flagged += len(moved & set(flagged))
+    pooled.moved_uncertain += len(moved & uncertain)
 
     read_items = {p["item_id"] for p in positions}
     pooled.read_items += len(read_items)
@@ -306,6 +314,10 @@ def by_night(pooled: list[Pooled]) -> str:
         "| truly misplaced among the uncertain | items within 3 sigma x / y / z |",
         "|---|---|---|---|---|---|",
     ]
+    moves = any(p.moved for p in pooled)
+    if moves:  # the simulator moved items on a later night (n_moved): were they caught that morning?
+        lines[0] += " moved since night 1: flagged / uncertain / moved |"
+        lines[1] += "---|"
     for night, p in enumerate(pooled, start=1):
         within = "-"
         if p.item_err_xyz_m:
@@ -314,6 +326,7 @@ def by_night(pooled: list[Pooled]) -> str:
             f"| {night} | {p.flagged} ({p.hits}) / {p.misplaced_truth} | {_ratio(p.hits, p.flagged)} / "
             f"{_ratio(p.found, p.misplaced_truth)} | {p.uncertain} ({_ratio(p.uncertain, p.read_items)}) | "
             f"{p.uncertain_misplaced} | {within} |"
+            + (f" {p.moved_flagged} / {p.moved_uncertain} / {p.moved} |" if moves else "")
         )
     return "\n".join(lines)
 

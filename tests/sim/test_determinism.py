@@ -139,3 +139,33 @@ def test_a_scene_seed_equal_to_the_pass_seed_changes_nothing() -> None:
 def test_a_start_day_that_is_not_a_whole_day_ahead_is_refused(day: float) -> None:
     with pytest.raises(InputError, match="start_day .* must be a whole number of days >= 0"):
         simulate("aisle", 1, n_bays=2, start_day=day)
+
+
+def test_items_moved_from_a_day_stand_in_place_before_it_and_elsewhere_from_it() -> None:
+    # the whole default aisle: a smaller one has too few empty places to move items to
+    before = simulate("aisle", 3, scene_seed=3, n_moved=2, moved_from_day=1)
+    plain = simulate("aisle", 3, scene_seed=3)
+    after = simulate("aisle", 40, scene_seed=3, start_day=1, n_moved=2, moved_from_day=1)
+    # before the day the scene is the one without movers, read for read
+    assert _without_config(before.truth) == _without_config(plain.truth)
+    for name in plain.reads:
+        np.testing.assert_array_equal(before.reads[name], plain.reads[name])
+    # from the day on, two more items stand in another slot, and say since when
+    moved = sorted(set(after.truth["misplaced"]) - set(plain.truth["misplaced"]))
+    assert len(moved) == 2
+    assert set(plain.truth["misplaced"]) < set(after.truth["misplaced"])
+    assigned = {item["item_id"]: item["slot_id"] for item in after.layout["items"]}
+    for item_id in moved:
+        assert after.truth["items"][item_id]["moved_on_day"] == 1
+        assert after.truth["items"][item_id]["slot_id"] != assigned[item_id]
+        assert plain.truth["items"][item_id]["slot_id"] == assigned[item_id]
+        assert "moved_on_day" not in plain.truth["items"][item_id]
+    # the items misplaced from the start stay where they were
+    for item_id in plain.truth["misplaced"]:
+        assert after.truth["items"][item_id]["position_m"] == plain.truth["items"][item_id]["position_m"]
+
+
+@pytest.mark.parametrize(("name", "value"), [("n_moved", -1), ("moved_from_day", 0.5)])
+def test_a_bad_move_override_is_refused_naming_it(name: str, value: float) -> None:
+    with pytest.raises(InputError, match=f"override {name} .* must be a whole number >= 0"):
+        simulate("aisle", 1, n_bays=2, **{name: value})

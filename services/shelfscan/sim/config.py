@@ -101,6 +101,12 @@ class SimConfig:
     items_per_slot: int | None = None
     box_fraction: float | None = None
     n_misplaced: int | None = None
+    #: aisle / warehouse: single-tag items, besides the misplaced ones, that stand in their
+    #: assigned slot until ``moved_from_day`` and in another slot from that day on (drawn from a
+    #: stream of their own: with 0 the scene does not change). Nights of one ``scene_seed``
+    #: before that day see them in place, later nights moved: what a night's report must catch.
+    n_moved: int = 0
+    moved_from_day: int = 1
     array_spacing_m: float = 0.09
     tags_per_array: int = 4
     experiment: int | None = None  #: adarf: which AdaRF test experiment, 1-6 (None: from the seed)
@@ -175,6 +181,10 @@ def apply_overrides(config: SimConfig, overrides: dict[str, Any]) -> SimConfig:
         raise InputError(f"override read_rate_hz {out.read_rate_hz} must be > 0")
     if isinstance(out.start_day, bool) or float(out.start_day) != int(out.start_day) or out.start_day < 0:
         raise InputError(f"override start_day {out.start_day} must be a whole number of days >= 0")
+    for name in ("n_moved", "moved_from_day"):
+        value = getattr(out, name)
+        if isinstance(value, bool) or float(value) != int(value) or value < 0:
+            raise InputError(f"override {name} {value} must be a whole number >= 0")
     for name in ("n_tags", "n_boxes", "n_bays", "n_levels", "n_aisles", "items_per_slot"):
         value = getattr(out, name)
         if value is not None and int(value) < 1:

@@ -64,9 +64,14 @@ PRESETS: dict[str, Preset] = {
             shelving,
             "one warehouse aisle face: bays, levels, items, boxes, reference tags, FCC hopping",
             with_name=True,
+            with_seed=True,
         ),
         _preset(
-            "warehouse", shelving, "many aisles, both faces: about 10^5 items and 10^7 reads", with_name=True
+            "warehouse",
+            shelving,
+            "many aisles, both faces: about 10^5 items and 10^7 reads",
+            with_name=True,
+            with_seed=True,
         ),
     )
 }

@@ -148,7 +148,7 @@ def _slot_id(aisle: int, bay: int, level: int) -> str:
     return f"A{aisle + 1:02d}-B{bay:02d}-L{level}"
 
 
-def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
+def build(preset: str, config: SimConfig, rng: np.random.Generator, seed: int) -> Scene:
     n_aisles, n_bays, n_levels = int(config.n_aisles), int(config.n_bays), int(config.n_levels)
     per_slot = int(config.items_per_slot)
     sides = (1,) if preset == "aisle" else (1, -1)
@@ -389,12 +389,12 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
     movers = rng.choice(len(single_items), n_misplaced, replace=False) if n_misplaced else []
     free = list(rng.permutation(len(empty_places))) if empty_places else []
     xyz_list = tags.xyz_m
-    for mover in movers:
-        item = items[single_items[int(mover)]]
-        # the first free place in another slot
+
+    def move(item: dict) -> bool:
+        """Put ``item`` in the first free place of another slot; False when none is left."""
         choice = next((i for i, p in enumerate(free) if empty_places[int(p)][0] != item["slot_id"]), None)
         if choice is None:
-            break
+            return False
         slot_id, cx, y_mid, z0, face_id, aisle, side = empty_places[int(free.pop(choice))]
         truth = truth_items[item["item_id"]]
         k = truth["_tag"]
@@ -406,6 +406,25 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator) -> Scene:
         truth["position_m"] = [round(float(v), 6) for v in new_centre]
         truth["slot_id"] = slot_id
         misplaced.append(item["item_id"])
+        return True
+
+    for mover in movers:
+        if not move(items[single_items[int(mover)]]):
+            break
+    # items moved on a later day: their own stream, so the scene before that day, and every
+    # scene without them, is the one above draw for draw
+    later = np.random.default_rng([int(seed), 4])
+    still = [i for i in single_items if items[i]["item_id"] not in set(misplaced)]
+    n_moved = min(int(config.n_moved), len(still))
+    moved_later = (
+        [items[still[int(i)]] for i in later.choice(len(still), n_moved, replace=False)] if n_moved else []
+    )
+    free[:] = [free[int(i)] for i in later.permutation(len(free))]
+    if int(config.start_day) >= int(config.moved_from_day):
+        for item in moved_later:
+            if not move(item):
+                break
+            truth_items[item["item_id"]]["moved_on_day"] = int(config.moved_from_day)
     for truth in truth_items.values():
         truth.pop("_tag", None)
         truth.pop("_dims_z", None)
