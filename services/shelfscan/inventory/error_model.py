@@ -17,8 +17,11 @@ empirical Bayes, one fit per pass and plugin):
   its search region, a few metres around the antennas that read the tag, so its errors have a
   finite variance, and a t of 1 or 2 degrees of freedom (infinite variance) puts mass metres away,
   where no localizer's estimate lands;
-- every item of the pass is taken to stand in its assigned slot. The few that do not only widen
-  the fitted errors, which makes the decisions more cautious. The other choice, a misplaced
+- every item of the pass is taken to stand in its assigned slot. The few that do not widen the
+  fitted errors, which makes the decisions more cautious; with more of them it stops being
+  caution: at 5 % of a pass's items displaced by metres the lost spread can reach the grid's
+  3 m and an item 4 m from its slot stays "uncertain" (docs/accuracy.md, "An item that moves
+  between nights"). The other choice, a misplaced
   component in the fit, cannot be told apart from the localizer's own tails on one pass and lets
   the fit explain those tails away as misplacements: a flag for every estimate the localizer lost.
   A false flag sends someone to a shelf for nothing and teaches them to ignore the report; a
