@@ -32,6 +32,8 @@ Usage::
 ``reader_seed`` and ``start_day``: the same shelves and reader, each night's own motion and
 reads) into one database, scores the report after each night and prints that beside the last
 night's full table; night 1 is the plain pass of the seed.
+With ``--set n_moved=K`` (and ``moved_from_day``) the simulator moves K more items to another
+slot from that night on, and the by-night table counts how many of them each morning flags.
 ``--save-raw FILE`` stores every read item's confidence and truth as JSON (under ``build/``, not
 committed) for ``accuracy_plots.py --reliability FILE``; ``--plots`` draws the reliability
 diagram at the end of the run (into docs/img/accuracy/).

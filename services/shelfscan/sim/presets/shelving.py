@@ -414,7 +414,8 @@ def build(preset: str, config: SimConfig, rng: np.random.Generator, seed: int) -
     # items moved on a later day: their own stream, so the scene before that day, and every
     # scene without them, is the one above draw for draw
     later = np.random.default_rng([int(seed), 4])
-    still = [i for i in single_items if items[i]["item_id"] not in set(misplaced)]
+    out_of_place = set(misplaced)
+    still = [i for i in single_items if items[i]["item_id"] not in out_of_place]
     n_moved = min(int(config.n_moved), len(still))
     moved_later = (
         [items[still[int(i)]] for i in later.choice(len(still), n_moved, replace=False)] if n_moved else []
