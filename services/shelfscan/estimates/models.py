@@ -107,4 +107,6 @@ class PassErrorModel(Base):
     height_z_min_m: Mapped[float | None] = mapped_column(Float)
     height_z_max_m: Mapped[float | None] = mapped_column(Float)
     items_used: Mapped[int] = mapped_column(Integer)
+    #: items left out of the fit, heard too far from their slot to stand in it (null: stored before)
+    items_heard_elsewhere: Mapped[int | None] = mapped_column(Integer)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)

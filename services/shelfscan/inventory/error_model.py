@@ -17,11 +17,11 @@ empirical Bayes, one fit per pass and plugin):
   its search region, a few metres around the antennas that read the tag, so its errors have a
   finite variance, and a t of 1 or 2 degrees of freedom (infinite variance) puts mass metres away,
   where no localizer's estimate lands;
-- every item of the pass is taken to stand in its assigned slot. The few that do not widen the
-  fitted errors, which makes the decisions more cautious; with more of them it stops being
-  caution: at 5 % of a pass's items displaced by metres the lost spread can reach the grid's
-  3 m and an item 4 m from its slot stays "uncertain" (docs/accuracy.md, "An item that moves
-  between nights"). The other choice, a misplaced
+- every item of the pass is taken to stand in its assigned slot, except those heard too far from
+  it to stand there (``heard_from``, left out by the caller): with them, 5 % of a pass's items
+  displaced by metres took the lost spread to the grid's 3 m, and an item 4 m from its slot stayed
+  "uncertain". The few displaced within earshot of their slots widen the fitted errors, which makes
+  the decisions more cautious. The other choice, a misplaced
   component in the fit, cannot be told apart from the localizer's own tails on one pass and lets
   the fit explain those tails away as misplacements: a flag for every estimate the localizer lost.
   A false flag sends someone to a shelf for nothing and teaches them to ignore the report; a
@@ -77,6 +77,9 @@ class ErrorModel:
     outlier_dof: float | None = None
     #: items the fit used (0: not fitted)
     n_items: int = 0
+    #: items of the pass left out of the fit: heard too far from their slot to stand in it
+    #: (``heard_from`` H2)
+    n_heard_elsewhere: int = 0
     #: how the pass's heard heights follow the items' heights (``height_evidence``); None: unused
     height: HeightMap | None = None
 
@@ -110,6 +113,7 @@ class ErrorModel:
             "outlier_sigma_m": list(self.outlier_sigma_m),
             "outlier_dof": self.outlier_dof,
             "items": self.n_items,
+            "items_heard_elsewhere": self.n_heard_elsewhere,
             "height": None if self.height is None else self.height.as_dict(),
         }
 

@@ -18,6 +18,7 @@ from sqlalchemy.orm import Session
 
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
+from shelfscan.inventory.heard_from import heard_elsewhere, read_centroids
 from shelfscan.inventory.height_evidence import HeightMap, fit_height_map
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.sites.models import Item, Tag
@@ -31,8 +32,9 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
     """Per subject ("item", "tag") and plugin that ran on the pass: its error model, fitted on its
     estimates of items with an assigned slot (for items: those whose slot probabilities the core
     derives, since a plugin's own probabilities are its word; for tags: the tags of such items,
-    each within its item's slot), stored, replacing the pass's earlier models. Where too few items
-    had an assigned slot the model is the identity and nothing is stored."""
+    each within its item's slot), stored, replacing the pass's earlier models. Items heard too far
+    from their slot to stand in it (``heard_from`` H2) are left out, and their tags with them.
+    Where too few items had an assigned slot the model is the identity and nothing is stored."""
     item_rows = session.execute(
         select(
             ItemEstimate.plugin,
@@ -40,6 +42,7 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
             ItemEstimate.heard_height_m,
             Item.slot_pk,
             Item.site_pk,
+            Item.id.label("item_pk"),
         )
         .join(Item, Item.id == ItemEstimate.item_pk)
         .where(
@@ -48,7 +51,13 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
         )
     ).all()
     tag_rows = session.execute(
-        select(TagEstimate.plugin, *_position_columns(TagEstimate), Item.slot_pk, Item.site_pk)
+        select(
+            TagEstimate.plugin,
+            *_position_columns(TagEstimate),
+            Item.slot_pk,
+            Item.site_pk,
+            Item.id.label("item_pk"),
+        )
         .join(Tag, Tag.epc == TagEstimate.epc)
         .join(Item, Item.id == Tag.item_pk)
         .where(TagEstimate.pass_pk == pass_pk)
@@ -57,16 +66,54 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
     if not item_rows and not tag_rows:
         return {}
     sites = load_slots(session).by_site()
+    centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
+    elsewhere = {
+        plugin: _heard_elsewhere(group, centroids, pass_pk, sites)
+        for plugin, group in _by_plugin(item_rows).items()
+    }
     out: dict[str, dict[str, ErrorModel]] = {}
     for subject, rows in (("item", item_rows), ("tag", tag_rows)):
-        by_plugin: dict[str, list] = defaultdict(list)
-        for row in rows:
-            by_plugin[row.plugin].append(row)
-        models = {plugin: _fit(group, sites) for plugin, group in sorted(by_plugin.items())}
+        models = {}
+        for plugin, group in sorted(_by_plugin(rows).items()):
+            gone = elsewhere.get(plugin, set())
+            model = _fit([r for r in group if r.item_pk not in gone], sites)
+            models[plugin] = replace(model, n_heard_elsewhere=len(gone)) if model.n_items > 0 else model
         out[subject] = models
         session.add_all(_row(pass_pk, plugin, subject, m) for plugin, m in models.items() if m.n_items > 0)
     session.flush()
     return out
+
+
+def _by_plugin(rows: Iterable[Any]) -> dict[str, list]:
+    by_plugin: dict[str, list] = defaultdict(list)
+    for row in rows:
+        by_plugin[row.plugin].append(row)
+    return by_plugin
+
+
+def _heard_elsewhere(
+    group: list, centroids: dict[tuple[int, int], np.ndarray], pass_pk: int, sites: dict
+) -> set[int]:
+    """The items of one plugin's estimates on the pass that were heard too far from their assigned
+    slot to stand in it (``heard_from`` H1, H2)."""
+    rows, boxes = [], []
+    rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
+    for r in group:
+        site = sites.get(r.site_pk)
+        k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
+        if k is not None:
+            rows.append(r)
+            boxes.append((site.min_m[k], site.max_m[k]))
+    if not rows:
+        return set()
+    nan = np.full(3, np.nan)
+    far = heard_elsewhere(
+        np.array([centroids.get((pass_pk, r.item_pk), nan) for r in rows]),
+        np.array([(r.x_m, r.y_m, r.z_m) for r in rows], dtype=float),
+        np.array([b[0] for b in boxes]),
+        np.array([b[1] for b in boxes]),
+    )
+    return {r.item_pk for r, out in zip(rows, far, strict=True) if out}
 
 
 def _position_columns(table: Any) -> tuple:
@@ -85,6 +132,7 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
         outlier_sigma_z_m=m.outlier_sigma_m[2],
         outlier_dof=m.outlier_dof,
         items_used=m.n_items,
+        items_heard_elsewhere=m.n_heard_elsewhere,
         # the map's columns are its fields under a ``height_`` prefix, all None without a map
         **{
             f"height_{f.name}": None if m.height is None else getattr(m.height, f.name)
@@ -141,6 +189,7 @@ def as_model(row: PassErrorModel) -> ErrorModel:
         ),
         outlier_dof=None if row.outlier_dof is None else float(row.outlier_dof),
         n_items=int(row.items_used),
+        n_heard_elsewhere=int(row.items_heard_elsewhere or 0),
         height=_height_map(row),
     )
 

@@ -18,18 +18,17 @@ from sqlalchemy.orm import Session
 
 from shelfscan.config import Settings, get_settings
 from shelfscan.db.base import utcnow
-from shelfscan.epcs.models import Epc
 from shelfscan.estimates.models import ItemEstimate
 from shelfscan.inventory import geometry
 from shelfscan.inventory.fusion import best_per_key, fuse
+from shelfscan.inventory.heard_from import read_centroids
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import Models, load_models, model_of
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.inventory.slot_fusion import MISPLACED
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.passes.models import Pass
-from shelfscan.passes.reads import iter_reads
-from shelfscan.sites.models import Item, Tag
+from shelfscan.sites.models import Item
 
 #: SQLite allows 32766 bound parameters; stay well below it.
 _CHUNK = 5000
@@ -84,7 +83,7 @@ def refresh_positions(
         for est, observed in session.execute(query):
             estimates[est.item_pk].append((est, observed))
         pass_pks = {e.pass_pk for group in estimates.values() for e, _ in group}
-        toward = _read_directions(session, pass_pks, chunk)
+        toward = read_centroids(session, pass_pks, chunk)
         models = load_models(session, pass_pks)
         for item_pk in chunk:
             group = estimates.get(item_pk)
@@ -140,38 +139,6 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
                 "slot_probabilities_source": "core",
             }
         )
-    return out
-
-
-def _read_directions(
-    session: Session, pass_pks: set[int], item_pks: Sequence[int]
-) -> dict[tuple[int, int], np.ndarray]:
-    """Mean antenna position of the reads of each item's tags, per (pass, item): where it was seen from."""
-    if not pass_pks:
-        return {}
-    item_of_epc = dict(
-        session.execute(
-            select(Epc.id, Tag.item_pk).join(Tag, Tag.epc == Epc.epc).where(Tag.item_pk.in_(item_pks))
-        ).all()
-    )
-    if not item_of_epc:
-        return {}
-    connection = session.connection()
-    out: dict[tuple[int, int], np.ndarray] = {}
-    for pass_pk in sorted(pass_pks):
-        sums: dict[int, np.ndarray] = defaultdict(lambda: np.zeros(4))
-        for raw, _ in iter_reads(connection, pass_pk, list(item_of_epc)):
-            items, inverse = np.unique(
-                [item_of_epc[int(e)] for e in raw["epc_pk"].tolist()], return_inverse=True
-            )
-            xyz = np.column_stack(
-                [raw["antenna_x_m"], raw["antenna_y_m"], raw["antenna_z_m"], np.ones(len(inverse))]
-            )
-            part = np.zeros((len(items), 4))
-            np.add.at(part, inverse, xyz)
-            for item_pk, row in zip(items.tolist(), part, strict=True):
-                sums[item_pk] += row
-        out.update({(pass_pk, i): s[:3] / s[3] for i, s in sums.items()})
     return out
 
 
