@@ -35,13 +35,25 @@ from shelfscan.epcs.models import Epc
 from shelfscan.passes.reads import iter_reads
 from shelfscan.sites.models import Tag
 
+#: items per query: SQLite allows 32766 bound parameters, PostgreSQL's driver 65535
+_CHUNK_ITEMS = 5000
+
 
 def read_centroids(
     session: Session, pass_pks: set[int], item_pks: Sequence[int]
 ) -> dict[tuple[int, int], np.ndarray]:
     """Mean antenna position of the reads of each item's tags, per (pass, item): where it was heard from."""
+    out: dict[tuple[int, int], np.ndarray] = {}
     if not pass_pks:
-        return {}
+        return out
+    for start in range(0, len(item_pks), _CHUNK_ITEMS):
+        out.update(_centroids(session, pass_pks, item_pks[start : start + _CHUNK_ITEMS]))
+    return out
+
+
+def _centroids(
+    session: Session, pass_pks: set[int], item_pks: Sequence[int]
+) -> dict[tuple[int, int], np.ndarray]:
     item_of_epc = dict(
         session.execute(
             select(Epc.id, Tag.item_pk).join(Tag, Tag.epc == Epc.epc).where(Tag.item_pk.in_(item_pks))
