@@ -179,12 +179,10 @@ def apply_overrides(config: SimConfig, overrides: dict[str, Any]) -> SimConfig:
         raise InputError(f"override speed_m_s {out.speed_m_s} must be > 0")
     if out.read_rate_hz <= 0:
         raise InputError(f"override read_rate_hz {out.read_rate_hz} must be > 0")
-    if isinstance(out.start_day, bool) or float(out.start_day) != int(out.start_day) or out.start_day < 0:
-        raise InputError(f"override start_day {out.start_day} must be a whole number of days >= 0")
-    for name in ("n_moved", "moved_from_day"):
+    for name, unit in (("start_day", " of days"), ("n_moved", ""), ("moved_from_day", "")):
         value = getattr(out, name)
         if isinstance(value, bool) or float(value) != int(value) or value < 0:
-            raise InputError(f"override {name} {value} must be a whole number >= 0")
+            raise InputError(f"override {name} {value} must be a whole number{unit} >= 0")
     for name in ("n_tags", "n_boxes", "n_bays", "n_levels", "n_aisles", "items_per_slot"):
         value = getattr(out, name)
         if value is not None and int(value) < 1:
