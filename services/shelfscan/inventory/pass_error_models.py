@@ -66,9 +66,10 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
     if not item_rows and not tag_rows:
         return {}
     sites = load_slots(session).by_site()
+    rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
     elsewhere = {
-        plugin: _heard_elsewhere(group, centroids, pass_pk, sites)
+        plugin: _heard_elsewhere(group, centroids, pass_pk, sites, rows_of)
         for plugin, group in _by_plugin(item_rows).items()
     }
     out: dict[str, dict[str, ErrorModel]] = {}
@@ -76,7 +77,7 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
         models = {}
         for plugin, group in sorted(_by_plugin(rows).items()):
             gone = elsewhere.get(plugin, set())
-            model = _fit([r for r in group if r.item_pk not in gone], sites)
+            model = _fit([r for r in group if r.item_pk not in gone], sites, rows_of)
             models[plugin] = replace(model, n_heard_elsewhere=len(gone)) if model.n_items > 0 else model
         out[subject] = models
         session.add_all(_row(pass_pk, plugin, subject, m) for plugin, m in models.items() if m.n_items > 0)
@@ -92,12 +93,11 @@ def _by_plugin(rows: Iterable[Any]) -> dict[str, list]:
 
 
 def _heard_elsewhere(
-    group: list, centroids: dict[tuple[int, int], np.ndarray], pass_pk: int, sites: dict
+    group: list, centroids: dict[tuple[int, int], np.ndarray], pass_pk: int, sites: dict, rows_of: dict
 ) -> set[int]:
     """The items of one plugin's estimates on the pass that were heard too far from their assigned
-    slot to stand in it (``heard_from`` H1, H2)."""
+    slot to stand in it (``heard_from`` H1, H2); ``rows_of`` maps site pk -> slot pk -> row."""
     rows, boxes = [], []
-    rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     for r in group:
         site = sites.get(r.site_pk)
         k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
@@ -141,11 +141,10 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
     )
 
 
-def _fit(group: list, sites: dict) -> ErrorModel:
+def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
     """One plugin's model from its estimates that belong to an item with an assigned slot, each
     scored against that slot's box; for items, with the heard heights' map (``height_evidence``)."""
     mu, sigma, lo, hi, heard = [], [], [], [], []
-    rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
     for r in group:
         site = sites.get(r.site_pk)
         k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
