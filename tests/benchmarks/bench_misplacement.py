@@ -57,10 +57,9 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 from _report import replace_block
 from _seeds import parse_seeds
-from accuracy_plots import DEFAULT_OUT, plot_reliability
+from accuracy_plots import DEFAULT_OUT, RELIABILITY_BINS, plot_reliability, reliability_bins
 
 SHELFSCAN = str(Path(sys.executable).with_name("shelfscan"))
-BINS = np.linspace(0.0, 1.0, 6)
 
 
 def run(args: list[str], db: str, *, stdin: bytes | None = None) -> str:
@@ -298,12 +297,11 @@ def table(pooled: Pooled, args: argparse.Namespace, seeds: list[int]) -> str:
             "| 1 - P(assigned) | items | truly misplaced | share |",
             "|---|---|---|---|",
         ]
-        idx = np.clip(np.digitize(conf, BINS[1:-1]), 0, len(BINS) - 2)
-        for b in range(len(BINS) - 1):
-            sel = idx == b
-            n = int(sel.sum())
-            k = int(truly[sel].sum())
-            lines.append(f"| {BINS[b]:.1f}-{BINS[b + 1]:.1f} | {n} | {k} | {_ratio(k, n)} |")
+        _, share, count = reliability_bins(conf, truly)
+        bins = RELIABILITY_BINS
+        for b, n in enumerate(count.tolist()):
+            k = round(share[b] * n) if n else 0
+            lines.append(f"| {bins[b]:.1f}-{bins[b + 1]:.1f} | {n} | {k} | {_ratio(k, n)} |")
     else:
         lines += ["", "No slot probabilities in `positions` output: no reliability table."]
     return "\n".join(lines)
