@@ -4,15 +4,18 @@ the pure test (heard_from H1, H2), and a simulated aisle's reads on the configur
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
 import shelfscan.inventory.pass_error_models as pass_error_models
+import shelfscan.inventory.positions as positions
 import shelfscan.models  # noqa: F401
 from shelfscan.db.engine import create, session_scope
+from shelfscan.estimates.models import ItemEstimate as EstimateRow
 from shelfscan.estimates.service import replace_results
 from shelfscan.ingest.pipeline import ingest_file
-from shelfscan.inventory.heard_from import heard_elsewhere
+from shelfscan.inventory.heard_from import heard_elsewhere, pass_read_centroids
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import fit_pass_error_models, load_models
 from shelfscan.inventory.positions import refresh_positions
@@ -125,3 +128,52 @@ def test_without_leaving_them_out_the_moved_items_teach_the_fit_to_forgive_a_mov
     assert model.outlier_sigma_m[0] >= 1.5  # metres along the aisle
     flagged = {item_id for item_id, s in status.items() if s == "misplaced"}
     assert len(flagged & set(truth["misplaced"])) <= 2
+
+
+def test_positions_read_where_an_item_was_heard_from_once_and_only_on_its_newest_pass(
+    aisle_pass, tmp_path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    engine, first_pk, _, _ = aisle_pass
+    # the same reads again, less the last one, as the next night's pass of the same shelves
+    csv = (tmp_path / "pass.csv").read_text().splitlines(keepends=True)
+    (tmp_path / "next.csv").write_text("".join(csv[:-1]))
+    second_id = ingest_file(engine, tmp_path / "next.csv", pass_id="P-next").pass_id
+    with session_scope(engine) as s:
+        second_pk = s.scalar(select(Pass.id).where(Pass.pass_id == second_id))
+        rows = s.execute(select(EstimateRow).where(EstimateRow.pass_pk == first_pk)).scalars().all()
+        items = [
+            ItemEstimate(item_id, np.array([r.x_m, r.y_m, r.z_m]), np.full(3, 0.05), "fair")
+            for r, item_id in ((r, s.get(Item, r.item_pk).item_id) for r in rows)
+        ]
+        next_day = {it.item_id: datetime(2026, 12, 19, tzinfo=UTC) for it in items}
+        replace_results(
+            s,
+            pass_pk=second_pk,
+            plugin="hologram",
+            plugin_version="1",
+            params_hash="h",
+            items=items,
+            tags=[],
+            item_observed_at=next_day,
+        )
+    _fit_and_decide(engine, first_pk)
+    seen: list[set[int]] = []
+    real = positions.read_centroids
+    monkeypatch.setattr(positions, "read_centroids", lambda s, p, i: seen.append(set(p)) or real(s, p, i))
+
+    def answers(centroids):  # type: ignore[no-untyped-def]
+        with session_scope(engine) as s:
+            fit_pass_error_models(s, second_pk, centroids)
+            refresh_positions(s, pass_pk=second_pk, centroids=centroids)
+            return sorted(
+                s.execute(select(ItemPosition.item_pk, ItemPosition.approach_x, ItemPosition.approach_y)).all()
+            )
+
+    read_here = answers(None)
+    assert seen and all(p == {second_pk} for p in seen)  # never the older pass
+    seen.clear()
+    with session_scope(engine) as s:
+        given = pass_read_centroids(s, second_pk)
+    assert answers(given) == read_here
+    assert seen == []  # the caller's centroids are used, not read again
+    assert sum(x is not None for _, x, _ in read_here) > 0

@@ -22,6 +22,7 @@ from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.errors import InputError
 from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
+from shelfscan.inventory.heard_from import pass_read_centroids
 from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import PassData
@@ -70,9 +71,11 @@ def run_localization(
     with Session(engine) as session, session.begin():
         store_runs(session, pass_pk, job_pk, data, outcome.runs, last_read)
         # how far each plugin's sigmas held on this pass, before any slot decision uses them
-        error_models = fit_pass_error_models(session, pass_pk)
+        # where each item was heard from: the fit and the approach faces both need it
+        centroids = pass_read_centroids(session, pass_pk)
+        error_models = fit_pass_error_models(session, pass_pk, centroids)
         # the fetch-location answer must change in the same transaction as the estimates behind it
-        items_positioned = refresh_positions(session, pass_pk=pass_pk)
+        items_positioned = refresh_positions(session, pass_pk=pass_pk, centroids=centroids)
         # which slots the antennas looked at, from the reads already in memory
         coverage = store_pass_coverage(session, pass_pk, get_settings(), reads)
     return {

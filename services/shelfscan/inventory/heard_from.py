@@ -32,6 +32,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from shelfscan.epcs.models import Epc
+from shelfscan.estimates.models import ItemEstimate
 from shelfscan.passes.reads import iter_reads
 from shelfscan.sites.models import Tag
 
@@ -49,6 +50,13 @@ def read_centroids(
     for start in range(0, len(item_pks), _CHUNK_ITEMS):
         out.update(_centroids(session, pass_pks, item_pks[start : start + _CHUNK_ITEMS]))
     return out
+
+
+def pass_read_centroids(session: Session, pass_pk: int) -> dict[tuple[int, int], np.ndarray]:
+    """:func:`read_centroids` of every item the pass has estimates of: computed once after a
+    localization, for both the pass's error model fit and the positions it refreshes."""
+    item_pks = session.scalars(select(ItemEstimate.item_pk).where(ItemEstimate.pass_pk == pass_pk).distinct())
+    return read_centroids(session, {pass_pk}, sorted(item_pks))
 
 
 def _centroids(

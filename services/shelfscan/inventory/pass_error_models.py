@@ -8,7 +8,7 @@ tags get a model each: an item placed from two tags is off by less than either t
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import fields, replace
 from typing import Any, Literal
 
@@ -28,13 +28,17 @@ Subject = Literal["item", "tag"]
 Models = dict[tuple[int, str], ErrorModel]
 
 
-def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str, ErrorModel]]:
+def fit_pass_error_models(
+    session: Session, pass_pk: int, centroids: Mapping[tuple[int, int], np.ndarray] | None = None
+) -> dict[str, dict[str, ErrorModel]]:
     """Per subject ("item", "tag") and plugin that ran on the pass: its error model, fitted on its
     estimates of items with an assigned slot (for items: those whose slot probabilities the core
     derives, since a plugin's own probabilities are its word; for tags: the tags of such items,
     each within its item's slot), stored, replacing the pass's earlier models. Items heard too far
     from their slot to stand in it (``heard_from`` H2) are left out, and their tags with them.
-    Where too few items had an assigned slot the model is the identity and nothing is stored."""
+    Where too few items had an assigned slot the model is the identity and nothing is stored.
+    ``centroids`` are the pass's read centroids (``heard_from.pass_read_centroids``) when the
+    caller has them; else they are read here."""
     item_rows = session.execute(
         select(
             ItemEstimate.plugin,
@@ -67,7 +71,8 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
         return {}
     sites = load_slots(session).by_site()
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
-    centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
+    if centroids is None:
+        centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
     elsewhere = {
         plugin: _heard_elsewhere(group, centroids, pass_pk, sites, rows_of)
         for plugin, group in _by_plugin(item_rows).items()

@@ -7,7 +7,7 @@ so the fetch-location answer changes together with the estimates behind it.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
@@ -20,7 +20,7 @@ from shelfscan.config import Settings, get_settings
 from shelfscan.db.base import utcnow
 from shelfscan.estimates.models import ItemEstimate
 from shelfscan.inventory import geometry
-from shelfscan.inventory.fusion import best_per_key, fuse
+from shelfscan.inventory.fusion import Fused, best_per_key, fuse
 from shelfscan.inventory.heard_from import read_centroids
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import Models, load_models, model_of
@@ -45,9 +45,13 @@ def refresh_positions(
     pass_pk: int | None = None,
     item_pks: Iterable[int] | None = None,
     settings: Settings | None = None,
+    centroids: Mapping[tuple[int, int], np.ndarray] | None = None,
 ) -> int:
     """Recompute the current position of the items a pass located (or of ``item_pks``; or of every
     item with estimates when both are None). Returns how many items now have a position.
+
+    ``centroids`` are read centroids (``heard_from.read_centroids``) already at hand, by (pass pk,
+    item pk); the ones a position needs and that are not among them are read here.
 
     Call it in the transaction that wrote the estimates; it replaces the items' rows, so running it
     twice changes nothing.
@@ -83,16 +87,22 @@ def refresh_positions(
         for est, observed in session.execute(query):
             estimates[est.item_pk].append((est, observed))
         pass_pks = {e.pass_pk for group in estimates.values() for e, _ in group}
-        toward = read_centroids(session, pass_pks, chunk)
         models = load_models(session, pass_pks)
+        fused: dict[int, _FusedItem] = {}
         for item_pk in chunk:
             group = estimates.get(item_pk)
             item = items.get(item_pk)
             if not group or item is None:
                 continue
+            derived.extend(_derived_probabilities(item, group, sites.get(item.site_pk) or _NO_SLOTS, models))
+            fused[item_pk] = _fuse_item(group, models, settings)
+        toward = _approach_centroids(session, items, fused, centroids or {})
+        for item_pk, f in fused.items():
+            item = items[item_pk]
             site = sites.get(item.site_pk) or _NO_SLOTS
-            derived.extend(_derived_probabilities(item, group, site, models))
-            rows.append(_position_row(item, group, toward, site, models, settings, now))
+            rows.append(
+                _position_row(item, f, toward.get((f.newest.pass_pk, item_pk)), site, models, settings, now)
+            )
         session.execute(delete(ItemPosition).where(ItemPosition.item_pk.in_(chunk)))
         for start in range(0, len(derived), _CHUNK):
             session.execute(update(ItemEstimate), derived[start : start + _CHUNK])
@@ -142,15 +152,44 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
     return out
 
 
-def _position_row(
-    item: Item,
-    group: list[Any],
-    toward: dict,
-    site: _Site,
-    models: Models,
-    settings: Settings,
-    now: datetime,
-) -> dict[str, Any]:
+@dataclass(frozen=True)
+class _FusedItem:
+    """An item's estimates, one per pass, and their fusion (``fusion.fuse``)."""
+
+    chosen: list[Any]
+    fused: Fused
+    t_s: np.ndarray
+    window_s: float
+
+    @property
+    def newest(self) -> ItemEstimate:
+        return self.chosen[self.fused.newest][0]
+
+
+def _approach_centroids(
+    session: Session,
+    items: Mapping[int, Item],
+    fused: Mapping[int, _FusedItem],
+    known: Mapping[tuple[int, int], np.ndarray],
+) -> dict[tuple[int, int], np.ndarray]:
+    """The read centroid of the newest fused pass of each item with dimensions (the approach face
+    is computed for those alone), taken from ``known`` where there, else read per pass."""
+    out: dict[tuple[int, int], np.ndarray] = {}
+    missing: dict[int, list[int]] = defaultdict(list)
+    for item_pk, f in fused.items():
+        if items[item_pk].dim_x_m is None:
+            continue
+        key = (f.newest.pass_pk, item_pk)
+        if key in known:
+            out[key] = known[key]
+        else:
+            missing[key[0]].append(item_pk)
+    for pass_pk, item_pks in missing.items():
+        out.update(read_centroids(session, {pass_pk}, item_pks))
+    return out
+
+
+def _fuse_item(group: list[Any], models: Models, settings: Settings) -> _FusedItem:
     # One estimate per pass: the most certain one (plugins run on the same reads are not independent),
     # by the spread its pass's error model says its errors really had.
     chosen = list(
@@ -171,6 +210,19 @@ def _position_row(
         k=settings.fusion_consistency_k,
         correlation=settings.fusion_error_correlation,
     )
+    return _FusedItem(chosen, fused, t_s, window_s)
+
+
+def _position_row(
+    item: Item,
+    f: _FusedItem,
+    seen_from: np.ndarray | None,
+    site: _Site,
+    models: Models,
+    settings: Settings,
+    now: datetime,
+) -> dict[str, Any]:
+    chosen, fused, t_s, window_s = f.chosen, f.fused, f.t_s, f.window_s
     newest, observed = chosen[fused.newest]
     oriented = next((chosen[i][0] for i in fused.used if chosen[i][0].qw is not None), None)
     # the orientation's own candidates, else (every fused estimate ambiguous) the newest candidates
@@ -203,7 +255,6 @@ def _position_row(
     if assigned is not None:
         distance_m, _ = geometry.distance_to_box(position, slots.min_m[assigned], slots.max_m[assigned])
     approach = None
-    seen_from = toward.get((newest.pass_pk, item.id))
     if item.dim_x_m is not None and seen_from is not None:
         direction = seen_from - position
         direction[2] = 0.0  # an arm comes from the aisle side, not from above or below
