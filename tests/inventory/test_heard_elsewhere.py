@@ -15,7 +15,7 @@ from shelfscan.db.engine import create, session_scope
 from shelfscan.estimates.models import ItemEstimate as EstimateRow
 from shelfscan.estimates.service import replace_results
 from shelfscan.ingest.pipeline import ingest_file
-from shelfscan.inventory.heard_from import heard_elsewhere, pass_read_centroids
+from shelfscan.inventory.heard_from import heard_elsewhere
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import fit_pass_error_models, load_models
 from shelfscan.inventory.positions import refresh_positions
@@ -130,7 +130,7 @@ def test_without_leaving_them_out_the_moved_items_teach_the_fit_to_forgive_a_mov
     assert len(flagged & set(truth["misplaced"])) <= 2
 
 
-def test_positions_read_where_an_item_was_heard_from_once_and_only_on_its_newest_pass(
+def test_positions_read_where_an_item_was_heard_from_as_stored_else_from_its_newest_pass_alone(
     aisle_pass, tmp_path, monkeypatch
 ) -> None:  # type: ignore[no-untyped-def]
     engine, first_pk, _, _ = aisle_pass
@@ -161,19 +161,26 @@ def test_positions_read_where_an_item_was_heard_from_once_and_only_on_its_newest
     real = positions.read_centroids
     monkeypatch.setattr(positions, "read_centroids", lambda s, p, i: seen.append(set(p)) or real(s, p, i))
 
-    def answers(centroids):  # type: ignore[no-untyped-def]
+    def answers():  # type: ignore[no-untyped-def]
         with session_scope(engine) as s:
-            fit_pass_error_models(s, second_pk, centroids)
-            refresh_positions(s, pass_pk=second_pk, centroids=centroids)
+            fit_pass_error_models(s, second_pk)
+            refresh_positions(s, pass_pk=second_pk)
             return sorted(
-                s.execute(select(ItemPosition.item_pk, ItemPosition.approach_x, ItemPosition.approach_y)).all()
+                s.execute(
+                    select(ItemPosition.item_pk, ItemPosition.approach_x, ItemPosition.approach_y)
+                ).all()
             )
 
-    read_here = answers(None)
-    assert seen and all(p == {second_pk} for p in seen)  # never the older pass
-    seen.clear()
-    with session_scope(engine) as s:
-        given = pass_read_centroids(s, second_pk)
-    assert answers(given) == read_here
-    assert seen == []  # the caller's centroids are used, not read again
+    # estimates stored without where they were heard from: read back from the newest pass alone
+    read_here = answers()
+    assert seen and all(p == {second_pk} for p in seen)
     assert sum(x is not None for _, x, _ in read_here) > 0
+    # stored with them (as a localization stores them): no reads are read back at all
+    with session_scope(engine) as s:
+        rows = s.scalars(select(EstimateRow).where(EstimateRow.pass_pk == second_pk)).all()
+        centres = real(s, {second_pk}, [r.item_pk for r in rows])
+        for r in rows:
+            r.heard_x_m, r.heard_y_m = (float(v) for v in centres[(second_pk, r.item_pk)][:2])
+    seen.clear()
+    assert answers() == read_here
+    assert seen == []

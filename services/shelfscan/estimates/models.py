@@ -76,6 +76,11 @@ class ItemEstimate(Base):
     slot_probabilities_source: Mapped[str | None] = mapped_column(String(8))
     #: the height the item was heard best from (``shelfscan.localize.heard_height``); None before 0011
     heard_height_m: Mapped[float | None] = mapped_column(Float)
+    #: where the item was heard from and the track's heading there (``shelfscan.localize.heard_position``,
+    #: W2; heading None: the antennas did not move); None before 0013
+    heard_x_m: Mapped[float | None] = mapped_column(Float)
+    heard_y_m: Mapped[float | None] = mapped_column(Float)
+    track_heading_rad: Mapped[float | None] = mapped_column(Float)
     observed_at: Mapped[datetime | None] = mapped_column(UtcDateTime)
     created_at: Mapped[datetime] = mapped_column(UtcDateTime, default=utcnow)
 
@@ -106,6 +111,13 @@ class PassErrorModel(Base):
     height_scale_m: Mapped[float | None] = mapped_column(Float)
     height_z_min_m: Mapped[float | None] = mapped_column(Float)
     height_z_max_m: Mapped[float | None] = mapped_column(Float)
+    #: the heard position's map along the track (``shelfscan.inventory.along_track_evidence``, A1); all None: no map
+    along_offset_m: Mapped[float | None] = mapped_column(Float)
+    along_scale_m: Mapped[float | None] = mapped_column(Float)
+    along_x_min_m: Mapped[float | None] = mapped_column(Float)
+    along_x_max_m: Mapped[float | None] = mapped_column(Float)
+    along_y_min_m: Mapped[float | None] = mapped_column(Float)
+    along_y_max_m: Mapped[float | None] = mapped_column(Float)
     items_used: Mapped[int] = mapped_column(Integer)
     #: items left out of the fit, heard too far from their slot to stand in it (null: stored before)
     items_heard_elsewhere: Mapped[int | None] = mapped_column(Integer)

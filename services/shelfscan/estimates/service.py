@@ -16,6 +16,7 @@ from sqlalchemy.orm import Session
 from shelfscan.estimates.models import ItemEstimate as ItemRow
 from shelfscan.estimates.models import TagEstimate as TagRow
 from shelfscan.localize.api import ItemEstimate, TagEstimate
+from shelfscan.localize.heard_position import HeardPosition
 from shelfscan.sites.models import Item
 
 #: keys per ``IN (...)`` list: below SQLite's bound-parameter limit
@@ -36,6 +37,7 @@ def replace_results(
     item_observed_at: Mapping[str, datetime] | None = None,
     item_tags_used: Mapping[str, int] | None = None,
     item_heard_height_m: Mapping[str, float] | None = None,
+    item_heard_position: Mapping[str, HeardPosition] | None = None,
     only_epcs: Collection[str] | None = None,
     only_items: Collection[str] | None = None,
 ) -> tuple[int, int]:
@@ -46,7 +48,8 @@ def replace_results(
 
     Items not in the layout cannot be stored as item estimates (they have no row); their tags are
     still stored. ``item_heard_height_m`` is the height each item was heard best from
-    (``shelfscan.localize.heard_height``), the same whichever plugin placed it.
+    (``shelfscan.localize.heard_height``) and ``item_heard_position`` where along the track it
+    was heard from (``shelfscan.localize.heard_position``), the same whichever plugin placed it.
     """
     if only_epcs is None and only_items is None:
         session.execute(delete(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == plugin))
@@ -130,6 +133,7 @@ def replace_results(
                 "tags_used": int((item_tags_used or {}).get(it.item_id, 0)),
                 "observed_at": (item_observed_at or {}).get(it.item_id),
                 "heard_height_m": (item_heard_height_m or {}).get(it.item_id),
+                **_heard_position_columns((item_heard_position or {}).get(it.item_id)),
                 **_slot_probability_columns(plugin, it),
             }
         )
@@ -138,6 +142,12 @@ def replace_results(
     if item_rows:
         session.execute(ItemRow.__table__.insert(), _plain(item_rows))
     return len(tag_rows), len(item_rows)
+
+
+def _heard_position_columns(heard: HeardPosition | None) -> dict[str, float | None]:
+    if heard is None:
+        return {"heard_x_m": None, "heard_y_m": None, "track_heading_rad": None}
+    return {"heard_x_m": heard.x_m, "heard_y_m": heard.y_m, "track_heading_rad": heard.track_heading_rad}
 
 
 def orientation_candidates_json(plugin: str, item: ItemEstimate) -> list[dict[str, object]] | None:

@@ -22,12 +22,12 @@ from shelfscan.coverage.service import store_pass_coverage
 from shelfscan.errors import InputError
 from shelfscan.estimates.service import replace_results
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
-from shelfscan.inventory.heard_from import pass_read_centroids
 from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import PassData
 from shelfscan.localize.calibration import summary
 from shelfscan.localize.heard_height import item_heard_heights_m
+from shelfscan.localize.heard_position import item_heard_positions
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import AUTO, localize_pass_data
@@ -71,11 +71,9 @@ def run_localization(
     with Session(engine) as session, session.begin():
         store_runs(session, pass_pk, job_pk, data, outcome.runs, last_read)
         # how far each plugin's sigmas held on this pass, before any slot decision uses them
-        # where each item was heard from: the fit and the approach faces both need it
-        centroids = pass_read_centroids(session, pass_pk)
-        error_models = fit_pass_error_models(session, pass_pk, centroids)
+        error_models = fit_pass_error_models(session, pass_pk)
         # the fetch-location answer must change in the same transaction as the estimates behind it
-        items_positioned = refresh_positions(session, pass_pk=pass_pk, centroids=centroids)
+        items_positioned = refresh_positions(session, pass_pk=pass_pk)
         # which slots the antennas looked at, from the reads already in memory
         coverage = store_pass_coverage(session, pass_pk, get_settings(), reads)
     return {
@@ -117,8 +115,9 @@ def store_runs(
     item_epcs: dict[str, list[str]] = {}
     for epc, item_id in data.tag_items.items():
         item_epcs.setdefault(item_id, []).append(epc)
-    # read power alone, not any plugin's: evidence of the level beside the position
+    # read power alone, not any plugin's: evidence of the level and the bay beside the position
     heard = item_heard_heights_m(data.groups, data.tag_items)
+    heard_from = item_heard_positions(data.groups, data.tag_items)
     for run in runs:
         located = {t.epc for t in run.result.tags}
         replace_results(
@@ -140,6 +139,7 @@ def store_runs(
                 it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
             },
             item_heard_height_m=heard,
+            item_heard_position=heard_from,
             only_epcs=epcs,
             only_items=item_ids,
         )

@@ -40,7 +40,6 @@ from shelfscan.estimates.models import ItemEstimate as ItemRow
 from shelfscan.estimates.models import TagEstimate as TagRow
 from shelfscan.flows.calibrate_pass import calibrate_stored_pass
 from shelfscan.flows.localize_pass import last_read_times, store_runs
-from shelfscan.inventory.heard_from import pass_read_centroids
 from shelfscan.inventory.pass_error_models import fit_pass_error_models
 from shelfscan.inventory.positions import refresh_positions
 from shelfscan.jobs import queue
@@ -356,10 +355,8 @@ def finish(session: Session, parent: queue.ClaimedJob, settings: Settings) -> di
                 or_(row.job_pk.is_(None), row.job_pk != parent.id),
             )
         )
-    # where each item was heard from: the fit and the approach faces both need it
-    centroids = pass_read_centroids(session, stored.id)
-    error_models = fit_pass_error_models(session, stored.id, centroids)
-    items_positioned = refresh_positions(session, pass_pk=stored.id, centroids=centroids)
+    error_models = fit_pass_error_models(session, stored.id)
+    items_positioned = refresh_positions(session, pass_pk=stored.id)
     coverage = store_pass_coverage(session, stored.id, settings)
     waiting = session.scalar(select(Job.result).where(Job.id == parent.id)) or {}
     return plain_result(

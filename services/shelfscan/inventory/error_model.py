@@ -42,7 +42,9 @@ assigned slots keeps the plugin's word (the identity model).
 The fitted model then scores every slot of every estimate of the pass the same way
 (:func:`slot_log_likelihoods`): the slot's likelihood is the mixture of its held and lost masses,
 times, where the pass has one, the heard height's likelihood of the slot's level
-(``height_evidence``, V2), which the model carries as ``height``.
+(``height_evidence``, V2), which the model carries as ``height``, and the likelihood of the slot's
+stretch of track given where along it the item was heard from (``along_track_evidence``, A2),
+carried as ``along``.
 """
 
 from __future__ import annotations
@@ -52,8 +54,10 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import ndtri, stdtrit
 
-from shelfscan.inventory import height_evidence, slot_probability
+from shelfscan.inventory import along_track_evidence, height_evidence, slot_probability
+from shelfscan.inventory.along_track_evidence import AlongTrackMap
 from shelfscan.inventory.height_evidence import HeightMap
+from shelfscan.localize.heard_position import HeardPosition
 
 SCALES = 2.0 ** (np.arange(-4, 9) / 2.0)
 OUTLIER_SHARES = np.array([0.0, 0.02, 0.05, 0.1, 0.2, 0.3, 0.5, 0.7, 0.9])
@@ -82,6 +86,8 @@ class ErrorModel:
     n_heard_elsewhere: int = 0
     #: how the pass's heard heights follow the items' heights (``height_evidence``); None: unused
     height: HeightMap | None = None
+    #: how the pass's heard positions along the track follow the items' (``along_track_evidence``); None: unused
+    along: AlongTrackMap | None = None
 
     def held_sigma_m(self, sigma_m: np.ndarray) -> np.ndarray:
         return self.sigma_scale * np.asarray(sigma_m, dtype=float)
@@ -115,6 +121,7 @@ class ErrorModel:
             "items": self.n_items,
             "items_heard_elsewhere": self.n_heard_elsewhere,
             "height": None if self.height is None else self.height.as_dict(),
+            "along_track": None if self.along is None else self.along.as_dict(),
         }
 
 
@@ -216,10 +223,13 @@ def slot_log_likelihoods(
     site_volume_m3: float,
     model: ErrorModel = IDENTITY,
     heard_height_m: float | None = None,
+    heard_position: HeardPosition | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """``slot_probability.slot_log_likelihoods`` under ``model``: per slot and for "elsewhere",
     ``(1 - eps) L_held + eps L_lost`` (module docstring), times the heard height's ``L_h`` (V2 of
-    ``height_evidence``) where the model has a height map and the estimate a heard height."""
+    ``height_evidence``) where the model has a height map and the estimate a heard height, and
+    times ``L_u`` (A2 of ``along_track_evidence``) where the model has an along-track map and the
+    estimate a heard position with a heading."""
     held = slot_probability.slot_log_likelihoods(
         position_m, model.held_sigma_m(sigma_m), box_min_m, box_max_m, site_volume_m3
     )
@@ -232,9 +242,22 @@ def slot_log_likelihoods(
         w_held, w_lost = np.log1p(-model.p_outlier), np.log(model.p_outlier)
         log_l = np.logaddexp(w_held + held[0], w_lost + lost[0])
         log_e = np.logaddexp(w_held + held[1], w_lost + lost[1])
-    if model.height is None or heard_height_m is None or not np.isfinite(heard_height_m):
-        return log_l, log_e
-    slots_h, elsewhere_h = height_evidence.log_likelihood(
-        model.height, float(heard_height_m), np.asarray(box_min_m)[:, 2], np.asarray(box_max_m)[:, 2]
-    )
-    return log_l + slots_h[None, :], log_e + elsewhere_h
+    if model.height is not None and heard_height_m is not None and np.isfinite(heard_height_m):
+        slots_h, elsewhere_h = height_evidence.log_likelihood(
+            model.height, float(heard_height_m), np.asarray(box_min_m)[:, 2], np.asarray(box_max_m)[:, 2]
+        )
+        log_l, log_e = log_l + slots_h[None, :], log_e + elsewhere_h
+    if (
+        model.along is not None
+        and heard_position is not None
+        and heard_position.track_heading_rad is not None
+    ):
+        slots_u, elsewhere_u = along_track_evidence.log_likelihood(
+            model.along,
+            np.array([heard_position.x_m, heard_position.y_m]),
+            heard_position.track_heading_rad,
+            np.asarray(box_min_m),
+            np.asarray(box_max_m),
+        )
+        log_l, log_e = log_l + slots_u[None, :], log_e + elsewhere_u
+    return log_l, log_e

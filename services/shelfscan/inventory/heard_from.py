@@ -1,9 +1,10 @@
 """Where each item was heard from in a pass, and which items cannot stand in their assigned slot.
 
 A tag is read only while an antenna passes near it, so the antenna positions that read an item's
-tags surround where the item really stands, whichever lobe the localizer took. Their mean ``c_i``
-(:func:`read_centroids`) is therefore evidence of the item's place that does not come from its
-estimate ``mu_i``. Over one pass and plugin, every estimate lies within
+tags surround where the item really stands, whichever lobe the localizer took. Their mean
+weighted by the read power, ``c_i`` (``shelfscan.localize.heard_position``, W2; stored with each
+item estimate, :func:`heard_centres`), is therefore evidence of the item's place that does not
+come from its estimate ``mu_i``. Over one pass and plugin, every estimate lies within
 
     R = max_i |mu_i - c_i|_h                                                               (H1)
 
@@ -25,14 +26,14 @@ left out.
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
+from typing import Any
 
 import numpy as np
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from shelfscan.epcs.models import Epc
-from shelfscan.estimates.models import ItemEstimate
 from shelfscan.passes.reads import iter_reads
 from shelfscan.sites.models import Tag
 
@@ -40,23 +41,33 @@ from shelfscan.sites.models import Tag
 _CHUNK_ITEMS = 5000
 
 
+def heard_centres(session: Session, pass_pk: int, rows: Iterable[Any]) -> dict[tuple[int, int], np.ndarray]:
+    """``c_i`` per (pass, item) for estimate rows of one pass (with ``item_pk``, ``heard_x_m`` and
+    ``heard_y_m``): as stored, else (estimates stored before heard positions were) read from the
+    pass's reads by :func:`read_centroids`. Heights are NaN where stored: only ``x, y`` are used."""
+    out: dict[tuple[int, int], np.ndarray] = {}
+    missing = set()
+    for r in rows:
+        if r.heard_x_m is None or r.heard_y_m is None:
+            missing.add(r.item_pk)
+        else:
+            out[(pass_pk, r.item_pk)] = np.array([r.heard_x_m, r.heard_y_m, np.nan])
+    if missing:
+        out.update(read_centroids(session, {pass_pk}, sorted(missing)))
+    return out
+
+
 def read_centroids(
     session: Session, pass_pks: set[int], item_pks: Sequence[int]
 ) -> dict[tuple[int, int], np.ndarray]:
-    """Mean antenna position of the reads of each item's tags, per (pass, item): where it was heard from."""
+    """Antenna position of the reads of each item's tags weighted by their power (W2), per (pass,
+    item), read back from the stored reads: where it was heard from."""
     out: dict[tuple[int, int], np.ndarray] = {}
     if not pass_pks:
         return out
     for start in range(0, len(item_pks), _CHUNK_ITEMS):
         out.update(_centroids(session, pass_pks, item_pks[start : start + _CHUNK_ITEMS]))
     return out
-
-
-def pass_read_centroids(session: Session, pass_pk: int) -> dict[tuple[int, int], np.ndarray]:
-    """:func:`read_centroids` of every item the pass has estimates of: computed once after a
-    localization, for both the pass's error model fit and the positions it refreshes."""
-    item_pks = session.scalars(select(ItemEstimate.item_pk).where(ItemEstimate.pass_pk == pass_pk).distinct())
-    return read_centroids(session, {pass_pk}, sorted(item_pks))
 
 
 def _centroids(
@@ -77,7 +88,8 @@ def _centroids(
             items, inverse = np.unique(
                 [item_of_epc[int(e)] for e in raw["epc_pk"].tolist()], return_inverse=True
             )
-            xyz = np.column_stack(
+            power = 10.0 ** (np.asarray(raw["rssi_dbm"], dtype=float) / 10.0)  # (W2)'s weights
+            xyz = power[:, None] * np.column_stack(
                 [raw["antenna_x_m"], raw["antenna_y_m"], raw["antenna_z_m"], np.ones(len(inverse))]
             )
             part = np.zeros((len(items), 4))

@@ -8,7 +8,7 @@ tags get a model each: an item placed from two tags is off by less than either t
 from __future__ import annotations
 
 from collections import defaultdict
-from collections.abc import Iterable, Mapping
+from collections.abc import Iterable
 from dataclasses import fields, replace
 from typing import Any, Literal
 
@@ -17,8 +17,9 @@ from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
+from shelfscan.inventory.along_track_evidence import AlongTrackMap, fit_along_track_map
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
-from shelfscan.inventory.heard_from import heard_elsewhere, read_centroids
+from shelfscan.inventory.heard_from import heard_centres, heard_elsewhere
 from shelfscan.inventory.height_evidence import HeightMap, fit_height_map
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.sites.models import Item, Tag
@@ -28,22 +29,21 @@ Subject = Literal["item", "tag"]
 Models = dict[tuple[int, str], ErrorModel]
 
 
-def fit_pass_error_models(
-    session: Session, pass_pk: int, centroids: Mapping[tuple[int, int], np.ndarray] | None = None
-) -> dict[str, dict[str, ErrorModel]]:
+def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str, ErrorModel]]:
     """Per subject ("item", "tag") and plugin that ran on the pass: its error model, fitted on its
     estimates of items with an assigned slot (for items: those whose slot probabilities the core
     derives, since a plugin's own probabilities are its word; for tags: the tags of such items,
     each within its item's slot), stored, replacing the pass's earlier models. Items heard too far
     from their slot to stand in it (``heard_from`` H2) are left out, and their tags with them.
-    Where too few items had an assigned slot the model is the identity and nothing is stored.
-    ``centroids`` are the pass's read centroids (``heard_from.pass_read_centroids``) when the
-    caller has them; else they are read here."""
+    Where too few items had an assigned slot the model is the identity and nothing is stored."""
     item_rows = session.execute(
         select(
             ItemEstimate.plugin,
             *_position_columns(ItemEstimate),
             ItemEstimate.heard_height_m,
+            ItemEstimate.heard_x_m,
+            ItemEstimate.heard_y_m,
+            ItemEstimate.track_heading_rad,
             Item.slot_pk,
             Item.site_pk,
             Item.id.label("item_pk"),
@@ -71,8 +71,7 @@ def fit_pass_error_models(
         return {}
     sites = load_slots(session).by_site()
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
-    if centroids is None:
-        centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
+    centroids = heard_centres(session, pass_pk, item_rows)
     elsewhere = {
         plugin: _heard_elsewhere(group, centroids, pass_pk, sites, rows_of)
         for plugin, group in _by_plugin(item_rows).items()
@@ -143,13 +142,18 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
             f"height_{f.name}": None if m.height is None else getattr(m.height, f.name)
             for f in fields(HeightMap)
         },
+        **{
+            f"along_{f.name}": None if m.along is None else getattr(m.along, f.name)
+            for f in fields(AlongTrackMap)
+        },
     )
 
 
 def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
     """One plugin's model from its estimates that belong to an item with an assigned slot, each
-    scored against that slot's box; for items, with the heard heights' map (``height_evidence``)."""
-    mu, sigma, lo, hi, heard = [], [], [], [], []
+    scored against that slot's box; for items, with the heard heights' map (``height_evidence``)
+    and the heard positions' map along the track (``along_track_evidence``)."""
+    mu, sigma, lo, hi, heard, heard_xy, heading = [], [], [], [], [], [], []
     for r in group:
         site = sites.get(r.site_pk)
         k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
@@ -161,13 +165,20 @@ def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
         hi.append(site.max_m[k])
         h = getattr(r, "heard_height_m", None)  # tags have none: their models get no height map
         heard.append(np.nan if h is None else float(h))
+        x, y, theta = (getattr(r, name, None) for name in ("heard_x_m", "heard_y_m", "track_heading_rad"))
+        heard_xy.append((np.nan, np.nan) if x is None or y is None else (float(x), float(y)))
+        heading.append(np.nan if theta is None else float(theta))
     if not mu:
         return IDENTITY
     lo_m, hi_m = np.array(lo, float), np.array(hi, float)
     model = fit_error_model(np.array(mu, float), np.array(sigma, float), lo_m, hi_m)
     if model.n_items == 0:
         return model
-    return replace(model, height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]))
+    return replace(
+        model,
+        height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]),
+        along=fit_along_track_map(np.array(heard_xy), np.array(heading), lo_m, hi_m),
+    )
 
 
 def load_models(session: Session, pass_pks: Iterable[int], subject: Subject = "item") -> Models:
@@ -195,7 +206,13 @@ def as_model(row: PassErrorModel) -> ErrorModel:
         n_items=int(row.items_used),
         n_heard_elsewhere=int(row.items_heard_elsewhere or 0),
         height=_height_map(row),
+        along=_along_map(row),
     )
+
+
+def _along_map(row: PassErrorModel) -> AlongTrackMap | None:
+    values = {f.name: getattr(row, f"along_{f.name}") for f in fields(AlongTrackMap)}
+    return None if any(v is None for v in values.values()) else AlongTrackMap(**values)
 
 
 def _height_map(row: PassErrorModel) -> HeightMap | None:

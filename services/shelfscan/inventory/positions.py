@@ -27,6 +27,7 @@ from shelfscan.inventory.pass_error_models import Models, load_models, model_of
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
 from shelfscan.inventory.slot_fusion import MISPLACED
 from shelfscan.inventory.slot_table import load_slots
+from shelfscan.localize.heard_position import HeardPosition
 from shelfscan.passes.models import Pass
 from shelfscan.sites.models import Item
 
@@ -45,13 +46,9 @@ def refresh_positions(
     pass_pk: int | None = None,
     item_pks: Iterable[int] | None = None,
     settings: Settings | None = None,
-    centroids: Mapping[tuple[int, int], np.ndarray] | None = None,
 ) -> int:
     """Recompute the current position of the items a pass located (or of ``item_pks``; or of every
     item with estimates when both are None). Returns how many items now have a position.
-
-    ``centroids`` are read centroids (``heard_from.read_centroids``) already at hand, by (pass pk,
-    item pk); the ones a position needs and that are not among them are read here.
 
     Call it in the transaction that wrote the estimates; it replaces the items' rows, so running it
     twice changes nothing.
@@ -96,7 +93,7 @@ def refresh_positions(
                 continue
             derived.extend(_derived_probabilities(item, group, sites.get(item.site_pk) or _NO_SLOTS, models))
             fused[item_pk] = _fuse_item(group, models, settings)
-        toward = _approach_centroids(session, items, fused, centroids or {})
+        toward = _approach_centroids(session, items, fused)
         for item_pk, f in fused.items():
             item = items[item_pk]
             site = sites.get(item.site_pk) or _NO_SLOTS
@@ -140,6 +137,7 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
             assigned,
             model_of(models, est),
             est.heard_height_m,
+            heard_position(est),
         )
         out.append(
             {
@@ -167,23 +165,20 @@ class _FusedItem:
 
 
 def _approach_centroids(
-    session: Session,
-    items: Mapping[int, Item],
-    fused: Mapping[int, _FusedItem],
-    known: Mapping[tuple[int, int], np.ndarray],
+    session: Session, items: Mapping[int, Item], fused: Mapping[int, _FusedItem]
 ) -> dict[tuple[int, int], np.ndarray]:
-    """The read centroid of the newest fused pass of each item with dimensions (the approach face
-    is computed for those alone), taken from ``known`` where there, else read per pass."""
+    """Where each item with dimensions (the approach face is computed for those alone) was heard
+    from on its newest fused pass: as its estimate stored it, else read from that pass's reads."""
     out: dict[tuple[int, int], np.ndarray] = {}
     missing: dict[int, list[int]] = defaultdict(list)
     for item_pk, f in fused.items():
         if items[item_pk].dim_x_m is None:
             continue
-        key = (f.newest.pass_pk, item_pk)
-        if key in known:
-            out[key] = known[key]
+        newest = f.newest
+        if newest.heard_x_m is not None and newest.heard_y_m is not None:
+            out[(newest.pass_pk, item_pk)] = np.array([newest.heard_x_m, newest.heard_y_m, 0.0])
         else:
-            missing[key[0]].append(item_pk)
+            missing[newest.pass_pk].append(item_pk)
     for pass_pk, item_pks in missing.items():
         out.update(read_centroids(session, {pass_pk}, item_pks))
     return out
@@ -313,6 +308,13 @@ def _position_row(
     }
 
 
+def heard_position(est: ItemEstimate) -> HeardPosition | None:
+    """The stored estimate's heard position (``shelfscan.localize.heard_position``), or None."""
+    if est.heard_x_m is None or est.heard_y_m is None:
+        return None
+    return HeardPosition(est.heard_x_m, est.heard_y_m, est.track_heading_rad)
+
+
 def _sigma_m(est: ItemEstimate, models: Models) -> np.ndarray:
     """The estimate's sigma as its pass's error model says its errors spread (the mixture's
     standard deviation): what the fused position reports."""
@@ -329,5 +331,6 @@ def _evidence(est: ItemEstimate, models: Models) -> PassEvidence:
         probabilities=est.slot_probabilities if plugin_given else None,
         p_no_slot=est.p_no_slot if plugin_given else None,
         error_model=model_of(models, est),
+        heard_position=heard_position(est),
         heard_height_m=est.heard_height_m,
     )

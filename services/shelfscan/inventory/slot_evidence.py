@@ -18,6 +18,7 @@ import numpy as np
 from shelfscan.inventory import error_model, slot_fusion, slot_probability
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel
 from shelfscan.inventory.geometry import BoxIndex
+from shelfscan.localize.heard_position import HeardPosition
 
 #: Slots kept in a stored posterior besides the assigned one: those at least this probable.
 KEEP_P = 1e-6
@@ -99,6 +100,9 @@ class PassEvidence:
     #: The height the item was heard best from (``shelfscan.localize.heard_height``), or None;
     #: evidence of its level where the error model has a height map.
     heard_height_m: float | None = None
+    #: Where along the track the item was heard from (``shelfscan.localize.heard_position``), or
+    #: None; evidence of its bay where the error model has an along-track map.
+    heard_position: HeardPosition | None = None
 
 
 @dataclass(frozen=True)
@@ -121,6 +125,7 @@ def derive_pass_probabilities(
     assigned: int | None,
     model: ErrorModel = IDENTITY,
     heard_height_m: float | None = None,
+    heard_position: HeardPosition | None = None,
 ) -> tuple[dict[str, float], float]:
     """The core's per-pass slot probabilities for one estimate: over its candidates and the
     assigned slot, with P(elsewhere) as the remainder (``slot_probability.normalize_log`` of
@@ -130,7 +135,14 @@ def derive_pass_probabilities(
         idx = np.sort(np.append(idx, assigned))
     p, p_e = slot_probability.normalize_log(
         *error_model.slot_log_likelihoods(
-            position_m, sigma_m, site.min_m[idx], site.max_m[idx], site.volume_m3, model, heard_height_m
+            position_m,
+            sigma_m,
+            site.min_m[idx],
+            site.max_m[idx],
+            site.volume_m3,
+            model,
+            heard_height_m,
+            heard_position,
         )
     )
     return {site.slot_id[j]: significant(p[0, k]) for k, j in enumerate(idx)}, significant(p_e[0])
@@ -180,6 +192,7 @@ def decide_slot(
                 site.volume_m3,
                 p.error_model,
                 p.heard_height_m,
+                p.heard_position,
             )
             rows.append(np.append(log_l[0], log_e[0]))
         else:
