@@ -35,6 +35,8 @@ from shelfscan.inventory import slot_probability
 MIN_ITEMS = 30
 #: degrees of freedom of (A1)'s scatter
 DOF = 4.0
+#: the fit uses at most this many items, evenly spread over the pass (plenty for two numbers)
+MAX_FIT_ITEMS = 600
 OFFSETS_M = np.round(np.arange(-0.5, 0.5001, 0.05), 10)
 SCALES_M = 0.03 * 1.25 ** np.arange(20)
 
@@ -95,9 +97,13 @@ def fit_along_track_map(
     ok = np.isfinite(theta) & np.all(np.isfinite(c), axis=1)
     if ok.sum() < MIN_ITEMS:
         return None
-    u = direction(theta[ok])
-    lo, hi = interval_along(u, lo_box[ok], hi_box[ok])
-    heard_u = (c[ok] * u).sum(axis=1)
+    rows = np.flatnonzero(ok)
+    rows = rows[
+        np.unique(np.linspace(0, rows.size - 1, min(rows.size, MAX_FIT_ITEMS)).round().astype(np.int64))
+    ]
+    u = direction(theta[rows])
+    lo, hi = interval_along(u, lo_box[rows], hi_box[rows])
+    heard_u = (c[rows] * u).sum(axis=1)
     total = np.array([[_log_l(heard_u, a, s, lo, hi).sum() for s in SCALES_M] for a in OFFSETS_M])
     ai, si = np.unravel_index(int(np.argmax(total)), total.shape)
     return AlongTrackMap(

@@ -137,7 +137,7 @@ def _derived_probabilities(item: Item, group: list[Any], site: _Site, models: Mo
             assigned,
             model_of(models, est),
             est.heard_height_m,
-            heard_position(est),
+            _heard_position_of(est),
         )
         out.append(
             {
@@ -308,7 +308,7 @@ def _position_row(
     }
 
 
-def heard_position(est: ItemEstimate) -> HeardPosition | None:
+def _heard_position_of(est: ItemEstimate) -> HeardPosition | None:
     """The stored estimate's heard position (``shelfscan.localize.heard_position``), or None."""
     if est.heard_x_m is None or est.heard_y_m is None:
         return None
@@ -331,6 +331,6 @@ def _evidence(est: ItemEstimate, models: Models) -> PassEvidence:
         probabilities=est.slot_probabilities if plugin_given else None,
         p_no_slot=est.p_no_slot if plugin_given else None,
         error_model=model_of(models, est),
-        heard_position=heard_position(est),
+        heard_position=_heard_position_of(est),
         heard_height_m=est.heard_height_m,
     )
