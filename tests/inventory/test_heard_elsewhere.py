@@ -4,12 +4,15 @@ the pure test (heard_from H1, H2), and a simulated aisle's reads on the configur
 from __future__ import annotations
 
 import json
+from datetime import UTC, datetime
 
 import numpy as np
 import pytest
 import shelfscan.inventory.pass_error_models as pass_error_models
+import shelfscan.inventory.positions as positions
 import shelfscan.models  # noqa: F401
 from shelfscan.db.engine import create, session_scope
+from shelfscan.estimates.models import ItemEstimate as EstimateRow
 from shelfscan.estimates.service import replace_results
 from shelfscan.ingest.pipeline import ingest_file
 from shelfscan.inventory.heard_from import heard_elsewhere
@@ -125,3 +128,59 @@ def test_without_leaving_them_out_the_moved_items_teach_the_fit_to_forgive_a_mov
     assert model.outlier_sigma_m[0] >= 1.5  # metres along the aisle
     flagged = {item_id for item_id, s in status.items() if s == "misplaced"}
     assert len(flagged & set(truth["misplaced"])) <= 2
+
+
+def test_positions_read_where_an_item_was_heard_from_as_stored_else_from_its_newest_pass_alone(
+    aisle_pass, tmp_path, monkeypatch
+) -> None:  # type: ignore[no-untyped-def]
+    engine, first_pk, _, _ = aisle_pass
+    # the same reads again, less the last one, as the next night's pass of the same shelves
+    csv = (tmp_path / "pass.csv").read_text().splitlines(keepends=True)
+    (tmp_path / "next.csv").write_text("".join(csv[:-1]))
+    second_id = ingest_file(engine, tmp_path / "next.csv", pass_id="P-next").pass_id
+    with session_scope(engine) as s:
+        second_pk = s.scalar(select(Pass.id).where(Pass.pass_id == second_id))
+        rows = s.execute(select(EstimateRow).where(EstimateRow.pass_pk == first_pk)).scalars().all()
+        items = [
+            ItemEstimate(item_id, np.array([r.x_m, r.y_m, r.z_m]), np.full(3, 0.05), "fair")
+            for r, item_id in ((r, s.get(Item, r.item_pk).item_id) for r in rows)
+        ]
+        next_day = {it.item_id: datetime(2026, 12, 19, tzinfo=UTC) for it in items}
+        replace_results(
+            s,
+            pass_pk=second_pk,
+            plugin="hologram",
+            plugin_version="1",
+            params_hash="h",
+            items=items,
+            tags=[],
+            item_observed_at=next_day,
+        )
+    _fit_and_decide(engine, first_pk)
+    seen: list[set[int]] = []
+    real = positions.read_centroids
+    monkeypatch.setattr(positions, "read_centroids", lambda s, p, i: seen.append(set(p)) or real(s, p, i))
+
+    def answers():  # type: ignore[no-untyped-def]
+        with session_scope(engine) as s:
+            fit_pass_error_models(s, second_pk)
+            refresh_positions(s, pass_pk=second_pk)
+            return sorted(
+                s.execute(
+                    select(ItemPosition.item_pk, ItemPosition.approach_x, ItemPosition.approach_y)
+                ).all()
+            )
+
+    # estimates stored without where they were heard from: read back from the newest pass alone
+    read_here = answers()
+    assert seen and all(p == {second_pk} for p in seen)
+    assert sum(x is not None for _, x, _ in read_here) > 0
+    # stored with them (as a localization stores them): no reads are read back at all
+    with session_scope(engine) as s:
+        rows = s.scalars(select(EstimateRow).where(EstimateRow.pass_pk == second_pk)).all()
+        centres = real(s, {second_pk}, [r.item_pk for r in rows])
+        for r in rows:
+            r.heard_x_m, r.heard_y_m = (float(v) for v in centres[(second_pk, r.item_pk)][:2])
+    seen.clear()
+    assert answers() == read_here
+    assert seen == []

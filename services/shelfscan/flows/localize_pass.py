@@ -27,6 +27,7 @@ from shelfscan.inventory.positions import refresh_positions
 from shelfscan.localize.api import PassData
 from shelfscan.localize.calibration import summary
 from shelfscan.localize.heard_height import item_heard_heights_m
+from shelfscan.localize.heard_position import item_heard_positions
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.registry import PluginRegistry
 from shelfscan.localize.runner import AUTO, localize_pass_data
@@ -114,8 +115,9 @@ def store_runs(
     item_epcs: dict[str, list[str]] = {}
     for epc, item_id in data.tag_items.items():
         item_epcs.setdefault(item_id, []).append(epc)
-    # read power alone, not any plugin's: evidence of the level beside the position
+    # read power alone, not any plugin's: evidence of the level and the bay beside the position
     heard = item_heard_heights_m(data.groups, data.tag_items)
+    heard_from = item_heard_positions(data.groups, data.tag_items)
     for run in runs:
         located = {t.epc for t in run.result.tags}
         replace_results(
@@ -137,6 +139,7 @@ def store_runs(
                 it.item_id: len(located & set(item_epcs.get(it.item_id, ()))) for it in run.result.items
             },
             item_heard_height_m=heard,
+            item_heard_position=heard_from,
             only_epcs=epcs,
             only_items=item_ids,
         )

@@ -17,8 +17,9 @@ from sqlalchemy import delete, select
 from sqlalchemy.orm import Session
 
 from shelfscan.estimates.models import ItemEstimate, PassErrorModel, TagEstimate
+from shelfscan.inventory.along_track_evidence import AlongTrackMap, fit_along_track_map
 from shelfscan.inventory.error_model import IDENTITY, ErrorModel, fit_error_model
-from shelfscan.inventory.heard_from import heard_elsewhere, read_centroids
+from shelfscan.inventory.heard_from import heard_centres, heard_elsewhere
 from shelfscan.inventory.height_evidence import HeightMap, fit_height_map
 from shelfscan.inventory.slot_table import load_slots
 from shelfscan.sites.models import Item, Tag
@@ -40,6 +41,9 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
             ItemEstimate.plugin,
             *_position_columns(ItemEstimate),
             ItemEstimate.heard_height_m,
+            ItemEstimate.heard_x_m,
+            ItemEstimate.heard_y_m,
+            ItemEstimate.track_heading_rad,
             Item.slot_pk,
             Item.site_pk,
             Item.id.label("item_pk"),
@@ -67,7 +71,7 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
         return {}
     sites = load_slots(session).by_site()
     rows_of = {pk: site.index_of_pk() for pk, site in sites.items()}
-    centroids = read_centroids(session, {pass_pk}, sorted({r.item_pk for r in item_rows}))
+    centroids = heard_centres(session, pass_pk, item_rows)
     elsewhere = {
         plugin: _heard_elsewhere(group, centroids, pass_pk, sites, rows_of)
         for plugin, group in _by_plugin(item_rows).items()
@@ -138,13 +142,18 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
             f"height_{f.name}": None if m.height is None else getattr(m.height, f.name)
             for f in fields(HeightMap)
         },
+        **{
+            f"along_{f.name}": None if m.along is None else getattr(m.along, f.name)
+            for f in fields(AlongTrackMap)
+        },
     )
 
 
 def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
     """One plugin's model from its estimates that belong to an item with an assigned slot, each
-    scored against that slot's box; for items, with the heard heights' map (``height_evidence``)."""
-    mu, sigma, lo, hi, heard = [], [], [], [], []
+    scored against that slot's box; for items, with the heard heights' map (``height_evidence``)
+    and the heard positions' map along the track (``along_track_evidence``)."""
+    mu, sigma, lo, hi, heard, heard_xy, heading = [], [], [], [], [], [], []
     for r in group:
         site = sites.get(r.site_pk)
         k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
@@ -156,13 +165,20 @@ def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
         hi.append(site.max_m[k])
         h = getattr(r, "heard_height_m", None)  # tags have none: their models get no height map
         heard.append(np.nan if h is None else float(h))
+        x, y, theta = (getattr(r, name, None) for name in ("heard_x_m", "heard_y_m", "track_heading_rad"))
+        heard_xy.append((np.nan, np.nan) if x is None or y is None else (float(x), float(y)))
+        heading.append(np.nan if theta is None else float(theta))
     if not mu:
         return IDENTITY
     lo_m, hi_m = np.array(lo, float), np.array(hi, float)
     model = fit_error_model(np.array(mu, float), np.array(sigma, float), lo_m, hi_m)
     if model.n_items == 0:
         return model
-    return replace(model, height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]))
+    return replace(
+        model,
+        height=fit_height_map(np.array(heard), lo_m[:, 2], hi_m[:, 2]),
+        along=fit_along_track_map(np.array(heard_xy), np.array(heading), lo_m, hi_m),
+    )
 
 
 def load_models(session: Session, pass_pks: Iterable[int], subject: Subject = "item") -> Models:
@@ -190,7 +206,13 @@ def as_model(row: PassErrorModel) -> ErrorModel:
         n_items=int(row.items_used),
         n_heard_elsewhere=int(row.items_heard_elsewhere or 0),
         height=_height_map(row),
+        along=_along_map(row),
     )
+
+
+def _along_map(row: PassErrorModel) -> AlongTrackMap | None:
+    values = {f.name: getattr(row, f"along_{f.name}") for f in fields(AlongTrackMap)}
+    return None if any(v is None for v in values.values()) else AlongTrackMap(**values)
 
 
 def _height_map(row: PassErrorModel) -> HeightMap | None:
