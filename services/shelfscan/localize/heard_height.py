@@ -43,15 +43,20 @@ def heard_height_m(groups: Iterable[ReadGroup], strongest: int = STRONGEST_READS
     return float(np.sum(w * np.asarray(heights)) / np.sum(w))
 
 
-def item_heard_heights_m(groups: Sequence[ReadGroup], tag_items: Mapping[str, str]) -> dict[str, float]:
-    """``h`` of (W1) per item id, over the read groups of its tags (``PassData.tag_items``)."""
+def item_read_groups(groups: Sequence[ReadGroup], tag_items: Mapping[str, str]) -> dict[str, list[ReadGroup]]:
+    """The read groups of each item's tags, by item id (``PassData.tag_items``); tags in no item left out."""
     by_item: dict[str, list[ReadGroup]] = {}
     for g in groups:
         item_id = tag_items.get(g.epc)
         if item_id is not None:
             by_item.setdefault(item_id, []).append(g)
+    return by_item
+
+
+def item_heard_heights_m(groups: Sequence[ReadGroup], tag_items: Mapping[str, str]) -> dict[str, float]:
+    """``h`` of (W1) per item id, over the read groups of its tags (``PassData.tag_items``)."""
     out = {}
-    for item_id, item_groups in by_item.items():
+    for item_id, item_groups in item_read_groups(groups, tag_items).items():
         h = heard_height_m(item_groups)
         if h is not None:
             out[item_id] = h

@@ -24,6 +24,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shelfscan.localize.api import ReadGroup
+from shelfscan.localize.heard_height import item_read_groups
 
 #: antenna positions spread less than this (standard deviation along their principal axis) give no heading
 MIN_SPREAD_M = 0.05
@@ -60,14 +61,5 @@ def item_heard_positions(
     groups: Sequence[ReadGroup], tag_items: Mapping[str, str]
 ) -> dict[str, HeardPosition]:
     """(W2) per item id, over the read groups of its tags (``PassData.tag_items``)."""
-    by_item: dict[str, list[ReadGroup]] = {}
-    for g in groups:
-        item_id = tag_items.get(g.epc)
-        if item_id is not None:
-            by_item.setdefault(item_id, []).append(g)
-    out = {}
-    for item_id, item_groups in by_item.items():
-        p = heard_position(item_groups)
-        if p is not None:
-            out[item_id] = p
-    return out
+    by_item = item_read_groups(groups, tag_items)
+    return {item_id: p for item_id, g in by_item.items() if (p := heard_position(g)) is not None}
