@@ -11,7 +11,9 @@ import shelfscan.models  # noqa: F401
 from shelfscan.db.engine import create, session_scope
 from shelfscan.estimates.models import ItemEstimate as ItemRow
 from shelfscan.estimates.models import PassErrorModel
+from shelfscan.estimates.models import TagEstimate as TagRow
 from shelfscan.estimates.service import replace_results
+from shelfscan.inventory import error_model
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import fit_pass_error_models, load_models
 from shelfscan.inventory.positions import refresh_positions
@@ -172,3 +174,48 @@ def test_positions_report_the_sigma_that_held_and_only_estimates_beyond_the_lost
         assert 0.05 <= near.p_assigned <= 0.95
         # six bays off is beyond what lost estimates of this pass do
         assert far.status == "misplaced"
+
+
+def test_the_order_in_which_estimates_were_stored_does_not_change_the_model(stored, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    # shards store their rows in the order they finish; the fits subsample evenly over the rows
+    engine, pass_pk, _, _ = stored
+    monkeypatch.setattr(error_model, "MAX_FIT_ITEMS", 40)
+    with session_scope(engine) as s:
+        first = fit_pass_error_models(s, pass_pk)
+        rows = s.execute(
+            select(ItemRow, Item.item_id)
+            .join(Item, Item.id == ItemRow.item_pk)
+            .where(ItemRow.pass_pk == pass_pk, ItemRow.plugin == "hologram")
+        ).all()
+        items = [
+            ItemEstimate(
+                item_id,
+                np.array([r.x_m, r.y_m, r.z_m]),
+                np.array([r.sigma_x_m, r.sigma_y_m, r.sigma_z_m]),
+                "fair",
+            )
+            for r, item_id in rows
+        ]
+        heard = {item_id: r.heard_height_m for r, item_id in rows}
+        tags = [
+            TagEstimate(
+                t.epc,
+                np.array([t.x_m, t.y_m, t.z_m]),
+                np.array([t.sigma_x_m, t.sigma_y_m, t.sigma_z_m]),
+                "fair",
+            )
+            for t in s.scalars(select(TagRow).where(TagRow.pass_pk == pass_pk, TagRow.plugin == "hologram"))
+        ]
+        replace_results(
+            s,
+            pass_pk=pass_pk,
+            plugin="hologram",
+            plugin_version="1",
+            params_hash="h",
+            items=items[::-1],
+            tags=tags[::-1],
+            item_heard_height_m=heard,
+        )
+        again = fit_pass_error_models(s, pass_pk)
+    assert again["item"]["hologram"].n_items == N_ITEMS
+    assert again == first

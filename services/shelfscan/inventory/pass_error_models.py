@@ -53,6 +53,9 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
             ItemEstimate.pass_pk == pass_pk,
             ItemEstimate.slot_probabilities_source.is_distinct_from("plugin"),
         )
+        # the fits take an even subsample of the rows in this order: the order in which shards
+        # happened to store them must not change the model
+        .order_by(Item.item_id, ItemEstimate.plugin)
     ).all()
     tag_rows = session.execute(
         select(
@@ -65,6 +68,7 @@ def fit_pass_error_models(session: Session, pass_pk: int) -> dict[str, dict[str,
         .join(Tag, Tag.epc == TagEstimate.epc)
         .join(Item, Item.id == Tag.item_pk)
         .where(TagEstimate.pass_pk == pass_pk)
+        .order_by(Item.item_id, TagEstimate.epc, TagEstimate.plugin)
     ).all()
     session.execute(delete(PassErrorModel).where(PassErrorModel.pass_pk == pass_pk))
     if not item_rows and not tag_rows:
