@@ -6,24 +6,13 @@ import numpy as np
 from shelfscan.localize.api import ReadGroup, empty_group
 from shelfscan.localize.heard_height import heard_height_m, item_heard_heights_m
 
+from tests.localize.read_groups import power_group
+
 
 def _group(epc: str, port: int, height_m: float, rssi_dbm: list[float]) -> ReadGroup:
     n = len(rssi_dbm)
     xyz = np.column_stack([np.linspace(0.0, 1.0, n), np.zeros(n), np.full(n, height_m)])
-    z = np.zeros(n)
-    return ReadGroup(
-        epc=epc,
-        antenna_port=port,
-        reader_id=None,
-        t_s=np.arange(n, dtype=float),
-        antenna_xyz_m=xyz,
-        boresight_xyz=np.tile([0.0, 1.0, 0.0], (n, 1)),
-        phase_rad=z,
-        rssi_dbm=np.asarray(rssi_dbm, dtype=float),
-        frequency_hz=np.full(n, 915e6),
-        channel_index=np.zeros(n, dtype=np.int64),
-        doppler_hz=z,
-    )
+    return power_group(epc, port, xyz, np.asarray(rssi_dbm))
 
 
 def test_equal_power_gives_the_middle_and_10_db_more_pulls_to_that_antenna() -> None:

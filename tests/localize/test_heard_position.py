@@ -8,23 +8,11 @@ import numpy as np
 from shelfscan.localize.api import ReadGroup, empty_group
 from shelfscan.localize.heard_position import heard_position, item_heard_positions
 
+from tests.localize.read_groups import power_group
+
 
 def _group(epc: str, xy_m: np.ndarray, rssi_dbm: np.ndarray) -> ReadGroup:
-    n = len(rssi_dbm)
-    z = np.zeros(n)
-    return ReadGroup(
-        epc=epc,
-        antenna_port=1,
-        reader_id=None,
-        t_s=np.arange(n, dtype=float),
-        antenna_xyz_m=np.column_stack([xy_m, np.full(n, 1.0)]),
-        boresight_xyz=np.tile([0.0, 1.0, 0.0], (n, 1)),
-        phase_rad=z,
-        rssi_dbm=np.asarray(rssi_dbm, dtype=float),
-        frequency_hz=np.full(n, 915e6),
-        channel_index=np.zeros(n, dtype=np.int64),
-        doppler_hz=z,
-    )
+    return power_group(epc, 1, np.column_stack([xy_m, np.full(len(rssi_dbm), 1.0)]), rssi_dbm)
 
 
 def _along(start_m: np.ndarray, heading_rad: float, s_m: np.ndarray) -> np.ndarray:
