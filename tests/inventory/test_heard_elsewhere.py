@@ -8,8 +8,8 @@ from datetime import UTC, datetime
 
 import numpy as np
 import pytest
+import shelfscan.inventory.heard_from as heard_from
 import shelfscan.inventory.pass_error_models as pass_error_models
-import shelfscan.inventory.positions as positions
 import shelfscan.models  # noqa: F401
 from shelfscan.db.engine import create, session_scope
 from shelfscan.estimates.models import ItemEstimate as EstimateRow
@@ -158,8 +158,8 @@ def test_positions_read_where_an_item_was_heard_from_as_stored_else_from_its_new
         )
     _fit_and_decide(engine, first_pk)
     seen: list[set[int]] = []
-    real = positions.read_centroids
-    monkeypatch.setattr(positions, "read_centroids", lambda s, p, i: seen.append(set(p)) or real(s, p, i))
+    real = heard_from.read_centroids  # what the fit and the positions read the reads back with
+    monkeypatch.setattr(heard_from, "read_centroids", lambda s, p, i: seen.append(set(p)) or real(s, p, i))
 
     def answers():  # type: ignore[no-untyped-def]
         with session_scope(engine) as s:

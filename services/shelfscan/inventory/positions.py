@@ -21,7 +21,7 @@ from shelfscan.db.base import utcnow
 from shelfscan.estimates.models import ItemEstimate
 from shelfscan.inventory import geometry
 from shelfscan.inventory.fusion import Fused, best_per_key, fuse
-from shelfscan.inventory.heard_from import read_centroids
+from shelfscan.inventory.heard_from import heard_centres
 from shelfscan.inventory.models import ItemPosition
 from shelfscan.inventory.pass_error_models import Models, load_models, model_of
 from shelfscan.inventory.slot_evidence import PassEvidence, SiteSlots, decide_slot, derive_pass_probabilities
@@ -169,18 +169,13 @@ def _approach_centroids(
 ) -> dict[tuple[int, int], np.ndarray]:
     """Where each item with dimensions (the approach face is computed for those alone) was heard
     from on its newest fused pass: as its estimate stored it, else read from that pass's reads."""
-    out: dict[tuple[int, int], np.ndarray] = {}
-    missing: dict[int, list[int]] = defaultdict(list)
+    by_pass: dict[int, list[ItemEstimate]] = defaultdict(list)
     for item_pk, f in fused.items():
-        if items[item_pk].dim_x_m is None:
-            continue
-        newest = f.newest
-        if newest.heard_x_m is not None and newest.heard_y_m is not None:
-            out[(newest.pass_pk, item_pk)] = np.array([newest.heard_x_m, newest.heard_y_m, 0.0])
-        else:
-            missing[newest.pass_pk].append(item_pk)
-    for pass_pk, item_pks in missing.items():
-        out.update(read_centroids(session, {pass_pk}, item_pks))
+        if items[item_pk].dim_x_m is not None:
+            by_pass[f.newest.pass_pk].append(f.newest)
+    out: dict[tuple[int, int], np.ndarray] = {}
+    for pass_pk, newest in by_pass.items():
+        out.update(heard_centres(session, pass_pk, newest))
     return out
 
 
