@@ -107,11 +107,10 @@ def _heard_elsewhere(
     slot to stand in it (``heard_from`` H1, H2); ``rows_of`` maps site pk -> slot pk -> row."""
     rows, boxes = [], []
     for r in group:
-        site = sites.get(r.site_pk)
-        k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
+        k = _slot_row(r, sites, rows_of)
         if k is not None:
             rows.append(r)
-            boxes.append((site.min_m[k], site.max_m[k]))
+            boxes.append((sites[r.site_pk].min_m[k], sites[r.site_pk].max_m[k]))
     if not rows:
         return set()
     nan = np.full(3, np.nan)
@@ -122,6 +121,13 @@ def _heard_elsewhere(
         np.array([b[1] for b in boxes]),
     )
     return {r.item_pk for r, out in zip(rows, far, strict=True) if out}
+
+
+def _slot_row(r: Any, sites: dict, rows_of: dict) -> int | None:
+    """The row of the estimate's item's assigned slot in its site's slot arrays, or None."""
+    if r.slot_pk is None or sites.get(r.site_pk) is None:
+        return None
+    return rows_of[r.site_pk].get(r.slot_pk)
 
 
 def _position_columns(table: Any) -> tuple:
@@ -141,16 +147,22 @@ def _row(pass_pk: int, plugin: str, subject: str, m: ErrorModel) -> PassErrorMod
         outlier_dof=m.outlier_dof,
         items_used=m.n_items,
         items_heard_elsewhere=m.n_heard_elsewhere,
-        # the map's columns are its fields under a ``height_`` prefix, all None without a map
-        **{
-            f"height_{f.name}": None if m.height is None else getattr(m.height, f.name)
-            for f in fields(HeightMap)
-        },
-        **{
-            f"along_{f.name}": None if m.along is None else getattr(m.along, f.name)
-            for f in fields(AlongTrackMap)
-        },
+        **_map_columns("height", HeightMap, m.height),
+        **_map_columns("along", AlongTrackMap, m.along),
     )
+
+
+def _map_columns(prefix: str, kind: type, value: Any) -> dict[str, float | None]:
+    """A map's columns: its fields under ``prefix_``, all None without a map."""
+    return {f"{prefix}_{f.name}": None if value is None else getattr(value, f.name) for f in fields(kind)}
+
+
+def _stored_map(row: PassErrorModel, prefix: str, kind: type) -> Any:
+    """The map stored in the row's ``prefix_`` columns (:func:`_map_columns`), None where any is null."""
+    values = {f.name: getattr(row, f"{prefix}_{f.name}") for f in fields(kind)}
+    if any(v is None for v in values.values()):
+        return None
+    return kind(**{name: float(v) for name, v in values.items()})
 
 
 def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
@@ -159,10 +171,10 @@ def _fit(group: list, sites: dict, rows_of: dict) -> ErrorModel:
     and the heard positions' map along the track (``along_track_evidence``)."""
     mu, sigma, lo, hi, heard, heard_xy, heading = [], [], [], [], [], [], []
     for r in group:
-        site = sites.get(r.site_pk)
-        k = rows_of[r.site_pk].get(r.slot_pk) if site is not None and r.slot_pk is not None else None
+        k = _slot_row(r, sites, rows_of)
         if k is None:
             continue
+        site = sites[r.site_pk]
         mu.append((r.x_m, r.y_m, r.z_m))
         sigma.append((r.sigma_x_m, r.sigma_y_m, r.sigma_z_m))
         lo.append(site.min_m[k])
@@ -209,21 +221,9 @@ def as_model(row: PassErrorModel) -> ErrorModel:
         outlier_dof=None if row.outlier_dof is None else float(row.outlier_dof),
         n_items=int(row.items_used),
         n_heard_elsewhere=int(row.items_heard_elsewhere or 0),
-        height=_height_map(row),
-        along=_along_map(row),
+        height=_stored_map(row, "height", HeightMap),
+        along=_stored_map(row, "along", AlongTrackMap),
     )
-
-
-def _along_map(row: PassErrorModel) -> AlongTrackMap | None:
-    values = {f.name: getattr(row, f"along_{f.name}") for f in fields(AlongTrackMap)}
-    return None if any(v is None for v in values.values()) else AlongTrackMap(**values)
-
-
-def _height_map(row: PassErrorModel) -> HeightMap | None:
-    values = {f.name: getattr(row, f"height_{f.name}") for f in fields(HeightMap)}
-    if any(v is None for v in values.values()):
-        return None
-    return HeightMap(**{name: float(v) for name, v in values.items()})
 
 
 def model_of(models: Models, estimate: Any) -> ErrorModel:
