@@ -51,6 +51,34 @@ def test_a_tag_reflection_is_recovered_from_its_phases():
     assert abs(c[0] - true_c[0]) < 0.02
 
 
+def test_each_tag_gets_its_own_reflections_from_interleaved_reads():
+    # two tags read in turn, each seeing the shelf back and the floor its own way
+    antennas, k = _track(800)
+    floor = Surface(
+        "floor", "floor", np.zeros(3), np.array([0.0, 0.0, 1.0]), np.full(3, np.nan), np.full(3, np.nan), -0.5
+    )
+    tag_of = np.arange(antennas.shape[0]) % 2
+    tags = np.array([[1.0, 0.9, 0.4], [2.0, 1.1, 0.3]])[tag_of]
+    g = image_gains(antennas, tags, k, (BACK, floor))
+    true_c = np.array([[-0.7 + 0.2j, -0.3 + 0.0j], [-0.5 - 0.1j, -0.6 + 0.1j]])
+    z = -2.0 * 2 * np.angle(1.0 + np.einsum("il,li->i", true_c[tag_of], g))
+    prior = np.array([-0.9 + 0j, -0.5 + 0j])
+    c = fit_reflections(z, np.ones(z.size), g, tag_of, 2, prior, 0.3, np.tile(prior, (2, 1)))
+    assert np.abs(c - true_c).max() < 0.05
+    # and the fit of one tag's reads alone is the same as in company
+    alone = fit_reflections(
+        z[tag_of == 1],
+        np.ones(400),
+        g[:, tag_of == 1],
+        np.zeros(400, dtype=np.int64),
+        2,
+        prior,
+        0.3,
+        prior[None],
+    )
+    assert np.allclose(alone[0], c[1], atol=1e-9)
+
+
 def test_a_smooth_drift_is_recovered_from_the_residuals_it_leaves():
     antennas, k = _track(600)
     t_s = np.linspace(0.0, 13.0, antennas.shape[0])

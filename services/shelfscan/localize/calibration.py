@@ -341,9 +341,11 @@ def solve_cell_offsets(
             fresh[cell[new]] = True
             psi[fresh] = np.angle(acc[fresh])
             known |= fresh
+    # the rotations are taken per cell and per source, then gathered: the same numbers as
+    # rotating every read by its own exp, without a complex exp per read and iteration
     for _ in range(iterations):
-        psi = np.where(held, fixed, np.angle(_circular_sum(cell, e_z * np.exp(-1j * beta[source]), n_cells)))
-        beta = np.angle(_circular_sum(source, e_z * np.exp(-1j * psi[cell]), n_sources))
+        psi = np.where(held, fixed, np.angle(_circular_sum(cell, e_z * np.exp(-1j * beta)[source], n_cells)))
+        beta = np.angle(_circular_sum(source, e_z * np.exp(-1j * psi)[cell], n_sources))
     e = wrap_rad(z_rad - psi[cell] - beta[source])
     n_reads = np.bincount(cell, minlength=n_cells)
     wsum = np.bincount(cell, w, n_cells)

@@ -115,6 +115,7 @@ def fit_reflections(
     n_t = c.shape[0]
     mean = np.concatenate([prior.real, prior.imag])
     eye = np.eye(2 * n_l) / prior_sigma**2
+    tags = _TagRows(tag_of, n_t)
     for _ in range(iterations):
         m_model = 1.0 + np.einsum("il,li->i", c[tag_of], gains)
         e = wrap_rad(z_rad + 2.0 * multiplier * np.angle(m_model))
@@ -122,10 +123,8 @@ def fit_reflections(
         jac = 2.0 * multiplier * np.concatenate([q.imag, q.real]).T  # (n, 2L)
         rw = w / np.sqrt(1.0 + e**2)
         x = np.concatenate([c.real, c.imag], axis=1)  # (T, 2L)
-        normal = np.zeros((n_t, 2 * n_l, 2 * n_l))
-        np.add.at(normal, tag_of, rw[:, None, None] * jac[:, :, None] * jac[:, None, :])
-        grad = np.zeros((n_t, 2 * n_l))
-        np.add.at(grad, tag_of, (rw * e)[:, None] * jac)
+        normal = tags.gram(jac, rw)
+        grad = tags.sum((rw * e)[:, None] * jac)
         damping = 0.1 * np.einsum("tii->ti", normal)[:, :, None] * np.eye(2 * n_l)
         step = np.linalg.solve(normal + damping + eye, -(grad + (x - mean) / prior_sigma**2)[..., None])[
             ..., 0
@@ -133,6 +132,41 @@ def fit_reflections(
         x = x + step
         c = x[:, :n_l] + 1j * x[:, n_l:]
     return c
+
+
+class _TagRows:
+    """The reads of each tag as one slice of the reads sorted by tag, for per-tag sums.
+
+    A tag's normal equations in :func:`fit_reflections` are ``J_t^T W_t J_t`` over its own reads:
+    one matrix product per tag, where a scattered sum (``np.add.at``) of every read's
+    ``2L x 2L`` outer product costs time and memory in proportion to the reads times ``(2L)^2``,
+    with ``L`` every surveyed plane of the site (tens on a warehouse).
+    """
+
+    def __init__(self, tag_of: np.ndarray, n_tags: int) -> None:
+        self.order = np.argsort(tag_of, kind="stable")
+        bounds = np.searchsorted(tag_of[self.order], np.arange(n_tags + 1))
+        self.slices = [
+            (t, slice(bounds[t], bounds[t + 1])) for t in range(n_tags) if bounds[t + 1] > bounds[t]
+        ]
+        self.n_tags = n_tags
+
+    def gram(self, jac: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """``sum_i w_i J_i J_i^T`` per tag: (T, P, P) for ``jac`` (n, P)."""
+        j = jac[self.order]
+        wj = weight[self.order, None] * j
+        out = np.zeros((self.n_tags, j.shape[1], j.shape[1]))
+        for t, rows in self.slices:
+            out[t] = j[rows].T @ wj[rows]
+        return out
+
+    def sum(self, values: np.ndarray) -> np.ndarray:
+        """``sum_i v_i`` per tag: (T, P) for ``values`` (n, P)."""
+        v = values[self.order]
+        out = np.zeros((self.n_tags, v.shape[1]))
+        for t, rows in self.slices:
+            out[t] = v[rows].sum(axis=0)
+        return out
 
 
 def fit_drift(
@@ -162,12 +196,12 @@ def fit_drift(
         [basis.j[:, None] * dim + np.arange(dim), (basis.j + 1)[:, None] * dim + np.arange(dim)], axis=1
     )
     vals = np.concatenate([(1.0 - basis.f)[:, None] * slope_rad_m, basis.f[:, None] * slope_rad_m], axis=1)
-    normal = np.zeros((n_par, n_par))
-    np.add.at(
-        normal, (cols[:, :, None], cols[:, None, :]), rw[:, None, None] * vals[:, :, None] * vals[:, None, :]
-    )
-    rhs = np.zeros(n_par)
-    np.add.at(rhs, cols, -(rw * residual_rad)[:, None] * vals)
+    # a scattered sum over flat indices: np.bincount adds in the reads' order, as np.add.at does,
+    # at a fraction of its cost
+    pair = cols[:, :, None] * n_par + cols[:, None, :]
+    outer = rw[:, None, None] * vals[:, :, None] * vals[:, None, :]
+    normal = np.bincount(pair.ravel(), weights=outer.ravel(), minlength=n_par**2).reshape(n_par, n_par)
+    rhs = np.bincount(cols.ravel(), weights=(-(rw * residual_rad)[:, None] * vals).ravel(), minlength=n_par)
     second = np.zeros((max(basis.n_knots - 2, 0) * dim, n_par))
     for d in range(dim):
         q = np.arange(basis.n_knots - 2)
