@@ -1,6 +1,6 @@
 """How well the core's pass calibration recovers the simulator's true reader phase offsets.
 
-    .venv/bin/python tests/benchmarks/bench_calibration.py [--presets aisle,mrl-3d,3dloc-multipath]
+    .venv/bin/python tests/benchmarks/bench_calibration.py [--presets aisle,mrl-3d,3dloc-multipath] [--set KEY=VALUE]
         [--seeds 1-20] [--held-out 21-40] [--no-write]
     .venv/bin/python tests/benchmarks/bench_calibration.py --nights 1-12 [--reader-seed 1000]
 
@@ -48,6 +48,7 @@ from shelfscan.localize.calibration import (
 )
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.sim import simulate
+from shelfscan.sim.config import parse_override
 
 PRESETS = ("aisle", "mrl-3d", "3dloc-multipath")
 MOVES_M = (0.30, 1.0)
@@ -121,12 +122,14 @@ def _score(rows: Rows, key, cal, ports, true_hz, true_rad, cells: int, seconds: 
     )
 
 
-def run_sim(presets: list[str], seeds: dict[str, list[int]], rows: Rows) -> None:
+def run_sim(
+    presets: list[str], seeds: dict[str, list[int]], rows: Rows, overrides: dict[str, object] | None = None
+) -> None:
     for preset in presets:
         for label, seed_list in seeds.items():
             for seed in seed_list:
                 print(f"calibration: {preset} seed {seed}", file=sys.stderr, flush=True)
-                sim = simulate(preset, seed)
+                sim = simulate(preset, seed, **(overrides or {}))
                 reader = sim.truth["reader"]
                 true_hz = np.asarray(reader["channels_hz"], dtype=float)
                 true_rad = {int(p): np.asarray(v, dtype=float) for p, v in reader["phase_offset_rad"].items()}
@@ -310,6 +313,13 @@ def main(argv: list[str] | None = None) -> None:
     )
     parser.add_argument("--no-write", action="store_true", help="do not update docs/accuracy.md")
     parser.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="simulator override for every pass (docs/simulator.md), e.g. --set n_aisles=8",
+    )
+    parser.add_argument(
         "--nights",
         default="",
         help="instead: aisle seeds as successive nights of one reader (its prior carried over), e.g. 1-12",
@@ -336,7 +346,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.held_out:
         seeds[f"{args.held_out} (held out)"] = parse_seeds(args.held_out)
     rows = Rows()
-    run_sim([p for p in args.presets.split(",") if p], seeds, rows)
+    run_sim([p for p in args.presets.split(",") if p], seeds, rows, dict(map(parse_override, args.set)))
     had_adarf = args.adarf is not None and run_adarf(rows, Path(args.adarf))
     command = "tests/benchmarks/bench_calibration.py " + shlex.join(sys.argv[1:] if argv is None else argv)
     minutes = (time.perf_counter() - started) / 60

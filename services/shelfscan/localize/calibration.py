@@ -53,6 +53,7 @@ from shelfscan.localize.reference_paths import (
     image_gains,
     multipath_rad,
     surveyed_planes,
+    tag_planes,
 )
 from shelfscan.localize.search_region import search_region
 
@@ -649,14 +650,13 @@ def flips_evident(r1: float, r2: float) -> bool:
 class ReferencePaths:
     """The fitted path model (R1) of the reference tags' reads (:mod:`shelfscan.localize.reference_paths`).
 
-    ``path_rad`` per read (single-phase units), ``reflections`` per reference tag (one complex
-    coefficient per plane of ``planes``), ``drift_m`` the knots of ``u(t)`` (map x, y; zeros when
-    the drift is not solved).
+    ``path_rad`` per read (single-phase units), ``reflections`` per reference tag (a complex
+    coefficient per surface id of the planes it sees), ``drift_m`` the knots of ``u(t)`` (map x,
+    y; zeros when the drift is not solved).
     """
 
     path_rad: np.ndarray
-    planes: tuple[str, ...]
-    reflections: dict[str, np.ndarray]
+    reflections: dict[str, dict[str, complex]]
     drift_m: np.ndarray
 
 
@@ -674,11 +674,16 @@ def fit_reference_paths(
     """
     d_m = np.linalg.norm(positions - reads.xyz_m, axis=1)
     planes = surveyed_planes(surfaces, params.model_surfaces)
-    gains = image_gains(reads.xyz_m, positions, reads.k_rad_m, planes)
-    prior = np.array([s.reflection for s in planes], dtype=complex)
     epcs = sorted(set(reads.epc.tolist()))
     tag_of = np.searchsorted(np.array(epcs, dtype=object), reads.epc)
-    coefficients = np.tile(prior, (len(epcs), 1))
+    # each tag's own planes: those no other surveyed surface hides from it
+    tag_xyz = np.zeros((len(epcs), 3))
+    tag_xyz[tag_of] = positions
+    slots = tag_planes(tag_xyz, planes, surfaces)
+    gains = image_gains(reads.xyz_m, positions, reads.k_rad_m, planes, slots[tag_of].T)
+    surveyed = np.array([s.reflection for s in planes] + [0.0], dtype=complex)
+    prior = surveyed[slots]  # -1, no plane, takes the 0 at the end
+    coefficients = prior.copy()
     basis = drift_basis(reads.t_s, params.drift_knot_s)
     knots = np.zeros((basis.n_knots, 2))
     toward_tag = (positions - reads.xyz_m) / np.maximum(d_m, 1e-9)[:, None]
@@ -724,8 +729,14 @@ def fit_reference_paths(
                 )
     return ReferencePaths(
         path(coefficients, knots),
-        tuple(s.surface_id for s in planes),
-        {e: coefficients[t] for t, e in enumerate(epcs)},
+        {
+            e: {
+                planes[j].surface_id: complex(c)
+                for j, c in zip(slots[t], coefficients[t], strict=True)
+                if j >= 0
+            }
+            for t, e in enumerate(epcs)
+        },
         knots,
     )
 

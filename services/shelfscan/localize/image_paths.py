@@ -17,7 +17,10 @@ and the backscatter round trip is ``h^2`` (reciprocity), so the reported phase `
 
     -arg(h^2) = k d_0 - 2 arg M,   k = 2 k1 = 4 pi f / c                                             (P3)
 
-A plane counts only where the antenna and the tag are both on its front side (as the simulator).
+A plane counts only where the antenna and the tag are both on its front side (as the simulator),
+and, for a site's layout, only where no other surveyed surface stands between the tag and it
+(:func:`unoccluded`): the back panel of the next aisle's rack is on the front side of many tags
+but reaches them only through their own rack.
 """
 
 from __future__ import annotations
@@ -25,6 +28,11 @@ from __future__ import annotations
 import numpy as np
 
 from shelfscan.localize.api import Surface
+
+#: a surveyed extent is taken this much larger on every side: survey error, and a panel's edge
+EXTENT_TOLERANCE_M = 0.01
+#: a tag this close to a surface sits on it: the surface does not stand between it and a plane
+ON_SURFACE_M = 0.05
 
 
 def mirrored(xyz_m: np.ndarray, point_m: np.ndarray, normal_xyz: np.ndarray) -> np.ndarray:
@@ -70,3 +78,39 @@ def surface_arrays(surfaces: tuple[Surface, ...]) -> tuple[np.ndarray, np.ndarra
     n /= np.linalg.norm(n, axis=1, keepdims=True)
     r = np.array([s.reflection for s in surfaces], dtype=np.float64)
     return q, n, r
+
+
+def unoccluded(
+    tag_xyz_m: np.ndarray, planes: tuple[Surface, ...], occluders: tuple[Surface, ...]
+) -> np.ndarray:
+    """Whether each plane can reflect to each tag: (T, L) bool for tags (T, 3).
+
+    The tag must be on the plane's front side, and the segment from the tag to its foot on the
+    plane (where the plane reflects it back) must not cross any other of ``occluders`` within that
+    surface's surveyed extent, a tag less than :data:`ON_SURFACE_M` from a surface being on it (``Surface.min_m``/``max_m``; an axis without one is unbounded).
+    The test is per tag, not per read: what stands between a tag and a plane stands between them
+    for every antenna position of an aisle.
+    """
+    t = np.asarray(tag_xyz_m, dtype=np.float64).reshape(-1, 3)
+    if not planes:
+        return np.zeros((t.shape[0], 0), dtype=bool)
+    q, n, _ = surface_arrays(planes)
+    height = ((t[None] - q[:, None, :]) * n[:, None, :]).sum(axis=-1)  # (L, T)
+    visible = (height > 0).T
+    foot = t[None] - height[..., None] * n[:, None, :]  # (L, T, 3)
+    for o in occluders:
+        q_o = np.asarray(o.point_m, dtype=np.float64)
+        n_o = np.asarray(o.normal_xyz, dtype=np.float64)
+        n_o = n_o / np.linalg.norm(n_o)
+        s0 = (t - q_o) @ n_o  # (T,)
+        s1 = (foot - q_o) @ n_o  # (L, T)
+        # a tag on a surface's face (a reference tag on a rack's front) is not hidden by it
+        crosses = (s0[None] * s1 < 0) & (np.abs(s0) > ON_SURFACE_M)[None]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            at = t[None] + (s0[None] / (s0[None] - s1))[..., None] * (foot - t[None])
+        lo = np.where(np.isfinite(o.min_m), o.min_m, -np.inf) - EXTENT_TOLERANCE_M
+        hi = np.where(np.isfinite(o.max_m), o.max_m, np.inf) + EXTENT_TOLERANCE_M
+        inside = np.all((at >= lo) & (at <= hi), axis=-1)
+        same = np.array([p.surface_id == o.surface_id for p in planes])[:, None]
+        visible &= ~(crosses & inside & ~same).T
+    return visible

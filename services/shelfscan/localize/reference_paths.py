@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from shelfscan.localize.api import Surface
-from shelfscan.localize.image_paths import front_side, mirrored, surface_arrays
+from shelfscan.localize.image_paths import surface_arrays, unoccluded
 from shelfscan.localize.phase import wrap_rad
 
 
@@ -61,22 +61,52 @@ def surveyed_planes(surfaces: tuple[Surface, ...], kinds: tuple[str, ...]) -> tu
     return tuple(s for s in surfaces if s.kind in kinds and np.isfinite(s.reflection))
 
 
+def tag_planes(
+    tag_xyz_m: np.ndarray, planes: tuple[Surface, ...], occluders: tuple[Surface, ...]
+) -> np.ndarray:
+    """Per tag, the planes (indices into ``planes``) that can reflect to it, -1 padded: (T, P).
+
+    ``P`` is the most any tag has (``image_paths.unoccluded``); a warehouse's layout surveys
+    every rack's back, and a tag sees its own.
+    """
+    visible = unoccluded(tag_xyz_m, planes, occluders)
+    width = int(visible.sum(axis=1).max()) if visible.size else 0
+    out = np.full((visible.shape[0], width), -1, dtype=np.int64)
+    for t, row in enumerate(visible):
+        idx = np.flatnonzero(row)
+        out[t, : idx.size] = idx
+    return out
+
+
 def image_gains(
-    antenna_xyz_m: np.ndarray, tag_xyz_m: np.ndarray, k_rad_m: np.ndarray, surfaces: tuple[Surface, ...]
+    antenna_xyz_m: np.ndarray,
+    tag_xyz_m: np.ndarray,
+    k_rad_m: np.ndarray,
+    surfaces: tuple[Surface, ...],
+    plane_of: np.ndarray | None = None,
 ) -> np.ndarray:
     """``g_l`` of (P2) per plane and read (L, n), 0 where antenna or tag is behind the plane.
 
     ``k_rad_m`` is the round-trip wavenumber ``4 pi f / c`` (the one-way one is half of it).
+    With ``plane_of`` (P, n), the index into ``surfaces`` of each read's ``P`` planes (-1: none,
+    gain 0), the gains are (P, n) for those planes only: a read's own tag's planes
+    (:func:`tag_planes`), not every plane of the site.
     """
     a = np.asarray(antenna_xyz_m, dtype=np.float64)
     p = np.asarray(tag_xyz_m, dtype=np.float64)
     if not surfaces:
-        return np.zeros((0, a.shape[0]), complex)
+        return np.zeros((0 if plane_of is None else plane_of.shape[0], a.shape[0]), complex)
     q, n, _ = surface_arrays(surfaces)
-    images = mirrored(a, q, n)  # (L, n, 3)
+    if plane_of is None:
+        plane_of = np.broadcast_to(np.arange(len(surfaces))[:, None], (len(surfaces), a.shape[0]))
+    used = plane_of >= 0
+    q_i, n_i = q[np.maximum(plane_of, 0)], n[np.maximum(plane_of, 0)]  # (P, n, 3)
+    height_a = ((a[None] - q_i) * n_i).sum(axis=-1)
+    height_p = ((p[None] - q_i) * n_i).sum(axis=-1)
+    images = a[None] - 2.0 * height_a[..., None] * n_i  # the antenna mirrored in each plane
     d0 = np.linalg.norm(p - a, axis=1)
     ds = np.linalg.norm(p[None] - images, axis=2)
-    both = front_side(a, q, n) & (((p[None] - q[:, None, :]) * n[:, None, :]).sum(axis=-1) > 0)
+    both = used & (height_a > 0) & (height_p > 0)
     g = (d0 / ds) * np.exp(-0.5j * np.asarray(k_rad_m)[None] * (ds - d0))
     return np.where(both, g, 0.0)
 
@@ -107,13 +137,17 @@ def fit_reflections(
     Gauss-Newton steps on ``sum rho(e^2) + |c - prior|^2 / sigma^2`` (soft-L1 ``rho`` with scale
     1 rad, by reweighting ``1 / sqrt(1 + e^2)``) run for all tags at once: each tag's normal
     equations are its own ``2L x 2L`` block.
+
+    ``gains`` (L, n) are each read's through its tag's ``L`` planes, the same slots for every
+    read of one tag (a slot no plane fills has gain 0 and stays at its prior); ``prior`` is (L,)
+    or per tag (T, L).
     """
     n_l = gains.shape[0]
     c = np.array(start, dtype=complex, copy=True)
     if n_l == 0 or z_rad.size == 0:
         return c
     n_t = c.shape[0]
-    mean = np.concatenate([prior.real, prior.imag])
+    mean = np.concatenate([prior.real, prior.imag], axis=-1)
     eye = np.eye(2 * n_l) / prior_sigma**2
     tags = _TagRows(tag_of, n_t)
     for _ in range(iterations):
