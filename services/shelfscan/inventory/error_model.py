@@ -197,8 +197,16 @@ def fit_error_model(
             lost = (
                 axis[:, None, None, :, 0] + axis[None, :, None, :, 1] + axis[None, None, :, :, 2]
             ).reshape(n_t**3, n)
+            buffer = np.empty_like(lost)
             for ei in range(OUTLIER_SHARES.size):
-                total = np.logaddexp(log_keep[ei] + held[si][None, :], log_eps[ei] + lost).sum(axis=1)  # (E1)
+                if OUTLIER_SHARES[ei] == 0:
+                    # no lost component: every t gives the held likelihood alone, as the first does
+                    total = np.full(lost.shape[0], -np.inf)
+                    total[0] = held[si].sum()
+                else:
+                    np.add(lost, log_eps[ei], out=buffer)
+                    np.logaddexp(buffer, log_keep[ei] + held[si][None, :], out=buffer)  # (E1)
+                    total = buffer.sum(axis=1)
                 k = int(np.argmax(total))
                 if total[k] > best[0]:
                     best = (float(total[k]), si, ei, np.unravel_index(k, (n_t, n_t, n_t)), dof)
