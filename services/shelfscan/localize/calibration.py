@@ -535,15 +535,23 @@ def leave_one_out(
     fits: list[CellFit] = []
     epcs = sorted(set(reads.epc[keep].tolist()))
     n_groups = min(len(epcs), params.loo_max_groups)
+    # each tag's reads, found once: comparing every read's EPC per tag grows with tags x reads
+    tag_names, tag_of = np.unique(reads.epc, return_inverse=True)
+    order = np.argsort(tag_of, kind="stable")
+    bounds = np.searchsorted(tag_of[order], np.arange(tag_names.size + 1))
+    rows_of = {str(e): order[bounds[i] : bounds[i + 1]] for i, e in enumerate(tag_names)}
     for k in range(n_groups):
         group = epcs[k::n_groups]
-        out = np.isin(reads.epc, group)
+        out = np.zeros(reads.n, bool)
+        for epc in group:
+            out[rows_of[epc]] = True
         fit = _fit_references(reads, path_rad, keep & ~out, multiplier, params)
         fits.append(fit)
         psi = fit.psi_rad
         for epc in group:
-            covered = (reads.epc == epc) & np.isfinite(psi[reads.cell])
-            if covered.sum() < 3:
+            mine = rows_of[epc]
+            covered = mine[np.isfinite(psi[reads.cell[mine]])]
+            if covered.size < 3:
                 continue
             q = reads.w[covered] * np.exp(1j * (z[covered] - psi[reads.cell[covered]]))
             beta = np.angle(_circular_sum(reads.source[covered], q, len(reads.sources)))
