@@ -87,9 +87,10 @@ def unoccluded(
 
     The tag must be on the plane's front side, and the segment from the tag to its foot on the
     plane (where the plane reflects it back) must not cross any other of ``occluders`` within that
-    surface's surveyed extent, a tag less than :data:`ON_SURFACE_M` from a surface being on it (``Surface.min_m``/``max_m``; an axis without one is unbounded).
-    The test is per tag, not per read: what stands between a tag and a plane stands between them
-    for every antenna position of an aisle.
+    surface's surveyed extent (``Surface.min_m``/``max_m``; an axis without one is unbounded). A
+    tag less than :data:`ON_SURFACE_M` from a surface sits on it and is not hidden by it. The test
+    is per tag, not per read: what stands between a tag and a plane stands between them for every
+    antenna position of an aisle.
     """
     t = np.asarray(tag_xyz_m, dtype=np.float64).reshape(-1, 3)
     if not planes:

@@ -172,9 +172,8 @@ class _TagRows:
     """The reads of each tag as one slice of the reads sorted by tag, for per-tag sums.
 
     A tag's normal equations in :func:`fit_reflections` are ``J_t^T W_t J_t`` over its own reads:
-    one matrix product per tag, where a scattered sum (``np.add.at``) of every read's
-    ``2L x 2L`` outer product costs time and memory in proportion to the reads times ``(2L)^2``,
-    with ``L`` every surveyed plane of the site (tens on a warehouse).
+    one matrix product per tag, where a scattered sum (``np.add.at``) of every read's ``2L x 2L``
+    outer product holds all of them in memory at once and runs many times slower.
     """
 
     def __init__(self, tag_of: np.ndarray, n_tags: int) -> None:
