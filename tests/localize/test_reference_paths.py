@@ -96,6 +96,33 @@ def test_a_smooth_drift_is_recovered_from_the_residuals_it_leaves():
     assert np.abs(knots - true_knots).max() < 0.003
 
 
+def test_the_drift_step_is_the_dense_least_squares_solution():
+    # the banded solve against the normal equations written out in full, on a small random problem
+    rng = np.random.default_rng(7)
+    t_s = np.sort(rng.uniform(0.0, 20.0, 300))
+    basis = drift_basis(t_s, 3.0)
+    slope = rng.normal(0.0, 40.0, (t_s.size, 2))
+    residual = rng.normal(0.0, 0.5, t_s.size)
+    w = rng.uniform(0.5, 1.5, t_s.size)
+    knots = rng.normal(0.0, 0.02, (basis.n_knots, 2))
+    size, bend = 0.1, 0.02
+    design = np.zeros((t_s.size, basis.n_knots * 2))
+    for d in range(2):
+        design[np.arange(t_s.size), basis.j * 2 + d] = (1.0 - basis.f) * slope[:, d]
+        design[np.arange(t_s.size), (basis.j + 1) * 2 + d] = basis.f * slope[:, d]
+    second = np.zeros(((basis.n_knots - 2) * 2, basis.n_knots * 2))
+    for q in range(basis.n_knots - 2):
+        for d in range(2):
+            second[q * 2 + d, [q * 2 + d, (q + 1) * 2 + d, (q + 2) * 2 + d]] = [1.0, -2.0, 1.0]
+    rw = w / np.sqrt(1.0 + residual**2)
+    x = knots.reshape(-1)
+    normal = design.T @ (rw[:, None] * design) + np.eye(x.size) / size**2 + second.T @ second / bend**2
+    rhs = -design.T @ (rw * residual) - x / size**2 - second.T @ (second @ x) / bend**2
+    expected = (x + np.linalg.solve(normal, rhs)).reshape(-1, 2)
+    got = fit_drift(residual, w, slope, basis, knots, size, bend)
+    assert np.allclose(got, expected, rtol=1e-9, atol=1e-12)
+
+
 def _errors(sim, params: CalibrationParams) -> np.ndarray:
     reader = sim.truth["reader"]
     channels_hz = np.asarray(reader["channels_hz"], dtype=float)

@@ -28,6 +28,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solveh_banded
 
 from shelfscan.localize.api import Surface
 from shelfscan.localize.image_paths import surface_arrays, unoccluded
@@ -218,10 +219,11 @@ def fit_drift(
     ``sum w (r + slope . du)^2 / rho`` (a Cauchy-like reweighting ``rho = sqrt(1 + r^2)`` of large
     residuals) ``+ |U|^2 / size^2 + |D2 U|^2 / bend^2``, ``D2`` the second differences. Each read
     touches two knots, so the normal equations are accumulated read by read (memory grows with
-    the knots, not with the reads).
+    the knots, not with the reads), and they are banded.
     """
     n, dim = slope_rad_m.shape
-    n_par = basis.n_knots * dim
+    n_knots = basis.n_knots
+    n_par = n_knots * dim
     x = knots_m.reshape(-1)
     rw = w / np.sqrt(1.0 + residual_rad**2)
     # each read's row of the design: (1 - f) slope at knot j, f slope at knot j + 1
@@ -229,19 +231,36 @@ def fit_drift(
         [basis.j[:, None] * dim + np.arange(dim), (basis.j + 1)[:, None] * dim + np.arange(dim)], axis=1
     )
     vals = np.concatenate([(1.0 - basis.f)[:, None] * slope_rad_m, basis.f[:, None] * slope_rad_m], axis=1)
-    # a scattered sum over flat indices: np.bincount adds in the reads' order, as np.add.at does,
-    # at a fraction of its cost
-    pair = cols[:, :, None] * n_par + cols[:, None, :]
-    outer = rw[:, None, None] * vals[:, :, None] * vals[:, None, :]
-    normal = np.bincount(pair.ravel(), weights=outer.ravel(), minlength=n_par**2).reshape(n_par, n_par)
+    # The normal matrix is banded: a read couples parameters of two neighbouring knots, the
+    # second differences three. It is accumulated and solved in banded form (``ab[u + i - j, j]
+    # = A[i, j]``, i <= j), in memory and time linear in the knots: a night's drive of hours has
+    # thousands of knots, whose dense matrix would not fit.
+    u = 2 * dim
+    ab = np.zeros((u + 1, n_par))
+    row, col = np.broadcast_arrays(cols[:, :, None], cols[:, None, :])
+    upper = row <= col
+    outer = (rw[:, None, None] * vals[:, :, None] * vals[:, None, :])[upper]
+    ab += np.bincount(
+        ((u - (col - row)) * n_par + col)[upper], weights=outer, minlength=(u + 1) * n_par
+    ).reshape(u + 1, n_par)
     rhs = np.bincount(cols.ravel(), weights=(-(rw * residual_rad)[:, None] * vals).ravel(), minlength=n_par)
-    second = np.zeros((max(basis.n_knots - 2, 0) * dim, n_par))
-    for d in range(dim):
-        q = np.arange(basis.n_knots - 2)
-        second[q * dim + d, q * dim + d] = 1.0
-        second[q * dim + d, (q + 1) * dim + d] = -2.0
-        second[q * dim + d, (q + 2) * dim + d] = 1.0
-    normal += np.eye(n_par) / size_sigma_m**2 + second.T @ second / bend_sigma_m**2
-    rhs -= x / size_sigma_m**2 + second.T @ (second @ x) / bend_sigma_m**2
-    step = np.linalg.solve(normal, rhs)
+    ab[u] += 1.0 / size_sigma_m**2
+    if n_knots > 2:
+        # D2^T D2 / bend^2 per component: the stencil (1, -2, 1) on knots q, q + 1, q + 2
+        stencil = np.array([1.0, -2.0, 1.0])
+        for a in range(3):
+            for b in range(a, 3):
+                knot = np.arange(n_knots - 2)[:, None] + b
+                j = (knot * dim + np.arange(dim)).ravel()
+                ab[u - (b - a) * dim] += np.bincount(
+                    j, weights=np.full(j.size, stencil[a] * stencil[b] / bend_sigma_m**2), minlength=n_par
+                )
+        bend = np.diff(knots_m, n=2, axis=0)  # D2 U
+        back = np.zeros_like(knots_m)  # D2^T D2 U
+        back[:-2] += bend
+        back[1:-1] -= 2.0 * bend
+        back[2:] += bend
+        rhs -= back.reshape(-1) / bend_sigma_m**2
+    rhs -= x / size_sigma_m**2
+    step = solveh_banded(ab, rhs)
     return (x + step).reshape(basis.n_knots, dim)
