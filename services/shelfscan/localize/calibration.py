@@ -53,6 +53,7 @@ from shelfscan.localize.reference_paths import (
     image_gains,
     multipath_rad,
     surveyed_planes,
+    tag_planes,
 )
 from shelfscan.localize.search_region import search_region
 
@@ -341,9 +342,11 @@ def solve_cell_offsets(
             fresh[cell[new]] = True
             psi[fresh] = np.angle(acc[fresh])
             known |= fresh
+    # the rotations are taken per cell and per source, then gathered: the same numbers as
+    # rotating every read by its own exp, without a complex exp per read and iteration
     for _ in range(iterations):
-        psi = np.where(held, fixed, np.angle(_circular_sum(cell, e_z * np.exp(-1j * beta[source]), n_cells)))
-        beta = np.angle(_circular_sum(source, e_z * np.exp(-1j * psi[cell]), n_sources))
+        psi = np.where(held, fixed, np.angle(_circular_sum(cell, e_z * np.exp(-1j * beta)[source], n_cells)))
+        beta = np.angle(_circular_sum(source, e_z * np.exp(-1j * psi)[cell], n_sources))
     e = wrap_rad(z_rad - psi[cell] - beta[source])
     n_reads = np.bincount(cell, minlength=n_cells)
     wsum = np.bincount(cell, w, n_cells)
@@ -532,15 +535,23 @@ def leave_one_out(
     fits: list[CellFit] = []
     epcs = sorted(set(reads.epc[keep].tolist()))
     n_groups = min(len(epcs), params.loo_max_groups)
+    # each tag's reads, found once: comparing every read's EPC per tag grows with tags x reads
+    tag_names, tag_of = np.unique(reads.epc, return_inverse=True)
+    order = np.argsort(tag_of, kind="stable")
+    bounds = np.searchsorted(tag_of[order], np.arange(tag_names.size + 1))
+    rows_of = {str(e): order[bounds[i] : bounds[i + 1]] for i, e in enumerate(tag_names)}
     for k in range(n_groups):
         group = epcs[k::n_groups]
-        out = np.isin(reads.epc, group)
+        out = np.zeros(reads.n, bool)
+        for epc in group:
+            out[rows_of[epc]] = True
         fit = _fit_references(reads, path_rad, keep & ~out, multiplier, params)
         fits.append(fit)
         psi = fit.psi_rad
         for epc in group:
-            covered = (reads.epc == epc) & np.isfinite(psi[reads.cell])
-            if covered.sum() < 3:
+            mine = rows_of[epc]
+            covered = mine[np.isfinite(psi[reads.cell[mine]])]
+            if covered.size < 3:
                 continue
             q = reads.w[covered] * np.exp(1j * (z[covered] - psi[reads.cell[covered]]))
             beta = np.angle(_circular_sum(reads.source[covered], q, len(reads.sources)))
@@ -647,14 +658,13 @@ def flips_evident(r1: float, r2: float) -> bool:
 class ReferencePaths:
     """The fitted path model (R1) of the reference tags' reads (:mod:`shelfscan.localize.reference_paths`).
 
-    ``path_rad`` per read (single-phase units), ``reflections`` per reference tag (one complex
-    coefficient per plane of ``planes``), ``drift_m`` the knots of ``u(t)`` (map x, y; zeros when
-    the drift is not solved).
+    ``path_rad`` per read (single-phase units), ``reflections`` per reference tag (a complex
+    coefficient per surface id of the planes it sees), ``drift_m`` the knots of ``u(t)`` (map x,
+    y; zeros when the drift is not solved).
     """
 
     path_rad: np.ndarray
-    planes: tuple[str, ...]
-    reflections: dict[str, np.ndarray]
+    reflections: dict[str, dict[str, complex]]
     drift_m: np.ndarray
 
 
@@ -672,11 +682,16 @@ def fit_reference_paths(
     """
     d_m = np.linalg.norm(positions - reads.xyz_m, axis=1)
     planes = surveyed_planes(surfaces, params.model_surfaces)
-    gains = image_gains(reads.xyz_m, positions, reads.k_rad_m, planes)
-    prior = np.array([s.reflection for s in planes], dtype=complex)
     epcs = sorted(set(reads.epc.tolist()))
     tag_of = np.searchsorted(np.array(epcs, dtype=object), reads.epc)
-    coefficients = np.tile(prior, (len(epcs), 1))
+    # each tag's own planes: those no other surveyed surface hides from it
+    tag_xyz = np.zeros((len(epcs), 3))
+    tag_xyz[tag_of] = positions
+    slots = tag_planes(tag_xyz, planes, surfaces)
+    gains = image_gains(reads.xyz_m, positions, reads.k_rad_m, planes, slots[tag_of].T)
+    surveyed = np.array([s.reflection for s in planes] + [0.0], dtype=complex)
+    prior = surveyed[slots]  # -1, no plane, takes the 0 at the end
+    coefficients = prior.copy()
     basis = drift_basis(reads.t_s, params.drift_knot_s)
     knots = np.zeros((basis.n_knots, 2))
     toward_tag = (positions - reads.xyz_m) / np.maximum(d_m, 1e-9)[:, None]
@@ -722,8 +737,14 @@ def fit_reference_paths(
                 )
     return ReferencePaths(
         path(coefficients, knots),
-        tuple(s.surface_id for s in planes),
-        {e: coefficients[t] for t, e in enumerate(epcs)},
+        {
+            e: {
+                planes[j].surface_id: complex(c)
+                for j, c in zip(slots[t], coefficients[t], strict=True)
+                if j >= 0
+            }
+            for t, e in enumerate(epcs)
+        },
         knots,
     )
 

@@ -28,9 +28,10 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg import solveh_banded
 
 from shelfscan.localize.api import Surface
-from shelfscan.localize.image_paths import front_side, mirrored, surface_arrays
+from shelfscan.localize.image_paths import surface_arrays, unoccluded
 from shelfscan.localize.phase import wrap_rad
 
 
@@ -61,22 +62,52 @@ def surveyed_planes(surfaces: tuple[Surface, ...], kinds: tuple[str, ...]) -> tu
     return tuple(s for s in surfaces if s.kind in kinds and np.isfinite(s.reflection))
 
 
+def tag_planes(
+    tag_xyz_m: np.ndarray, planes: tuple[Surface, ...], occluders: tuple[Surface, ...]
+) -> np.ndarray:
+    """Per tag, the planes (indices into ``planes``) that can reflect to it, -1 padded: (T, P).
+
+    ``P`` is the most any tag has (``image_paths.unoccluded``); a warehouse's layout surveys
+    every rack's back, and a tag sees its own.
+    """
+    visible = unoccluded(tag_xyz_m, planes, occluders)
+    width = int(visible.sum(axis=1).max()) if visible.size else 0
+    out = np.full((visible.shape[0], width), -1, dtype=np.int64)
+    for t, row in enumerate(visible):
+        idx = np.flatnonzero(row)
+        out[t, : idx.size] = idx
+    return out
+
+
 def image_gains(
-    antenna_xyz_m: np.ndarray, tag_xyz_m: np.ndarray, k_rad_m: np.ndarray, surfaces: tuple[Surface, ...]
+    antenna_xyz_m: np.ndarray,
+    tag_xyz_m: np.ndarray,
+    k_rad_m: np.ndarray,
+    surfaces: tuple[Surface, ...],
+    plane_of: np.ndarray | None = None,
 ) -> np.ndarray:
     """``g_l`` of (P2) per plane and read (L, n), 0 where antenna or tag is behind the plane.
 
     ``k_rad_m`` is the round-trip wavenumber ``4 pi f / c`` (the one-way one is half of it).
+    With ``plane_of`` (P, n), the index into ``surfaces`` of each read's ``P`` planes (-1: none,
+    gain 0), the gains are (P, n) for those planes only: a read's own tag's planes
+    (:func:`tag_planes`), not every plane of the site.
     """
     a = np.asarray(antenna_xyz_m, dtype=np.float64)
     p = np.asarray(tag_xyz_m, dtype=np.float64)
     if not surfaces:
-        return np.zeros((0, a.shape[0]), complex)
+        return np.zeros((0 if plane_of is None else plane_of.shape[0], a.shape[0]), complex)
     q, n, _ = surface_arrays(surfaces)
-    images = mirrored(a, q, n)  # (L, n, 3)
+    if plane_of is None:
+        plane_of = np.broadcast_to(np.arange(len(surfaces))[:, None], (len(surfaces), a.shape[0]))
+    used = plane_of >= 0
+    q_i, n_i = q[np.maximum(plane_of, 0)], n[np.maximum(plane_of, 0)]  # (P, n, 3)
+    height_a = ((a[None] - q_i) * n_i).sum(axis=-1)
+    height_p = ((p[None] - q_i) * n_i).sum(axis=-1)
+    images = a[None] - 2.0 * height_a[..., None] * n_i  # the antenna mirrored in each plane
     d0 = np.linalg.norm(p - a, axis=1)
     ds = np.linalg.norm(p[None] - images, axis=2)
-    both = front_side(a, q, n) & (((p[None] - q[:, None, :]) * n[:, None, :]).sum(axis=-1) > 0)
+    both = used & (height_a > 0) & (height_p > 0)
     g = (d0 / ds) * np.exp(-0.5j * np.asarray(k_rad_m)[None] * (ds - d0))
     return np.where(both, g, 0.0)
 
@@ -107,14 +138,19 @@ def fit_reflections(
     Gauss-Newton steps on ``sum rho(e^2) + |c - prior|^2 / sigma^2`` (soft-L1 ``rho`` with scale
     1 rad, by reweighting ``1 / sqrt(1 + e^2)``) run for all tags at once: each tag's normal
     equations are its own ``2L x 2L`` block.
+
+    ``gains`` (L, n) are each read's through its tag's ``L`` planes, the same slots for every
+    read of one tag (a slot no plane fills has gain 0 and stays at its prior); ``prior`` is (L,)
+    or per tag (T, L).
     """
     n_l = gains.shape[0]
     c = np.array(start, dtype=complex, copy=True)
     if n_l == 0 or z_rad.size == 0:
         return c
     n_t = c.shape[0]
-    mean = np.concatenate([prior.real, prior.imag])
+    mean = np.concatenate([prior.real, prior.imag], axis=-1)
     eye = np.eye(2 * n_l) / prior_sigma**2
+    tags = _TagRows(tag_of, n_t)
     for _ in range(iterations):
         m_model = 1.0 + np.einsum("il,li->i", c[tag_of], gains)
         e = wrap_rad(z_rad + 2.0 * multiplier * np.angle(m_model))
@@ -122,10 +158,8 @@ def fit_reflections(
         jac = 2.0 * multiplier * np.concatenate([q.imag, q.real]).T  # (n, 2L)
         rw = w / np.sqrt(1.0 + e**2)
         x = np.concatenate([c.real, c.imag], axis=1)  # (T, 2L)
-        normal = np.zeros((n_t, 2 * n_l, 2 * n_l))
-        np.add.at(normal, tag_of, rw[:, None, None] * jac[:, :, None] * jac[:, None, :])
-        grad = np.zeros((n_t, 2 * n_l))
-        np.add.at(grad, tag_of, (rw * e)[:, None] * jac)
+        normal = tags.gram(jac, rw)
+        grad = tags.sum((rw * e)[:, None] * jac)
         damping = 0.1 * np.einsum("tii->ti", normal)[:, :, None] * np.eye(2 * n_l)
         step = np.linalg.solve(normal + damping + eye, -(grad + (x - mean) / prior_sigma**2)[..., None])[
             ..., 0
@@ -133,6 +167,40 @@ def fit_reflections(
         x = x + step
         c = x[:, :n_l] + 1j * x[:, n_l:]
     return c
+
+
+class _TagRows:
+    """The reads of each tag as one slice of the reads sorted by tag, for per-tag sums.
+
+    A tag's normal equations in :func:`fit_reflections` are ``J_t^T W_t J_t`` over its own reads:
+    one matrix product per tag, where a scattered sum (``np.add.at``) of every read's ``2L x 2L``
+    outer product holds all of them in memory at once and runs many times slower.
+    """
+
+    def __init__(self, tag_of: np.ndarray, n_tags: int) -> None:
+        self.order = np.argsort(tag_of, kind="stable")
+        bounds = np.searchsorted(tag_of[self.order], np.arange(n_tags + 1))
+        self.slices = [
+            (t, slice(bounds[t], bounds[t + 1])) for t in range(n_tags) if bounds[t + 1] > bounds[t]
+        ]
+        self.n_tags = n_tags
+
+    def gram(self, jac: np.ndarray, weight: np.ndarray) -> np.ndarray:
+        """``sum_i w_i J_i J_i^T`` per tag: (T, P, P) for ``jac`` (n, P)."""
+        j = jac[self.order]
+        wj = weight[self.order, None] * j
+        out = np.zeros((self.n_tags, j.shape[1], j.shape[1]))
+        for t, rows in self.slices:
+            out[t] = j[rows].T @ wj[rows]
+        return out
+
+    def sum(self, values: np.ndarray) -> np.ndarray:
+        """``sum_i v_i`` per tag: (T, P) for ``values`` (n, P)."""
+        v = values[self.order]
+        out = np.zeros((self.n_tags, v.shape[1]))
+        for t, rows in self.slices:
+            out[t] = v[rows].sum(axis=0)
+        return out
 
 
 def fit_drift(
@@ -151,10 +219,11 @@ def fit_drift(
     ``sum w (r + slope . du)^2 / rho`` (a Cauchy-like reweighting ``rho = sqrt(1 + r^2)`` of large
     residuals) ``+ |U|^2 / size^2 + |D2 U|^2 / bend^2``, ``D2`` the second differences. Each read
     touches two knots, so the normal equations are accumulated read by read (memory grows with
-    the knots, not with the reads).
+    the knots, not with the reads), and they are banded.
     """
     n, dim = slope_rad_m.shape
-    n_par = basis.n_knots * dim
+    n_knots = basis.n_knots
+    n_par = n_knots * dim
     x = knots_m.reshape(-1)
     rw = w / np.sqrt(1.0 + residual_rad**2)
     # each read's row of the design: (1 - f) slope at knot j, f slope at knot j + 1
@@ -162,19 +231,36 @@ def fit_drift(
         [basis.j[:, None] * dim + np.arange(dim), (basis.j + 1)[:, None] * dim + np.arange(dim)], axis=1
     )
     vals = np.concatenate([(1.0 - basis.f)[:, None] * slope_rad_m, basis.f[:, None] * slope_rad_m], axis=1)
-    normal = np.zeros((n_par, n_par))
-    np.add.at(
-        normal, (cols[:, :, None], cols[:, None, :]), rw[:, None, None] * vals[:, :, None] * vals[:, None, :]
-    )
-    rhs = np.zeros(n_par)
-    np.add.at(rhs, cols, -(rw * residual_rad)[:, None] * vals)
-    second = np.zeros((max(basis.n_knots - 2, 0) * dim, n_par))
-    for d in range(dim):
-        q = np.arange(basis.n_knots - 2)
-        second[q * dim + d, q * dim + d] = 1.0
-        second[q * dim + d, (q + 1) * dim + d] = -2.0
-        second[q * dim + d, (q + 2) * dim + d] = 1.0
-    normal += np.eye(n_par) / size_sigma_m**2 + second.T @ second / bend_sigma_m**2
-    rhs -= x / size_sigma_m**2 + second.T @ (second @ x) / bend_sigma_m**2
-    step = np.linalg.solve(normal, rhs)
+    # The normal matrix is banded: a read couples parameters of two neighbouring knots, the
+    # second differences three. It is accumulated and solved in banded form (``ab[u + i - j, j]
+    # = A[i, j]``, i <= j), in memory and time linear in the knots: a night's drive of hours has
+    # thousands of knots, whose dense matrix would not fit.
+    u = 2 * dim
+    ab = np.zeros((u + 1, n_par))
+    row, col = np.broadcast_arrays(cols[:, :, None], cols[:, None, :])
+    upper = row <= col
+    outer = (rw[:, None, None] * vals[:, :, None] * vals[:, None, :])[upper]
+    ab += np.bincount(
+        ((u - (col - row)) * n_par + col)[upper], weights=outer, minlength=(u + 1) * n_par
+    ).reshape(u + 1, n_par)
+    rhs = np.bincount(cols.ravel(), weights=(-(rw * residual_rad)[:, None] * vals).ravel(), minlength=n_par)
+    ab[u] += 1.0 / size_sigma_m**2
+    if n_knots > 2:
+        # D2^T D2 / bend^2 per component: the stencil (1, -2, 1) on knots q, q + 1, q + 2
+        stencil = np.array([1.0, -2.0, 1.0])
+        for a in range(3):
+            for b in range(a, 3):
+                knot = np.arange(n_knots - 2)[:, None] + b
+                j = (knot * dim + np.arange(dim)).ravel()
+                ab[u - (b - a) * dim] += np.bincount(
+                    j, weights=np.full(j.size, stencil[a] * stencil[b] / bend_sigma_m**2), minlength=n_par
+                )
+        bend = np.diff(knots_m, n=2, axis=0)  # D2 U
+        back = np.zeros_like(knots_m)  # D2^T D2 U
+        back[:-2] += bend
+        back[1:-1] -= 2.0 * bend
+        back[2:] += bend
+        rhs -= back.reshape(-1) / bend_sigma_m**2
+    rhs -= x / size_sigma_m**2
+    step = solveh_banded(ab, rhs)
     return (x + step).reshape(basis.n_knots, dim)
