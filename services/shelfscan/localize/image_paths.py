@@ -98,20 +98,33 @@ def unoccluded(
     q, n, _ = surface_arrays(planes)
     height = ((t[None] - q[:, None, :]) * n[:, None, :]).sum(axis=-1)  # (L, T)
     visible = (height > 0).T
-    foot = t[None] - height[..., None] * n[:, None, :]  # (L, T, 3)
-    for o in occluders:
+    # the (tag, plane) pairs still visible, tested against one occluder after another. A rack
+    # face hides everything behind it, so in a shuffled order (the result does not depend on it)
+    # the first few surfaces, wherever they stand, cut most pairs of a site with hundreds: in the
+    # layout's order, aisle after aisle, each would cut only the pairs that span it
+    tag_i, plane_i = np.nonzero(visible)
+    ids = [p.surface_id for p in planes]
+    for k in np.random.default_rng(0).permutation(len(occluders)):
+        o = occluders[k]
+        if tag_i.size == 0:
+            break
         q_o = np.asarray(o.point_m, dtype=np.float64)
         n_o = np.asarray(o.normal_xyz, dtype=np.float64)
         n_o = n_o / np.linalg.norm(n_o)
-        s0 = (t - q_o) @ n_o  # (T,)
-        s1 = (foot - q_o) @ n_o  # (L, T)
+        tp = t[tag_i]
+        foot = tp - height[plane_i, tag_i][:, None] * n[plane_i]
+        s0 = (tp - q_o) @ n_o
+        s1 = (foot - q_o) @ n_o
         # a tag on a surface's face (a reference tag on a rack's front) is not hidden by it
-        crosses = (s0[None] * s1 < 0) & (np.abs(s0) > ON_SURFACE_M)[None]
+        crosses = (s0 * s1 < 0) & (np.abs(s0) > ON_SURFACE_M)
         with np.errstate(divide="ignore", invalid="ignore"):
-            at = t[None] + (s0[None] / (s0[None] - s1))[..., None] * (foot - t[None])
+            at = tp + (s0 / (s0 - s1))[:, None] * (foot - tp)
         lo = np.where(np.isfinite(o.min_m), o.min_m, -np.inf) - EXTENT_TOLERANCE_M
         hi = np.where(np.isfinite(o.max_m), o.max_m, np.inf) + EXTENT_TOLERANCE_M
         inside = np.all((at >= lo) & (at <= hi), axis=-1)
-        same = np.array([p.surface_id == o.surface_id for p in planes])[:, None]
-        visible &= ~(crosses & inside & ~same).T
+        same = np.array([i == o.surface_id for i in ids])[plane_i]
+        keep = ~(crosses & inside & ~same)
+        tag_i, plane_i = tag_i[keep], plane_i[keep]
+    visible = np.zeros_like(visible)
+    visible[tag_i, plane_i] = True
     return visible
