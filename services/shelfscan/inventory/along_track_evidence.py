@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shelfscan.inventory import slot_probability
+from shelfscan.inventory.even_rows import even_rows
 
 #: fewer items with a heard position in assigned slots than this and no map is fitted (as ``error_model``)
 MIN_ITEMS = 30
@@ -98,9 +99,7 @@ def fit_along_track_map(
     if ok.sum() < MIN_ITEMS:
         return None
     rows = np.flatnonzero(ok)
-    rows = rows[
-        np.unique(np.linspace(0, rows.size - 1, min(rows.size, MAX_FIT_ITEMS)).round().astype(np.int64))
-    ]
+    rows = rows[even_rows(rows.size, MAX_FIT_ITEMS)]
     u = direction(theta[rows])
     lo, hi = interval_along(u, lo_box[rows], hi_box[rows])
     heard_u = (c[rows] * u).sum(axis=1)

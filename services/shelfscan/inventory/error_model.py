@@ -56,6 +56,7 @@ from scipy.special import ndtri, stdtrit
 
 from shelfscan.inventory import along_track_evidence, height_evidence, slot_probability
 from shelfscan.inventory.along_track_evidence import AlongTrackMap
+from shelfscan.inventory.even_rows import even_rows
 from shelfscan.inventory.height_evidence import HeightMap
 from shelfscan.localize.heard_position import HeardPosition
 
@@ -173,7 +174,7 @@ def fit_error_model(
     n = mu.shape[0]
     if n < MIN_ITEMS:
         return IDENTITY
-    take = np.unique(np.linspace(0, n - 1, min(n, MAX_FIT_ITEMS)).round().astype(np.int64))
+    take = even_rows(n, MAX_FIT_ITEMS)
     mu = mu[take]
     sigma = np.asarray(sigma_m, dtype=float).reshape(-1, 3)[take]
     lo = np.asarray(box_min_m, dtype=float).reshape(-1, 3)[take]
