@@ -47,6 +47,7 @@ from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Surface
 from shelfscan.localize.phase import group_starts, grouped_coherence, round_trip_k_rad_m, wrap_rad
 from shelfscan.localize.reference_paths import (
     DriftBasis,
+    ReadsByTag,
     drift_basis,
     fit_drift,
     fit_reflections,
@@ -535,11 +536,9 @@ def leave_one_out(
     fits: list[CellFit] = []
     epcs = sorted(set(reads.epc[keep].tolist()))
     n_groups = min(len(epcs), params.loo_max_groups)
-    # each tag's reads, found once: comparing every read's EPC per tag grows with tags x reads
     tag_names, tag_of = np.unique(reads.epc, return_inverse=True)
-    order = np.argsort(tag_of, kind="stable")
-    bounds = np.searchsorted(tag_of[order], np.arange(tag_names.size + 1))
-    rows_of = {str(e): order[bounds[i] : bounds[i + 1]] for i, e in enumerate(tag_names)}
+    by_tag = ReadsByTag(tag_of, tag_names.size)
+    rows_of = {str(e): by_tag.reads_of(i) for i, e in enumerate(tag_names)}
     for k in range(n_groups):
         group = epcs[k::n_groups]
         out = np.zeros(reads.n, bool)

@@ -150,7 +150,7 @@ def fit_reflections(
     n_t = c.shape[0]
     mean = np.concatenate([prior.real, prior.imag], axis=-1)
     eye = np.eye(2 * n_l) / prior_sigma**2
-    tags = _TagRows(tag_of, n_t)
+    tags = ReadsByTag(tag_of, n_t)
     for _ in range(iterations):
         m_model = 1.0 + np.einsum("il,li->i", c[tag_of], gains)
         e = wrap_rad(z_rad + 2.0 * multiplier * np.angle(m_model))
@@ -169,21 +169,29 @@ def fit_reflections(
     return c
 
 
-class _TagRows:
-    """The reads of each tag as one slice of the reads sorted by tag, for per-tag sums.
+class ReadsByTag:
+    """The reads of each tag as one slice of the reads sorted by tag, found once.
 
-    A tag's normal equations in :func:`fit_reflections` are ``J_t^T W_t J_t`` over its own reads:
-    one matrix product per tag, where a scattered sum (``np.add.at``) of every read's ``2L x 2L``
-    outer product holds all of them in memory at once and runs many times slower.
+    For per-tag sums: a tag's normal equations in :func:`fit_reflections` are ``J_t^T W_t J_t``
+    over its own reads, one matrix product per tag, where a scattered sum (``np.add.at``) of every
+    read's ``2L x 2L`` outer product holds all of them in memory at once and runs many times
+    slower. And for a tag's reads themselves (:meth:`reads_of`), where comparing every read's tag
+    per tag would grow with tags x reads.
     """
 
     def __init__(self, tag_of: np.ndarray, n_tags: int) -> None:
         self.order = np.argsort(tag_of, kind="stable")
-        bounds = np.searchsorted(tag_of[self.order], np.arange(n_tags + 1))
+        self.bounds = np.searchsorted(tag_of[self.order], np.arange(n_tags + 1))
         self.slices = [
-            (t, slice(bounds[t], bounds[t + 1])) for t in range(n_tags) if bounds[t + 1] > bounds[t]
+            (t, slice(self.bounds[t], self.bounds[t + 1]))
+            for t in range(n_tags)
+            if self.bounds[t + 1] > self.bounds[t]
         ]
         self.n_tags = n_tags
+
+    def reads_of(self, tag: int) -> np.ndarray:
+        """The indices of tag ``tag``'s reads, ascending."""
+        return self.order[self.bounds[tag] : self.bounds[tag + 1]]
 
     def gram(self, jac: np.ndarray, weight: np.ndarray) -> np.ndarray:
         """``sum_i w_i J_i J_i^T`` per tag: (T, P, P) for ``jac`` (n, P)."""
