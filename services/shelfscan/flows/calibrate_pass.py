@@ -14,6 +14,7 @@ from sqlalchemy.orm import Session
 from shelfscan.calibration.service import last_good_calibration, store_calibration
 from shelfscan.localize.api import PassCalibration, PassData
 from shelfscan.localize.calibration import CalibrationParams, calibrate
+from shelfscan.localize.track_correction import corrected_pass
 
 log = logging.getLogger("shelfscan.calibration")
 
@@ -21,7 +22,8 @@ log = logging.getLogger("shelfscan.calibration")
 def calibrate_stored_pass(
     engine: Engine, pass_pk: int, data: PassData, params: CalibrationParams | None = None
 ) -> PassData:
-    """``data`` with its ``calibration`` set: estimated with the robot's last good one as prior, stored.
+    """``data`` with its ``calibration`` set (estimated with the robot's last good one as prior,
+    stored) and its antennas moved by the calibration's track correction, if it made one.
 
     Every warning (an antenna whose offsets jumped since the prior) is also logged.
     """
@@ -40,4 +42,5 @@ def calibrate_stored_pass(
                 "prior_pass_id": prior and prior.pass_id,
             },
         )
-    return replace(data, calibration=cal)
+    # the localizers see the track as the calibration corrected it
+    return corrected_pass(replace(data, calibration=cal))

@@ -233,6 +233,12 @@ class PassCalibration:
     pass_id: str | None = None
     #: largest drift of the reported track from the true one that the reference-tag fit solved (m)
     track_drift_m: float | None = None
+    #: the core's correction of the reported track, metres of odometry drift measured on the
+    #: reference tags (``shelfscan.localize.track_correction``): ``U(t)`` (map x, y) at the knot
+    #: times ``track_t_s``, linear between them; None when the track was taken as reported. The
+    #: core has already moved every antenna position a plugin sees by it.
+    track_t_s: np.ndarray | None = None
+    track_shift_m: np.ndarray | None = None
 
     def offsets_for(self, group: ReadGroup) -> tuple[np.ndarray, np.ndarray]:
         """``(offset_rad, sigma_rad)`` per read of ``group``; NaN where this calibration has no row."""

@@ -43,8 +43,12 @@ from typing import Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Surface
-from shelfscan.localize.phase import group_starts, grouped_coherence, round_trip_k_rad_m, wrap_rad
+from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Surface, Sweep
+from shelfscan.localize.phase import (
+    grouped_likelihood,
+    round_trip_k_rad_m,
+    wrap_rad,
+)
 from shelfscan.localize.reference_paths import (
     DriftBasis,
     ReadsByTag,
@@ -57,6 +61,14 @@ from shelfscan.localize.reference_paths import (
     tag_planes,
 )
 from shelfscan.localize.search_region import search_region
+from shelfscan.localize.track_correction import (
+    TRACK_SEARCH,
+    TrackCorrection,
+    corrected_groups,
+    fit_track,
+    robot_legs,
+    sightings_of,
+)
 
 TWO_PI = 2.0 * np.pi
 
@@ -141,6 +153,22 @@ class CalibrationParams(BaseModel):
         0.02, gt=0, description="prior sigma of the drift's second difference between knots"
     )
     path_rounds: int = Field(6, ge=1, le=50, description="rounds of offsets / reflections / drift")
+    correct_track: bool = Field(
+        True,
+        description="measure metres of odometry drift on the reference tags and correct the track "
+        "every localizer sees (shelfscan.localize.track_correction)",
+    )
+    track_min_shift_m: float = Field(
+        1.0,
+        ge=0,
+        description="apply the track correction only when it moves the track this far somewhere: "
+        "on single aisles with centimetres of true drift the reference tags' multipath bent it by "
+        "up to 0.7 m (docs/accuracy.md, 'A robot that drifts all night')",
+    )
+    track_knot_s: float = Field(60.0, gt=0, description="spacing of the heading error's knots in time")
+    track_rate_sigma_rad_s: float = Field(
+        1e-3, gt=0, description="prior sigma of the heading error's rate (a gyro's bias)"
+    )
 
 
 # ---------------------------------------------------------------------------------------------
@@ -762,6 +790,10 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     reads = flatten_groups(groups, params.knee_dbm)
     if reads.n == 0:
         return _empty()
+    track = measure_track(groups, where, data.sweeps, reads, params) if params.correct_track else None
+    if track is not None:
+        groups = corrected_groups(groups, track)
+        reads = flatten_groups(groups, params.knee_dbm)
     positions = np.vstack([where[e] for e in reads.epc])
     direct = reads.k_rad_m * np.linalg.norm(reads.xyz_m - positions, axis=1)
     everything = np.ones(reads.n, bool)
@@ -784,7 +816,53 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     cal = _as_calibration(reads, fit, multiplier, "reference_tags", usable, outliers)
     if params.solve_drift:
         cal = replace(cal, track_drift_m=float(np.max(np.linalg.norm(model.drift_m, axis=1))))
+    if track is not None:
+        cal = replace(cal, track_t_s=track.t_s, track_shift_m=track.shift_m)
     return smooth_over_frequency(cal, params) if params.smooth_over_frequency else cal
+
+
+def measure_track(
+    groups: Sequence[ReadGroup],
+    where: Mapping[str, np.ndarray],
+    sweeps: Sequence[Sweep],
+    reads: FlatReads,
+    params: CalibrationParams,
+) -> TrackCorrection | None:
+    """The track correction of :mod:`shelfscan.localize.track_correction` from the reference tags'
+    reads (``reads`` flattens ``groups``), or None when it moves the track less than
+    ``track_min_shift_m`` anywhere (or cannot be measured)."""
+    legs = robot_legs(sweeps, TRACK_SEARCH.min_leg_m)
+    if not legs:
+        return None
+    m = choose_multiplier(reads, params)
+    bore = np.vstack([g.boresight_xyz for g in groups if g.n > 0]).reshape(-1, 3)
+    sightings = []
+    for epc in sorted(where):
+        mine = np.flatnonzero(reads.epc == epc)
+        sightings += sightings_of(
+            np.asarray(where[epc], dtype=np.float64),
+            reads.t_s[mine],
+            reads.xyz_m[mine],
+            bore[mine],
+            m * reads.phase_rad[mine],
+            m * reads.k_rad_m[mine],
+            reads.w[mine],
+            reads.cell[mine],
+            legs,
+            TRACK_SEARCH.min_reads,
+            TRACK_SEARCH.max_reads,
+        )
+    track = fit_track(
+        sightings,
+        legs,
+        sweeps,
+        TRACK_SEARCH,
+        min_range_m=params.min_range_m,
+        max_range_m=params.max_range_m,
+        knot_s=params.track_knot_s,
+        rate_sigma_rad_s=params.track_rate_sigma_rad_s,
+    )
+    return track if track.t_s.size and track.largest_m >= params.track_min_shift_m else None
 
 
 # ---------------------------------------------------------------------------------------------
@@ -794,44 +872,6 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
 def _grid(lower: np.ndarray, upper: np.ndarray, step_m: float) -> np.ndarray:
     axes = [np.arange(lo, hi + 0.5 * step_m, step_m) for lo, hi in zip(lower, upper, strict=True)]
     return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(axes))
-
-
-def grouped_likelihood(
-    candidates_m: np.ndarray,
-    xyz_m: np.ndarray,
-    phase_rad: np.ndarray,
-    k_rad_m: np.ndarray,
-    w: np.ndarray,
-    group: np.ndarray,
-    *,
-    chunk: int = 2048,
-) -> np.ndarray:
-    """``L(p) = sum_g |sum_{i in g} w_i exp(j (phase_i - k_i |p - a_i|))|`` for each candidate ``p``.
-
-    One unknown phase per group ``g`` (the hologram's grouped coherent sum, 3DLoc Eq. 5 / MRL's
-    per-channel profile): with groups = cells it needs no calibration, with groups = (tag,
-    antenna) after removing calibrated offsets it is coherent across channels. ``phase_rad`` and
-    ``k_rad_m`` are already multiplied by ``m``. The sums are the core's
-    :func:`~shelfscan.localize.phase.grouped_coherence` over the reads sorted by group (its
-    modulus is the same for the conjugated phasors ``w_i exp(-j phase_i)``).
-    """
-    order = np.argsort(group, kind="stable")
-    starts = group_starts(np.asarray(group)[order])
-    conj = np.asarray(w)[order] * np.exp(-1j * np.asarray(phase_rad)[order])
-    k = np.asarray(k_rad_m)[order]
-    xyz = np.asarray(xyz_m, dtype=np.float64)[order]
-    out = np.empty(candidates_m.shape[0])
-    centre = xyz.mean(axis=0)  # centred, so the expanded square loses no precision
-    xyz_t = (xyz - centre).T
-    a2 = np.sum((xyz - centre) ** 2, axis=1)
-    candidates_m = candidates_m - centre
-    p2 = np.sum(candidates_m**2, axis=1)
-    for a in range(0, candidates_m.shape[0], chunk):
-        p = candidates_m[a : a + chunk]
-        # |p - a|^2 = |p|^2 + |a|^2 - 2 p.a: one matrix product instead of an (m, n, 3) temporary
-        d = np.sqrt(np.maximum(p2[a : a + chunk, None] + a2[None, :] - 2.0 * (p @ xyz_t), 0.0))
-        out[a : a + chunk] = grouped_coherence(k[None, :] * d, conj, starts)
-    return out
 
 
 @dataclass(frozen=True)
@@ -1227,5 +1267,8 @@ def summary(cal: PassCalibration) -> dict[str, object]:
         "median_sigma_rad": round(float(np.median(cal.sigma_rad)), 4) if cal.sigma_rad.size else None,
         "outlier_reference_epcs": list(cal.outlier_reference_epcs),
         "track_drift_m": None if cal.track_drift_m is None else round(float(cal.track_drift_m), 4),
+        "track_correction_m": None
+        if cal.track_shift_m is None or cal.track_shift_m.size == 0
+        else round(float(np.max(np.linalg.norm(cal.track_shift_m, axis=1))), 4),
         "warnings": list(cal.warnings),
     }

@@ -130,3 +130,41 @@ def grouped_coherence(
         sums = np.add.reduceat(e, starts, axis=1)
     # float32 under single precision, as the sums were made (callers divide or accumulate in their own dtype)
     return np.abs(sums).sum(axis=1)
+
+
+def grouped_likelihood(
+    candidates_m: np.ndarray,
+    xyz_m: np.ndarray,
+    phase_rad: np.ndarray,
+    k_rad_m: np.ndarray,
+    w: np.ndarray,
+    group: np.ndarray,
+    *,
+    chunk: int = 2048,
+) -> np.ndarray:
+    """``L(p) = sum_g |sum_{i in g} w_i exp(j (phase_i - k_i |p - a_i|))|`` for each candidate ``p``.
+
+    One unknown phase per group ``g`` (the hologram's grouped coherent sum, 3DLoc Eq. 5 / MRL's
+    per-channel profile): with groups = cells it needs no calibration, with groups = (tag,
+    antenna) after removing calibrated offsets it is coherent across channels. ``phase_rad`` and
+    ``k_rad_m`` are already multiplied by ``m``. The sums are the core's
+    :func:`~shelfscan.localize.phase.grouped_coherence` over the reads sorted by group (its
+    modulus is the same for the conjugated phasors ``w_i exp(-j phase_i)``).
+    """
+    order = np.argsort(group, kind="stable")
+    starts = group_starts(np.asarray(group)[order])
+    conj = np.asarray(w)[order] * np.exp(-1j * np.asarray(phase_rad)[order])
+    k = np.asarray(k_rad_m)[order]
+    xyz = np.asarray(xyz_m, dtype=np.float64)[order]
+    out = np.empty(candidates_m.shape[0])
+    centre = xyz.mean(axis=0)  # centred, so the expanded square loses no precision
+    xyz_t = (xyz - centre).T
+    a2 = np.sum((xyz - centre) ** 2, axis=1)
+    candidates_m = candidates_m - centre
+    p2 = np.sum(candidates_m**2, axis=1)
+    for a in range(0, candidates_m.shape[0], chunk):
+        p = candidates_m[a : a + chunk]
+        # |p - a|^2 = |p|^2 + |a|^2 - 2 p.a: one matrix product instead of an (m, n, 3) temporary
+        d = np.sqrt(np.maximum(p2[a : a + chunk, None] + a2[None, :] - 2.0 * (p @ xyz_t), 0.0))
+        out[a : a + chunk] = grouped_coherence(k[None, :] * d, conj, starts)
+    return out

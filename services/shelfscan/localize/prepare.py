@@ -24,6 +24,7 @@ from shelfscan.localize.api import (
     TagLayout,
 )
 from shelfscan.localize.sweeps import find_sweeps
+from shelfscan.localize.track_correction import corrected_pass
 from shelfscan.passes.table import ReadTable, size
 
 
@@ -220,7 +221,8 @@ def build_pass_data(
 ) -> PassData:
     """Everything a localizer needs about one pass.
 
-    ``epcs`` restricts the groups to those tags (reference tags are always kept, since plugins may
+    With a ``calibration`` that corrected the track, every antenna position and sweep is moved
+    by it (``track_correction.corrected_pass``). ``epcs`` restricts the groups to those tags (reference tags are always kept, since plugins may
     calibrate with them); the sweeps are always found from the whole pass's trajectory. Site
     geometry: ``slots`` are the layout's slots in the aisles of the pass's items (and the items'
     own slots), so that a pass of one aisle of a large site gets a few hundred; ``surfaces`` all of
@@ -237,4 +239,5 @@ def build_pass_data(
     data = layout_pass_data(
         pass_id, layout, {g.epc for g in groups}, sweeps=sweeps, robot_id=robot_id, calibration=calibration
     )
-    return replace(data, groups=groups)
+    # the calibration's track correction moves the antennas every localizer sees
+    return corrected_pass(replace(data, groups=groups))
