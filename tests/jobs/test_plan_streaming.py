@@ -25,10 +25,15 @@ from sqlalchemy import select
 SMALL_WAREHOUSE = {"n_aisles": 2, "n_bays": 1, "n_levels": 2}
 
 
-@pytest.fixture(scope="module", params=["reference_tags", "self"])
+@pytest.fixture(scope="module", params=["reference_tags", "self", "drifting"])
 def warehouse_files(request, tmp_path_factory):  # type: ignore[no-untyped-def]
-    """The small warehouse as simulated, and without its reference tags (self-calibration)."""
+    """The small warehouse as simulated, without its reference tags (self-calibration), and three
+    aisles of it with a gyro that drifts metres (the calibration corrects the track)."""
     out = tmp_path_factory.mktemp(f"warehouse-{request.param}")
+    if request.param == "drifting":
+        sim = simulate("warehouse", 1, n_aisles=3, n_bays=3, gyro_drift_rad_s=6e-3)
+        write_pass(sim, out)
+        return out, "reference_tags"
     sim = simulate("warehouse", 3, **SMALL_WAREHOUSE)
     write_pass(sim, out)
     if request.param == "self":
@@ -70,6 +75,8 @@ def test_the_plan_loads_only_the_calibrating_tags_and_gets_every_reads_calibrati
     whole = build_pass_data(pass_id, everything, layout)
     expected = calibrate(whole)
     assert expected.source == source
+    # the drifting pass's track is corrected, the others' taken as reported
+    assert (expected.track_t_s is not None) == ("drifting" in files.name)
 
     loaded: list[list[str] | None] = []
     real = localize_shards.load_reads

@@ -167,8 +167,9 @@ def plan_data(engine: Engine, pass_pk: int, pass_id: str, robot_id: str | None) 
     calibrating = [e for e in index.epc if e in references]
     calibrating += self_calibration_tags(scan.cells_per_epc, scan.cells, references, params)
     reads = load_reads(engine, pass_pk, calibrating) if calibrating else empty_table()
-    # the calibration reads the groups, the reference tags and the surfaces, nothing else of the layout
-    data = build_pass_data(pass_id, reads, site.reference_layout(), sweeps=(), robot_id=robot_id)
+    # the calibration reads the groups, the reference tags, the surfaces and the sweeps (the
+    # track correction's legs), nothing else of the layout
+    data = build_pass_data(pass_id, reads, site.reference_layout(), sweeps=sweeps, robot_id=robot_id)
     data = replace(data, surfaces=site.surfaces)
     del reads  # the groups hold sorted copies
     calibration = calibrate_stored_pass(engine, pass_pk, data, params).calibration
