@@ -7,7 +7,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from shelfscan.localize.api import Sweep
-from shelfscan.localize.calibration import CalibrationParams, calibrate
+from shelfscan.localize.calibration import CalibrationParams, calibrate, flatten_groups, measure_track
 from shelfscan.localize.prepare import build_pass_data
 from shelfscan.localize.shared_context import decode_context, encode_context
 from shelfscan.localize.track_correction import (
@@ -113,12 +113,20 @@ def test_a_drifting_pass_is_put_back_on_its_true_track(drifting_pass) -> None:
     np.testing.assert_array_equal(restored.track_t_s, cal.track_t_s)
 
 
-def test_no_correction_below_the_threshold_or_when_switched_off(drifting_pass) -> None:
+def test_the_reported_track_is_kept_where_the_reference_tags_fit_it_better(drifting_pass) -> None:
     data = build_pass_data(drifting_pass.pass_id, drifting_pass.reads, drifting_pass.layout)
     assert calibrate(data, params=CalibrationParams(correct_track=False)).track_t_s is None
-    assert calibrate(data, params=CalibrationParams(track_min_shift_m=50.0)).track_t_s is None
-    quiet = simulate("warehouse", seed=1, n_aisles=2, n_bays=3, odometry_error=False)
+    # no odometry error: the sightings still find a displacement (the shelf backs bend them), and
+    # the reference tags' residual rejects it
+    quiet = simulate("warehouse", 1, n_aisles=2, n_bays=3, odometry_error=False)
     quiet_data = build_pass_data(quiet.pass_id, quiet.reads, quiet.layout)
+    params = CalibrationParams()
+    where = {r.epc: r.position_m for r in quiet_data.reference_tags}
+    groups = [g for g in quiet_data.groups if g.epc in where]
+    measured = measure_track(
+        groups, where, quiet_data.sweeps, flatten_groups(groups, params.knee_dbm), params
+    )
+    assert measured is not None and measured.largest_m > 0.02
     cal = calibrate(quiet_data)
     assert cal.track_t_s is None
     with_cal = replace(quiet_data, calibration=cal)

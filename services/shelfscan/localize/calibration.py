@@ -156,14 +156,8 @@ class CalibrationParams(BaseModel):
     correct_track: bool = Field(
         True,
         description="measure metres of odometry drift on the reference tags and correct the track "
-        "every localizer sees (shelfscan.localize.track_correction)",
-    )
-    track_min_shift_m: float = Field(
-        1.0,
-        ge=0,
-        description="apply the track correction only when it moves the track this far somewhere: "
-        "on single aisles with centimetres of true drift the reference tags' multipath bent it by "
-        "up to 0.7 m (docs/accuracy.md, 'A robot that drifts all night')",
+        "every localizer sees where that fits the reference tags better "
+        "(shelfscan.localize.track_correction)",
     )
     track_knot_s: float = Field(60.0, gt=0, description="spacing of the heading error's knots in time")
     track_rate_sigma_rad_s: float = Field(
@@ -783,6 +777,11 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     (:func:`fit_reference_paths`, (R1)). Moved reference tags are flagged (:func:`flag_outliers`)
     and left out; antennas with fewer than ``min_reference_reads`` inlier reads are not calibrated.
     ``source`` is ``"none"`` when nothing is.
+
+    With ``correct_track`` the track is also measured on the reference tags
+    (:func:`measure_track`) and the offsets fitted again on the corrected track; the corrected
+    fit is kept, with its correction, when its reference reads' median phase residual is lower:
+    the reference tags, at their surveyed positions, say which track is right.
     """
     params = params or CalibrationParams()
     where = {r.epc: r.position_m for r in data.reference_tags}
@@ -790,10 +789,29 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     reads = flatten_groups(groups, params.knee_dbm)
     if reads.n == 0:
         return _empty()
+    cal = _reference_fit(reads, where, data.surfaces, params)
     track = measure_track(groups, where, data.sweeps, reads, params) if params.correct_track else None
     if track is not None:
-        groups = corrected_groups(groups, track)
-        reads = flatten_groups(groups, params.knee_dbm)
+        moved = _reference_fit(
+            flatten_groups(corrected_groups(groups, track), params.knee_dbm), where, data.surfaces, params
+        )
+        if _median_residual(moved) < _median_residual(cal):
+            cal = replace(moved, track_t_s=track.t_s, track_shift_m=track.shift_m)
+    return smooth_over_frequency(cal, params) if params.smooth_over_frequency else cal
+
+
+def _median_residual(cal: PassCalibration) -> float:
+    res = cal.residual_rad[np.isfinite(cal.residual_rad)] if cal.residual_rad is not None else np.zeros(0)
+    return float(np.median(res)) if res.size else np.inf
+
+
+def _reference_fit(
+    reads: FlatReads,
+    where: Mapping[str, np.ndarray],
+    surfaces: tuple[Surface, ...],
+    params: CalibrationParams,
+) -> PassCalibration:
+    """(2)-(4) with (R1) on the reference tags' ``reads`` at their surveyed positions ``where``, unsmoothed."""
     positions = np.vstack([where[e] for e in reads.epc])
     direct = reads.k_rad_m * np.linalg.norm(reads.xyz_m - positions, axis=1)
     everything = np.ones(reads.n, bool)
@@ -801,14 +819,14 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     decide = params.pi_ambiguity == "auto" and multiplier == 1  # the jumps did not settle it
     if decide:
         multiplier = _reference_multiplier(reads, direct, params, everything)
-    model = fit_reference_paths(reads, positions, data.surfaces, multiplier, params, everything)
+    model = fit_reference_paths(reads, positions, surfaces, multiplier, params, everything)
     rms, left_out = leave_one_out(reads, model.path_rad, multiplier, params)
     outliers = flag_outliers(rms, params)
     keep = ~np.isin(reads.epc, list(outliers))
     if outliers:  # decide again, refit and jackknife over the inliers only
         if decide:
             multiplier = _reference_multiplier(reads, direct, params, keep)
-        model = fit_reference_paths(reads, positions, data.surfaces, multiplier, params, keep)
+        model = fit_reference_paths(reads, positions, surfaces, multiplier, params, keep)
         left_out = leave_one_out(reads, model.path_rad, multiplier, params, keep)[1]
     fit = _with_jackknife(_fit_references(reads, model.path_rad, keep, multiplier, params), left_out, reads)
     per_antenna = np.bincount(reads.antenna[keep], minlength=len(reads.antennas))
@@ -816,9 +834,7 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
     cal = _as_calibration(reads, fit, multiplier, "reference_tags", usable, outliers)
     if params.solve_drift:
         cal = replace(cal, track_drift_m=float(np.max(np.linalg.norm(model.drift_m, axis=1))))
-    if track is not None:
-        cal = replace(cal, track_t_s=track.t_s, track_shift_m=track.shift_m)
-    return smooth_over_frequency(cal, params) if params.smooth_over_frequency else cal
+    return cal
 
 
 def measure_track(
@@ -829,8 +845,8 @@ def measure_track(
     params: CalibrationParams,
 ) -> TrackCorrection | None:
     """The track correction of :mod:`shelfscan.localize.track_correction` from the reference tags'
-    reads (``reads`` flattens ``groups``), or None when it moves the track less than
-    ``track_min_shift_m`` anywhere (or cannot be measured)."""
+    reads (``reads`` flattens ``groups``), or None when it cannot be measured (no straight run, no
+    sighting)."""
     legs = robot_legs(sweeps, TRACK_SEARCH.min_leg_m)
     if not legs:
         return None
@@ -862,7 +878,7 @@ def measure_track(
         knot_s=params.track_knot_s,
         rate_sigma_rad_s=params.track_rate_sigma_rad_s,
     )
-    return track if track.t_s.size and track.largest_m >= params.track_min_shift_m else None
+    return track if track.t_s.size else None
 
 
 # ---------------------------------------------------------------------------------------------
