@@ -159,6 +159,14 @@ class CalibrationParams(BaseModel):
         "every localizer sees where that fits the reference tags better "
         "(shelfscan.localize.track_correction)",
     )
+    track_min_gain: float = Field(
+        0.1,
+        ge=0,
+        lt=1,
+        description="share by which the corrected track's fit must lower the reference reads' median "
+        "phase residual to be kept (the correction is measured on those reads, so a bare 'lower' "
+        "favours it: on aisle seed 8 a 3 % gain came with offsets 0.5 rad off)",
+    )
     track_knot_s: float = Field(60.0, gt=0, description="spacing of the heading error's knots in time")
     track_rate_sigma_rad_s: float = Field(
         1e-3, gt=0, description="prior sigma of the heading error's rate (a gyro's bias)"
@@ -780,8 +788,9 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
 
     With ``correct_track`` the track is also measured on the reference tags
     (:func:`measure_track`) and the offsets fitted again on the corrected track; the corrected
-    fit is kept, with its correction, when its reference reads' median phase residual is lower:
-    the reference tags, at their surveyed positions, say which track is right.
+    fit is kept, with its correction, when its reference reads' median phase residual is lower
+    by ``track_min_gain``: the reference tags, at their surveyed positions, say which track is
+    right, and since the correction was measured on those same reads, it must win by a margin.
     """
     params = params or CalibrationParams()
     where = {r.epc: r.position_m for r in data.reference_tags}
@@ -795,7 +804,7 @@ def reference_calibration(data: PassData, params: CalibrationParams | None = Non
         moved = _reference_fit(
             flatten_groups(corrected_groups(groups, track), params.knee_dbm), where, data.surfaces, params
         )
-        if _median_residual(moved) < _median_residual(cal):
+        if _median_residual(moved) < (1.0 - params.track_min_gain) * _median_residual(cal):
             cal = replace(moved, track_t_s=track.t_s, track_shift_m=track.shift_m)
     return smooth_over_frequency(cal, params) if params.smooth_over_frequency else cal
 
@@ -848,7 +857,7 @@ def measure_track(
     reads (``reads`` flattens ``groups``), or None when it cannot be measured (no straight run, no
     sighting)."""
     legs = robot_legs(sweeps, TRACK_SEARCH.min_leg_m)
-    if not legs:
+    if not legs or reads.n == 0:
         return None
     m = choose_multiplier(reads, params)
     bore = np.vstack([g.boresight_xyz for g in groups if g.n > 0]).reshape(-1, 3)
