@@ -31,7 +31,7 @@ def warehouse_files(request, tmp_path_factory):  # type: ignore[no-untyped-def]
     aisles of it with a gyro that drifts metres (the calibration corrects the track)."""
     out = tmp_path_factory.mktemp(f"warehouse-{request.param}")
     if request.param == "drifting":
-        sim = simulate("warehouse", 1, n_aisles=3, n_bays=3, gyro_drift_rad_s=6e-3)
+        sim = simulate("warehouse", 1, n_aisles=3, n_bays=3, n_levels=1, gyro_drift_rad_s=6e-3)
         write_pass(sim, out)
         return out, "reference_tags"
     sim = simulate("warehouse", 3, **SMALL_WAREHOUSE)

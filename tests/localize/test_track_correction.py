@@ -103,8 +103,8 @@ def test_a_drifting_pass_is_put_back_on_its_true_track(drifting_pass) -> None:
     corrected = corrected_pass(replace(data, calibration=cal))
     before, after = _antenna_errors_m(drifting_pass, data), _antenna_errors_m(drifting_pass, corrected)
     assert np.percentile(before, 90) > 1.0
-    # 0.82 / 2.38 m median / P90 before, 0.10 / 0.19 m after (the gyro's rate is six sigmas of the
-    # correction's prior here, so the fit is worse than on the preset's own drift)
+    # 0.82 / 2.38 m median / P90 before, 0.10 / 0.19 m after (the gyro drifts six times the rate the
+    # correction's prior expects, so the fit is worse than on the preset's own drift)
     assert np.median(after) < 0.15 and np.percentile(after, 90) < 0.25 * np.percentile(before, 90)
     # the shards get it through the shared context, bit for bit
     restored, _ = decode_context(encode_context(cal, data.sweeps))

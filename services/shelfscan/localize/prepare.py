@@ -222,8 +222,8 @@ def build_pass_data(
     """Everything a localizer needs about one pass.
 
     With a ``calibration`` that corrected the track, every antenna position and sweep is moved
-    by it (``track_correction.corrected_pass``). ``epcs`` restricts the groups to those tags (reference tags are always kept, since plugins may
-    calibrate with them); the sweeps are always found from the whole pass's trajectory. Site
+    by it (``track_correction.corrected_pass``). ``epcs`` restricts the groups to those tags
+    (reference tags are always kept, since plugins may calibrate with them); the sweeps are always found from the whole pass's trajectory. Site
     geometry: ``slots`` are the layout's slots in the aisles of the pass's items (and the items'
     own slots), so that a pass of one aisle of a large site gets a few hundred; ``surfaces`` all of
     the layout's reflecting planes.

@@ -3,7 +3,7 @@
 A robot that dead-reckons a whole night drifts: a heading error of a fraction of a milliradian a
 second turns its reported track, and by the last aisle the track can be metres from the true
 one, tilted by degrees. The calibration's drift (``reference_paths``, (R2)) is linear in the
-displacement and holds for centimetres; the localizers take the track as reported. Here the
+displacement and holds for centimetres. Here the
 reference tags, whose positions the site surveyed, measure the displacement
 ``u(t) = a_true(t) - a_reported(t)`` (map x, y; common to every antenna of the robot) directly:
 
@@ -37,9 +37,12 @@ reference tags, whose positions the site surveyed, measure the displacement
    (stacked antennas do exactly; others to ``h`` times their spacing).
 3. Rounds of 1 and 2: each round searches every sighting again in a small box around the model.
 
-The result is ``U`` on a grid (:class:`TrackCorrection`); the calibration then fits the reference
-tags on the corrected track, and the core hands every localizer the corrected antenna positions
-(:func:`corrected_groups`, :func:`corrected_sweeps`). All of it is ours.
+The result is ``U`` on a grid (:class:`TrackCorrection`). The calibration fits the reference
+tags' offsets on the reported and on the corrected track and keeps the corrected one only where
+it fits them clearly better (``calibration.reference_calibration``: the sightings' ranges are
+bent by the shelf backs, so a pass that barely drifts still yields a correction of decimetres);
+the core then hands every localizer the corrected antenna positions (:func:`corrected_groups`,
+:func:`corrected_sweeps`). All of it is ours.
 """
 
 from __future__ import annotations
@@ -117,7 +120,8 @@ class Leg:
 
 def robot_legs(sweeps: Sequence[Sweep], min_length_m: float) -> list[Leg]:
     """The horizontal sweeps of at least ``min_length_m``, merged over antennas where their times
-    overlap in the same direction; each leg takes the direction of its longest sweep (the antennas ride one robot)."""
+    overlap in the same direction; each leg takes the direction of its longest sweep (the
+    antennas ride one robot)."""
     runs = sorted(
         (s for s in sweeps if s.kind == "horizontal" and s.length_m >= min_length_m),
         key=lambda s: (s.t_start_s, s.t_end_s),
@@ -424,21 +428,7 @@ def corrected_groups(groups: Sequence[ReadGroup], correction: TrackCorrection) -
             continue
         xyz = np.array(g.antenna_xyz_m, dtype=np.float64, copy=True)
         xyz[:, :2] += correction.at(g.t_s)
-        out.append(
-            ReadGroup(
-                epc=g.epc,
-                antenna_port=g.antenna_port,
-                reader_id=g.reader_id,
-                t_s=g.t_s,
-                antenna_xyz_m=xyz,
-                boresight_xyz=g.boresight_xyz,
-                phase_rad=g.phase_rad,
-                rssi_dbm=g.rssi_dbm,
-                frequency_hz=g.frequency_hz,
-                channel_index=g.channel_index,
-                doppler_hz=g.doppler_hz,
-            )
-        )
+        out.append(replace(g, antenna_xyz_m=xyz))
     return out
 
 
@@ -453,22 +443,7 @@ def corrected_sweeps(sweeps: Sequence[Sweep], correction: TrackCorrection) -> tu
         span = ends[1] - ends[0]
         length = float(np.linalg.norm(span))
         direction = span / length if length > 0 else np.asarray(s.direction)
-        out.append(
-            Sweep(
-                sweep_id=s.sweep_id,
-                antenna_port=s.antenna_port,
-                reader_id=s.reader_id,
-                t_start_s=s.t_start_s,
-                t_end_s=s.t_end_s,
-                start_m=ends[0],
-                direction=direction,
-                length_m=length,
-                up=s.up,
-                boresight=s.boresight,
-                kind=s.kind,
-                rms_offset_m=s.rms_offset_m,
-            )
-        )
+        out.append(replace(s, start_m=ends[0], direction=direction, length_m=length))
     return tuple(out)
 
 
