@@ -30,7 +30,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from shelfscan.inventory import slot_probability
-from shelfscan.inventory.even_rows import even_rows
+from shelfscan.localize.even_rows import even_rows
 
 #: fewer items with a heard position in assigned slots than this and no map is fitted (as ``error_model``)
 MIN_ITEMS = 30

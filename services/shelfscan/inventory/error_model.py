@@ -56,8 +56,8 @@ from scipy.special import ndtri, stdtrit
 
 from shelfscan.inventory import along_track_evidence, height_evidence, slot_probability
 from shelfscan.inventory.along_track_evidence import AlongTrackMap
-from shelfscan.inventory.even_rows import even_rows
 from shelfscan.inventory.height_evidence import HeightMap
+from shelfscan.localize.even_rows import even_rows
 from shelfscan.localize.heard_position import HeardPosition
 
 SCALES = 2.0 ** (np.arange(-4, 9) / 2.0)

@@ -64,6 +64,7 @@ from shelfscan.localize.search_region import search_region
 from shelfscan.localize.track_correction import (
     TRACK_SEARCH,
     TrackCorrection,
+    calibration_track,
     corrected_groups,
     fit_track,
     robot_legs,
@@ -1283,6 +1284,7 @@ def summary(cal: PassCalibration) -> dict[str, object]:
     """What a job result says about the calibration (source, cells, median residual, warnings)."""
     res = cal.residual_rad if cal.residual_rad is not None else np.zeros(0)
     finite = res[np.isfinite(res)]
+    track = calibration_track(cal)
     return {
         "source": cal.source,
         "antennas": len({(str(r), int(p)) for r, p in zip(cal.reader_id, cal.antenna_port, strict=True)}),
@@ -1292,8 +1294,6 @@ def summary(cal: PassCalibration) -> dict[str, object]:
         "median_sigma_rad": round(float(np.median(cal.sigma_rad)), 4) if cal.sigma_rad.size else None,
         "outlier_reference_epcs": list(cal.outlier_reference_epcs),
         "track_drift_m": None if cal.track_drift_m is None else round(float(cal.track_drift_m), 4),
-        "track_correction_m": None
-        if cal.track_shift_m is None or cal.track_shift_m.size == 0
-        else round(float(np.max(np.linalg.norm(cal.track_shift_m, axis=1))), 4),
+        "track_correction_m": None if track is None or track.t_s.size == 0 else round(track.largest_m, 4),
         "warnings": list(cal.warnings),
     }

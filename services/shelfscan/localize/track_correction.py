@@ -51,8 +51,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 
 import numpy as np
+from scipy.optimize import least_squares
 
 from shelfscan.localize.api import PassCalibration, PassData, ReadGroup, Sweep
+from shelfscan.localize.even_rows import even_rows
 from shelfscan.localize.phase import grouped_likelihood
 
 #: Huber's tuning constant for residuals in MADs scaled to sigma (95 % efficiency at the Gaussian)
@@ -183,8 +185,7 @@ def sightings_of(
         if mine.size < min_reads:
             continue
         mine = mine[np.argsort(t_s[mine], kind="stable")]
-        if mine.size > max_reads:
-            mine = mine[np.unique(np.linspace(0, mine.size - 1, max_reads).round().astype(np.int64))]
+        mine = mine[even_rows(mine.size, max_reads)]
         across = np.array([-leg.direction[1], leg.direction[0]])
         bore = boresight[mine, :2]
         bore = bore[np.isfinite(bore).all(axis=1)]
@@ -318,15 +319,11 @@ def fit_heading(
     ``sigma_m``, under Huber's loss (a sidelobe's sighting is an outlier, not a bend), and the priors'
     sigmas ``(a0 in m, s, h at the first knot in rad, h's rate in rad/s, h's second difference in
     rad)``; by ``scipy.optimize.least_squares``."""
-    from scipy.optimize import least_squares
-
     sig_a0, sig_s, sig_h0, sig_rate, sig_bend = prior
     knot_s = float(model.knots_t_s[1] - model.knots_t_s[0])
 
     def residuals(theta: np.ndarray) -> np.ndarray:
-        u = model.shift(theta)
-        pred = np.column_stack([np.interp(t_s, model.grid_t_s, u[:, c]) for c in range(2)])
-        miss = pred - observed_m
+        miss = TrackCorrection(model.grid_t_s, model.shift(theta)).at(t_s) - observed_m
         h = theta[3:]
         return np.concatenate(
             [
@@ -408,14 +405,12 @@ def fit_track(
             offset = best_shift(s, along[i], u_model, lower, upper, np.asarray(search.step_m))
             observed[i] = u_model.mean(axis=0) + offset[0] * along[i] + offset[1] * across[i]
         theta = fit_heading(model, t_mid, observed, along, across, sigma, prior, theta)
-        shift = model.shift(theta)
-        pred = np.column_stack([np.interp(t_mid, model.grid_t_s, shift[:, c]) for c in range(2)])
-        miss = pred - observed
+        correction = TrackCorrection(model.grid_t_s, model.shift(theta))
+        miss = correction.at(t_mid) - observed
         sigma = (
             _mad_sigma(np.einsum("ij,ij->i", miss, along), floor_m[0]),
             _mad_sigma(np.einsum("ij,ij->i", miss, across), floor_m[1]),
         )
-        correction = TrackCorrection(model.grid_t_s, shift)
     return correction
 
 

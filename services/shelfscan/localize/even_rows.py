@@ -1,4 +1,5 @@
-"""An even subsample of a pass's rows, for the per-pass fits that need only a few hundred."""
+"""An even subsample of rows: for the per-pass fits that need only a few hundred, and the reads a
+search uses."""
 
 from __future__ import annotations
 
